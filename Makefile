@@ -1,0 +1,47 @@
+# labkit: two commands for students and TAs (`make lab`, `make test`), a few for developers.
+# Every target bootstraps .venv/ with python3 -m venv and an editable install pinned by
+# constraints.txt; the install is redone when pyproject.toml or constraints.txt change.
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.labkit-installed
+ROOT_FLAG := $(if $(filter 0,$(shell id -u)),--allow-root,)
+
+.PHONY: lab test unit notebook-tests bench notebooks data lock lint clean help
+
+help:
+	@echo "make lab    start JupyterLab on notebooks/ (creates .venv/ on first use)"
+	@echo "make test   run every test: unit tests, solution and student notebooks"
+	@echo "make bench  run the benchmarks (ratios against a baseline measured alongside)"
+	@echo "make notebooks  regenerate notebooks/ from solutions/"
+	@echo "make lock   re-pin constraints.txt from the current .venv"
+
+$(STAMP): pyproject.toml constraints.txt
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "labkit needs Python 3.11 or newer; $(PYTHON) is " + sys.version.split()[0])'
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[test]'
+	@touch $(STAMP)
+
+lab: $(STAMP)
+	$(VENV)/bin/jupyter lab --ServerApp.root_dir=notebooks $(ROOT_FLAG)
+
+test: $(STAMP)
+	$(PY) -m pytest
+	$(PY) -m pytest -p no:cacheprovider --nbval --nbval-sanitize-with tests/nbval_sanitize.cfg solutions
+	$(PY) -m pytest -p no:cacheprovider --nbval-lax notebooks
+
+bench: $(STAMP)
+	$(PY) -m benchmarks
+
+notebooks: $(STAMP)
+	$(PY) -m labkit.notebooks solutions notebooks
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check labkit tests benchmarks solutions
+
+lock: $(STAMP)
+	$(PY) -m pip freeze --exclude-editable --exclude labkit > constraints.txt
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -1,0 +1,202 @@
+"""Physical parameters of the rotary inverted pendulum (handout section 1.2, Figure 1).
+
+One frozen dataclass, SI units, validated on construction. Everything downstream (model,
+simulation, design) takes a :class:`PendulumParams`, so a bad number is caught here, once, with
+a message that names the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from numbers import Real
+from typing import Any
+
+__all__ = ["PendulumParams", "FIELDS", "UNITS", "example_params"]
+
+#: Unit of every field, in the order of the constructor.
+UNITS: dict[str, str] = {
+    "m1": "kg",
+    "m2": "kg",
+    "l1": "m",
+    "l2": "m",
+    "b1": "N m s/rad",
+    "b2": "N m s/rad",
+    "Km": "N m/V",
+    "g": "m/s^2",
+}
+FIELDS: tuple[str, ...] = tuple(UNITS)
+
+_MEANING = {
+    "m1": "effective point mass at the arm tip (arm, hub and rotor inertia over l1^2)",
+    "m2": "pendulum point mass",
+    "l1": "arm length, motor axis to pendulum joint",
+    "l2": "pendulum length, joint to point mass",
+    "b1": "viscous damping of the arm joint",
+    "b2": "viscous damping of the pendulum joint",
+    "Km": "gain from computer output (V) to motor torque",
+    "g": "gravitational acceleration",
+}
+_POSITIVE = {"m1", "m2", "l1", "l2", "Km", "g"}  # > 0; the dampings may be 0
+
+
+def _check_field(name: str, value: Any) -> float:
+    unit = UNITS[name]
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise ValueError(
+            f"PendulumParams.{name} ({_MEANING[name]}) must be a real number in {unit}, "
+            f"got {value!r} of type {type(value).__name__}"
+        )
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(
+            f"PendulumParams.{name} ({_MEANING[name]}) must be finite, got {value!r} {unit}"
+        )
+    if name in _POSITIVE and value <= 0.0:
+        raise ValueError(
+            f"PendulumParams.{name} ({_MEANING[name]}) must be > 0 {unit}, got {value!r}"
+        )
+    if name not in _POSITIVE and value < 0.0:
+        raise ValueError(
+            f"PendulumParams.{name} ({_MEANING[name]}) must be >= 0 {unit} "
+            f"(a damping cannot be negative), got {value!r}"
+        )
+    return value
+
+
+@dataclass(frozen=True, kw_only=True)
+class PendulumParams:
+    """Parameters of the handout's point-mass rotary pendulum (Figure 1, eq. (3)-(11)).
+
+    Parameters
+    ----------
+    m1 : float
+        Effective point mass at the arm tip, kg. Not a weighed part: it lumps the arm, the hub
+        and the motor rotor inertia divided by ``l1**2`` (identified in handout section 2.1).
+    m2 : float
+        Pendulum point mass, kg.
+    l1 : float
+        Arm length from the motor axis to the pendulum joint, m.
+    l2 : float
+        Pendulum length from its joint to the point mass, m.
+    b1, b2 : float
+        Viscous damping of the arm and pendulum joints, N m s/rad (handout eq. (7)); >= 0.
+    Km : float
+        Gain from the computer output to the motor torque, N m/V (``tau = Km * u``).
+    g : float, optional
+        Gravitational acceleration, m/s^2 (default 9.81).
+
+    Raises
+    ------
+    ValueError
+        If a mass, length, ``Km`` or ``g`` is not > 0, a damping is negative, or any value is
+        NaN, infinite or not a real number. The message names the field and the value.
+
+    Examples
+    --------
+    >>> p = PendulumParams(m1=0.03, m2=0.018, l1=0.085, l2=0.086, b1=5e-4, b2=2e-6, Km=0.005)
+    >>> p.with_(m2=0.02).m2
+    0.02
+    """
+
+    m1: float
+    m2: float
+    l1: float
+    l2: float
+    b1: float
+    b2: float
+    Km: float
+    g: float = 9.81
+
+    def __post_init__(self) -> None:
+        for name in FIELDS:
+            object.__setattr__(self, name, _check_field(name, getattr(self, name)))
+
+    def with_(self, **changes: float) -> PendulumParams:
+        """Return a copy with some fields changed (validated like the constructor)."""
+        unknown = set(changes) - set(FIELDS)
+        if unknown:
+            raise ValueError(_unknown_message(unknown))
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, float]:
+        """The fields as a plain ``dict`` (SI units, see :data:`UNITS`)."""
+        return {name: getattr(self, name) for name in FIELDS}
+
+    def to_json(self) -> str:
+        """JSON text of the fields, with a ``units`` entry for the reader.
+
+        ``PendulumParams.from_json(p.to_json()) == p`` holds exactly (floats are written with
+        full precision).
+        """
+        return json.dumps({**self.to_dict(), "units": UNITS}, indent=2)
+
+    @classmethod
+    def from_json(cls, text: str, *, source: str = "JSON text") -> PendulumParams:
+        """Build parameters from JSON text written by :meth:`to_json` (or by hand).
+
+        Parameters
+        ----------
+        text : str
+            A JSON object with the keys of :data:`FIELDS` (``g`` optional); a ``units`` entry,
+            if present, must match :data:`UNITS`.
+        source : str, optional
+            What to call the text in error messages (for example a file name).
+
+        Raises
+        ------
+        ValueError
+            Malformed JSON, a missing or unknown key, a unit other than SI, or a value the
+            constructor refuses; the message names the source and the key.
+        """
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{source}: not valid JSON ({exc})") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{source}: expected a JSON object of parameters, got {data!r}")
+        units = data.pop("units", None)
+        if units is not None:
+            if not isinstance(units, dict):
+                raise ValueError(f"{source}: 'units' must be an object like {UNITS}")
+            for key, unit in units.items():
+                if key in UNITS and unit != UNITS[key]:
+                    raise ValueError(
+                        f"{source}: {key} is given in {unit!r}, but labkit expects SI "
+                        f"{UNITS[key]!r}; convert the value and the unit"
+                    )
+        unknown = set(data) - set(FIELDS)
+        if unknown:
+            raise ValueError(f"{source}: {_unknown_message(unknown)}")
+        missing = [name for name in FIELDS if name != "g" and name not in data]
+        if missing:
+            raise ValueError(
+                f"{source}: missing {', '.join(missing)} "
+                f"({'; '.join(f'{m} in {UNITS[m]}' for m in missing)})"
+            )
+        try:
+            return cls(**data)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
+
+
+def _unknown_message(unknown: set[str]) -> str:
+    return (
+        f"unknown parameter(s) {', '.join(sorted(unknown))}; "
+        f"PendulumParams has {', '.join(FIELDS)}"
+    )
+
+
+def example_params() -> PendulumParams:
+    """A plausible benchtop parameter set, for examples and tests.
+
+    Mapped from the Quanser QUBE-Servo 2 catalogue (arm 0.085 m; pendulum rod 0.129 m,
+    0.024 kg, which as an equivalent point mass is 3/4 of its mass at 2/3 of its length:
+    m2 = 0.018 kg, l2 = 0.086 m; Km = kt/Rm = 0.042/8.4 = 0.005 N m/V), see GUIDE.md
+    section 5. m1 and the dampings are mid-range values of the kind identification gives.
+    """
+    return PendulumParams(
+        m1=0.025, m2=0.018, l1=0.085, l2=0.086, b1=4.0e-4, b2=3.0e-6, Km=0.005, g=9.81
+    )
