@@ -97,11 +97,18 @@ module does I/O and validation only, no numerics.
 
 from __future__ import annotations
 
+import csv
 import math
+import os
 import re
+import shutil
+import tempfile
+import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from datetime import datetime
+from datetime import datetime, timezone
 from numbers import Integral, Real
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -110,11 +117,19 @@ import pandas as pd
 __all__ = [
     "COLUMNS",
     "EXPERIMENTS",
+    "FORMAT_ID",
     "META_UNITS",
     "REQUIRED_META",
     "Recording",
     "RecordingError",
+    "RecordingWriter",
     "columns_for",
+    "format_recording",
+    "list_recordings",
+    "load_recording",
+    "make_meta",
+    "parse_recording",
+    "save_recording",
 ]
 
 #: All columns in their canonical order, with their SI units.
@@ -327,7 +342,8 @@ def _first_bad_row(frame_values: np.ndarray, names: tuple[str, ...]) -> str | No
     finite = np.isfinite(frame_values)
     if not finite.all():
         row, col = np.argwhere(~finite)[0]
-        return f"{row}|{names[col]} is {float(frame_values[row, col])!r}; all values must be finite"
+        value = float(frame_values[row, col])
+        return f"{row}|{names[col]} is {value!r}; all values must be finite"
     t = frame_values[:, names.index("t")]
     steps = np.diff(t)
     if not (steps > 0).all():
@@ -339,28 +355,33 @@ def _first_bad_row(frame_values: np.ndarray, names: tuple[str, ...]) -> str | No
     return None
 
 
-def _normalize_frame(frame: Any, pendulum: bool) -> pd.DataFrame:
-    """Validated float64 copy of ``frame`` in canonical column order (raises RecordingError)."""
-    if not isinstance(frame, pd.DataFrame):
-        raise RecordingError(f"frame must be a pandas DataFrame, got {type(frame).__name__}")
+def _check_columns(cols: list[Any], pendulum: bool) -> None:
+    """Raise RecordingError unless ``cols`` are exactly the columns for ``pendulum``."""
     names = columns_for(pendulum)
-    cols = list(frame.columns)
     dup = sorted({str(c) for c in cols if cols.count(c) > 1})
     if dup:
         raise RecordingError("duplicate column(s) " + ", ".join(dup))
     missing = [c for c in names if c not in cols]
-    unknown = [str(c) for c in cols if c not in names]
+    unknown = [c for c in cols if c not in names]
     if missing or unknown:
         parts = []
         if missing:
             parts.append("missing column(s) " + ", ".join(missing))
         if unknown:
-            parts.append("unknown column(s) " + ", ".join(unknown))
+            parts.append("unknown column(s) " + ", ".join(map(repr, unknown)))
         state = "attached" if pendulum else "removed (pendulum: false)"
         raise RecordingError(
             "; ".join(parts) + f"; with the pendulum {state} the columns are "
             + ", ".join(names)
         )
+
+
+def _normalize_frame(frame: Any, pendulum: bool) -> pd.DataFrame:
+    """Validated float64 copy of ``frame`` in canonical column order (raises RecordingError)."""
+    if not isinstance(frame, pd.DataFrame):
+        raise RecordingError(f"frame must be a pandas DataFrame, got {type(frame).__name__}")
+    names = columns_for(pendulum)
+    _check_columns(list(frame.columns), pendulum)
     for c in names:
         dtype = frame[c].dtype
         if pd.api.types.is_bool_dtype(dtype) or not (
@@ -492,3 +513,735 @@ class Recording:
     def arm_state(self) -> np.ndarray:
         """Arm samples ``[theta1, theta1_dot]``, shape (n, 2), rad and rad/s."""
         return self.frame[["theta1", "theta1_dot"]].to_numpy()
+
+
+# ------------------------------------------------------------------------- metadata on disk
+
+_NUMBER_RE = re.compile(r"([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)(.*)\Z")
+_INT_RE = re.compile(r"[+-]?\d{1,30}\Z")
+_TRUE = ("true", "yes", "1")
+_FALSE = ("false", "no", "0")
+
+
+def _norm_unit(unit: str) -> str:
+    return " ".join(unit.replace("*", " ").replace("\u00b7", " ").split())
+
+
+def _format_value(key: str, value: Any) -> str:
+    """On-disk text of an in-memory metadata value."""
+    kind = _KINDS.get(key, "str")
+    if kind == "float":
+        return f"{value!r} {META_UNITS[key]}"
+    if kind == "bool":
+        return "true" if value else "false"
+    if kind == "onoff":
+        return "on" if value else "off"
+    return str(value)
+
+
+def _parse_value(key: str, text: str) -> Any:
+    """Python value of an on-disk metadata value (raises RecordingError without location)."""
+    kind = _KINDS.get(key, "str")
+    if kind == "float":
+        unit = META_UNITS[key]
+        m = _NUMBER_RE.match(text)
+        if m is None:
+            raise RecordingError(
+                f"{key} must be a number followed by its unit {unit} "
+                f"(e.g. '# {key}: 1.5 {unit}'), got {text!r}"
+            )
+        got = _norm_unit(m.group(2))
+        if got != unit:
+            if not got:
+                raise RecordingError(
+                    f"{key} must be in {unit}: write the unit after the number, "
+                    f"e.g. '# {key}: {m.group(1)} {unit}'"
+                )
+            raise RecordingError(
+                f"{key} must be in {unit}, got {text!r}: convert the value to {unit}"
+            )
+        return float(m.group(1))
+    if kind == "int":
+        if not _INT_RE.match(text):
+            raise RecordingError(f"{key} must be a whole number, got {text!r}")
+        return int(text)
+    if kind in ("bool", "onoff"):
+        low = text.lower()
+        if kind == "onoff" and low in ("on", "off"):
+            return low == "on"
+        if low in _TRUE or low in _FALSE:
+            return low in _TRUE
+        allowed = "true or false" + (" (or on/off)" if kind == "onoff" else "")
+        raise RecordingError(f"{key} must be {allowed}, got {text!r}")
+    return text
+
+
+def _meta_lines(meta: Mapping[str, Any], *, rows: int | None) -> list[str]:
+    """Metadata lines (without line breaks) for ``meta``, known keys first."""
+    keys = [k for k in _KINDS if k in meta] + [k for k in meta if k not in _KINDS]
+    lines = [f"# format: {FORMAT_ID}"]
+    lines += [f"# {k}: {_format_value(k, meta[k])}" for k in keys]
+    if rows is not None:
+        lines.append(f"# rows: {rows}")
+    return lines
+
+
+def _data_text(values: np.ndarray) -> str:
+    """CSV rows (each ending in a line break) that read back exactly (shortest repr)."""
+    return "".join(",".join(map(repr, row)) + "\n" for row in values.tolist())
+
+
+def format_recording(rec: Recording) -> str:
+    """The file text of a recording (see the module docstring for the format).
+
+    Floats are written with Python's shortest round-trip representation, so
+    ``parse_recording(format_recording(rec)) == rec`` holds bit for bit.
+
+    Parameters
+    ----------
+    rec : Recording
+        The recording to write.
+
+    Returns
+    -------
+    str
+        Metadata lines, the header and one line per sample, each ending in ``"\\n"``.
+    """
+    if not isinstance(rec, Recording):
+        raise TypeError(f"format_recording needs a Recording, got {type(rec).__name__}")
+    lines = _meta_lines(rec.meta, rows=len(rec.frame))
+    lines.append(",".join(rec.frame.columns))
+    return "\n".join(lines) + "\n" + _data_text(rec.frame.to_numpy())
+
+
+def save_recording(rec: Recording, path: str | os.PathLike, *, overwrite: bool = False) -> Path:
+    """Write a recording to a CSV file (format in the module docstring).
+
+    Parameters
+    ----------
+    rec : Recording
+        The recording.
+    path : str or path-like
+        Destination file, conventionally ``*.csv``.
+    overwrite : bool, optional
+        Replace an existing file (atomically, via a temporary file in the same folder).
+        Default False: an existing file is never touched.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+
+    Raises
+    ------
+    FileExistsError
+        If ``path`` exists and ``overwrite`` is False.
+    """
+    path = Path(path)
+    data = format_recording(rec).encode("utf-8")
+    if overwrite:
+        _atomic_write(path, [data])
+        return path
+    try:
+        fh = open(path, "xb")
+    except FileExistsError:
+        raise FileExistsError(
+            f"{path}: the file exists; save_recording never overwrites a recording unless "
+            "you pass overwrite=True (or choose another name)"
+        ) from None
+    try:
+        with fh:
+            fh.write(data)
+    except BaseException:
+        path.unlink(missing_ok=True)  # never leave half a file we created
+        raise
+    return path
+
+
+def _atomic_write(path: Path, chunks: Iterable[bytes | tuple[Path, int]]) -> None:
+    """Write ``chunks`` (bytes, or (file, offset) to copy from) to a temp file, then replace."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as out:
+            for chunk in chunks:
+                if isinstance(chunk, bytes):
+                    out.write(chunk)
+                else:
+                    src, offset = chunk
+                    with open(src, "rb") as fh:
+                        fh.seek(offset)
+                        shutil.copyfileobj(fh, out)
+            out.flush()
+            os.fsync(out.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+# ------------------------------------------------------------------------------- the parser
+
+
+def _split_meta_line(line: str) -> str:
+    """The ``# key: value`` text of a metadata line, undoing spreadsheet padding/quoting."""
+    if line.startswith('"'):  # a spreadsheet quoted the cell (it held a comma)
+        try:
+            cells = next(csv.reader([line]))
+        except (csv.Error, StopIteration) as exc:
+            raise RecordingError(f"cannot read the quoted metadata line ({exc})") from None
+        if not cells or any(c.strip() for c in cells[1:]):
+            raise RecordingError("a quoted metadata line must hold a single cell")
+        return cells[0].strip()
+    return line.rstrip().rstrip(",").rstrip()  # spreadsheets pad short rows with commas
+
+
+def parse_recording(
+    data: bytes | str, *, name: str = "<string>", allow_incomplete: bool = False
+) -> Recording:
+    """Read a recording from the text of a file (format in the module docstring).
+
+    Parameters
+    ----------
+    data : bytes or str
+        The file contents (UTF-8; a leading byte-order mark and ``\\r\\n`` line ends are
+        accepted).
+    name : str, optional
+        What to call the text in error messages (a file name).
+    allow_incomplete : bool, optional
+        If True, a truncated file (its last line cut off, or fewer rows than its ``rows``
+        line declares) yields its complete rows with ``meta["incomplete"] = True`` instead
+        of an error. Errors anywhere else are still errors.
+
+    Returns
+    -------
+    Recording
+
+    Raises
+    ------
+    RecordingError
+        On any problem; the message names ``name``, the line and what is wrong.
+    """
+    if isinstance(data, str):
+        data = data.encode("utf-8", errors="surrogatepass")
+    if not isinstance(data, bytes | bytearray):
+        raise TypeError(f"parse_recording needs bytes or str, got {type(data).__name__}")
+    data = bytes(data)
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    if not data.strip():
+        raise RecordingError("the file is empty", path=name)
+    raw = data.split(b"\n")
+    unterminated = raw[-1] != b""  # the last line has no line break
+    if not unterminated:
+        raw.pop()
+    n_lines = len(raw)
+
+    def err(message: str, line: int | None = None) -> RecordingError:
+        return RecordingError(message, path=name, line=line)
+
+    def decode(i: int) -> str | None:
+        """Line i (0-based) as text; None if it is the cut-off last line and not UTF-8."""
+        try:
+            return raw[i].decode("utf-8").removesuffix("\r")
+        except UnicodeDecodeError as exc:
+            if i == n_lines - 1 and unterminated:
+                return None
+            raise err(f"not UTF-8 text ({exc.reason} at column {exc.start + 1})", i + 1) from None
+
+    # --- metadata
+    values: dict[str, Any] = {}
+    key_line: dict[str, int] = {}
+    file_keys: dict[str, Any] = {}
+    i = 0
+    header: str | None = None
+    while i < n_lines:
+        text = decode(i)
+        if text is None:
+            raise err("the file ends in the middle of this line (truncated, no data)", i + 1)
+        stripped = text.strip()
+        if not stripped or stripped == "#":
+            i += 1
+            continue
+        if not (stripped.startswith("#") or stripped.startswith('"#')):
+            header = stripped
+            break
+        try:
+            body = _split_meta_line(stripped)
+        except RecordingError as exc:
+            raise err(str(exc), i + 1) from None
+        m = re.match(r"#\s*([^:]*?)\s*:(.*)\Z", body)
+        if m is None:
+            raise err(f"expected a metadata line '# key: value', got {text!r}", i + 1)
+        key, value_text = m.group(1), m.group(2).strip()
+        if not _KEY_RE.match(key):
+            raise err(
+                f"metadata key {key!r} is not valid: use letters, digits and _ "
+                "(not starting with a digit)",
+                i + 1,
+            )
+        if key in key_line:
+            raise err(f"metadata key {key} appears twice (first on line {key_line[key]})", i + 1)
+        try:
+            if key == "format":
+                if " ".join(value_text.split()) != FORMAT_ID:
+                    raise RecordingError(
+                        f"format must be {FORMAT_ID!r} (this labkit reads version 1), "
+                        f"got {value_text!r}"
+                    )
+                file_keys["format"] = value_text
+            elif key == "rows":
+                if not _INT_RE.match(value_text) or int(value_text) < 0:
+                    raise RecordingError(f"rows must be a whole number >= 0, got {value_text!r}")
+                file_keys["rows"] = int(value_text)
+            else:
+                values[key] = _normalize_value(key, _parse_value(key, value_text))
+        except RecordingError as exc:
+            raise err(str(exc), i + 1) from None
+        key_line[key] = i + 1
+        i += 1
+    if header is None:
+        raise err(
+            "no column header after the metadata (the file is truncated or has no data); "
+            "expected a line like " + ",".join(COLUMNS)
+        )
+    header_line = i + 1
+    try:
+        meta = _normalize_meta(values)
+    except RecordingError as exc:
+        raise err(str(exc)) from None
+    if unterminated and i == n_lines - 1:
+        raise err("the file ends inside the column header (truncated, no data)", header_line)
+
+    # --- header
+    names = [c.strip() for c in header.split(",")]
+    try:
+        _check_columns(names, meta["pendulum"])
+    except RecordingError as exc:
+        raise err(f"bad column header {header!r}: {exc}", header_line) from None
+    ncol = len(names)
+
+    # --- data rows
+    marked_partial = meta.get("incomplete", False)
+    declared = file_keys.get("rows")
+    rows: list[list[float]] = []
+    row_lines: list[int] = []
+    truncated_line: int | None = None
+    for i in range(header_line, n_lines):
+        is_last_cut = unterminated and i == n_lines - 1
+        text = decode(i)
+        if text is None:
+            truncated_line = i + 1
+            break
+        if not text.strip():
+            continue
+        cells = text.split(",")
+        problem = None
+        if len(cells) != ncol:
+            problem = f"has {len(cells)} cells, expected {ncol} ({','.join(names)})"
+        else:
+            try:
+                if "_" in text:
+                    raise ValueError
+                row = [float(c) for c in cells]
+            except ValueError:
+                for c, cell in zip(names, cells, strict=True):
+                    try:
+                        if "_" in cell:
+                            raise ValueError
+                        float(cell)
+                    except ValueError:
+                        problem = (
+                            f"column {c} is empty" if not cell.strip()
+                            else f"column {c}: {cell.strip()!r} is not a number"
+                        )
+                        break
+        if is_last_cut and (problem is not None or marked_partial or declared is not None):
+            truncated_line = i + 1
+            break
+        if problem is not None:
+            raise err(f"data row {problem}", i + 1)
+        rows.append(row)
+        row_lines.append(i + 1)
+
+    n = len(rows)
+    short = declared is not None and n < declared
+    if declared is not None and n > declared:
+        raise err(
+            f"the file declares rows: {declared} but has {n} data rows "
+            f"(edited by hand? correct or delete the rows line, line {key_line['rows']})"
+        )
+    if truncated_line is not None or short:
+        if not allow_incomplete:
+            if truncated_line is not None:
+                what = "the file ends in the middle of this line (it is truncated"
+                what += ", and marked incomplete)" if marked_partial else ")"
+                line = truncated_line
+            else:
+                what = (
+                    f"the file declares rows: {declared} but has only {n} data rows "
+                    "(it is truncated)"
+                )
+                line = None
+            raise err(
+                f"{what}; load it with allow_incomplete=True to get the {n} complete rows",
+                line,
+            )
+        meta["incomplete"] = True
+    if n < 2:
+        raise err(f"a recording needs at least 2 data rows, the file has {n}")
+
+    array = np.array(rows, dtype=np.float64)
+    bad = _first_bad_row(array, tuple(names))
+    if bad is not None:
+        row_index, message = bad.split("|", 1)
+        raise err(message, row_lines[int(row_index)])
+    try:
+        return Recording(pd.DataFrame(array, columns=names), meta)
+    except RecordingError as exc:  # not expected after the checks above
+        raise err(str(exc)) from None
+
+
+def load_recording(path: str | os.PathLike, *, allow_incomplete: bool = False) -> Recording:
+    """Read a recording file (format in the module docstring).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The CSV file.
+    allow_incomplete : bool, optional
+        If True, a truncated file (cut in its last line, e.g. by a disconnect or crash while
+        recording, or with fewer rows than its ``rows`` line declares) loads its complete
+        rows with ``meta["incomplete"] = True``. Default False: such a file is an error
+        naming the truncated line.
+
+    Returns
+    -------
+    Recording
+
+    Raises
+    ------
+    RecordingError
+        The file is not a valid recording: missing or unknown columns, non-numeric cells,
+        NaN/inf, time not strictly increasing, wrong units or bad values in the metadata, an
+        empty or truncated file. The message names the file, the line and the problem.
+    FileNotFoundError
+        The file does not exist.
+    """
+    path = Path(path)
+    return parse_recording(path.read_bytes(), name=str(path), allow_incomplete=allow_incomplete)
+
+
+# ------------------------------------------------------------------------ incremental writer
+
+
+class RecordingWriter:
+    """Append samples to a recording file as they arrive (for a real rig).
+
+    The file is created exclusively (an existing file is never overwritten) with the
+    metadata and ``incomplete: true``; every :meth:`append` / :meth:`extend` hands its
+    rows to the operating system at once (a crash or kernel restart keeps them), and the
+    file is also synced to disk at most every ``sync_interval`` seconds. At any moment the
+    file is a valid partial recording that :func:`load_recording` reads (with
+    ``allow_incomplete=True`` if it was cut in the middle of a line).
+
+    A clean :meth:`close` (also leaving a ``with`` block normally) writes the complete
+    file - the metadata without the ``incomplete`` mark, plus its ``rows`` count - to a
+    temporary file in the same folder and moves it over the partial one with
+    :func:`os.replace`, so no data are at risk. Leaving the ``with`` block by an
+    exception keeps the partial file as it is.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to create; must not exist.
+    meta : dict
+        Metadata as for :class:`Recording` (validated now). ``meta["pendulum"]`` fixes the
+        columns, see :attr:`columns`.
+    sync_interval : float, optional
+        Seconds between ``os.fsync`` calls (default 0.5); 0 syncs after every append.
+
+    Examples
+    --------
+    >>> with RecordingWriter(path, meta) as w:            # doctest: +SKIP
+    ...     for sample in rig_samples():
+    ...         w.append(sample)                          # t, theta1, ..., u
+    """
+
+    def __init__(
+        self, path: str | os.PathLike, meta: Mapping[str, Any], *, sync_interval: float = 0.5
+    ) -> None:
+        self.path = Path(path)
+        self._meta = _normalize_meta(dict(meta))
+        self.columns: tuple[str, ...] = columns_for(self._meta["pendulum"])
+        self.sync_interval = float(sync_interval)
+        partial = {**self._meta, "incomplete": True}
+        head = "\n".join([*_meta_lines(partial, rows=None), ",".join(self.columns)]) + "\n"
+        head_bytes = head.encode("utf-8")
+        try:
+            self._fh = open(self.path, "xb", buffering=0)
+        except FileExistsError:
+            raise FileExistsError(
+                f"{self.path}: the file exists; RecordingWriter never overwrites a recording"
+            ) from None
+        self._data_offset = len(head_bytes)
+        self._rows = 0
+        self._last_t: float | None = None
+        self._last_sync = time.monotonic()
+        self._closed = False
+        self._write(head_bytes)
+        os.fsync(self._fh.fileno())
+
+    @property
+    def rows(self) -> int:
+        """Number of samples written so far."""
+        return self._rows
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` or :meth:`abort` was called."""
+        return self._closed
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        """A copy of the metadata the complete file will carry."""
+        return dict(self._meta)
+
+    def _err(self, message: str) -> RecordingError:
+        return RecordingError(message, path=str(self.path))
+
+    def _write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            view = view[self._fh.write(view) :]
+
+    def append(self, sample: Sequence[float] | Mapping[str, float]) -> None:
+        """Write one sample.
+
+        Parameters
+        ----------
+        sample : sequence of float or mapping
+            Values in the order of :attr:`columns` (SI, ``u`` in V), or a mapping from
+            column name to value.
+
+        Raises
+        ------
+        RecordingError
+            Wrong number of values, a missing or unknown column, a non-finite value, or a
+            time not after the previous sample's. Nothing is written then.
+        """
+        if isinstance(sample, Mapping):
+            missing = [c for c in self.columns if c not in sample]
+            unknown = [str(c) for c in sample if c not in self.columns]
+            if missing or unknown:
+                raise self._err(
+                    f"sample has missing {missing} / unknown {unknown} columns; "
+                    f"expected {', '.join(self.columns)}"
+                )
+            sample = [sample[c] for c in self.columns]
+        self.extend([sample])
+
+    def extend(self, samples: Any) -> None:
+        """Write several samples at once.
+
+        Parameters
+        ----------
+        samples : array_like, shape (k, len(columns))
+            Rows in the order of :attr:`columns`, SI units.
+
+        Raises
+        ------
+        RecordingError
+            As for :meth:`append`; then none of the rows is written.
+        """
+        if self._closed:
+            raise self._err("the writer is closed")
+        try:
+            arr = np.asarray(samples, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise self._err(f"samples must be numbers: {exc}") from None
+        if arr.ndim != 2 or arr.shape[1] != len(self.columns):
+            raise self._err(
+                f"samples must have shape (k, {len(self.columns)}) for columns "
+                f"{', '.join(self.columns)}, got shape {arr.shape}"
+            )
+        if len(arr) == 0:
+            return
+        check = arr if self._last_t is None else np.vstack([np.full(arr.shape[1], 0.0), arr])
+        if self._last_t is not None:
+            check[0, 0] = self._last_t
+        bad = _first_bad_row(check, self.columns)
+        if bad is not None:
+            row, message = bad.split("|", 1)
+            k = int(row) - (self._last_t is not None)
+            raise self._err(f"sample {self._rows + k}: {message}; nothing was written")
+        self._write(_data_text(arr).encode("ascii"))
+        self._rows += len(arr)
+        self._last_t = float(arr[-1, 0])
+        now = time.monotonic()
+        if now - self._last_sync >= self.sync_interval:
+            os.fsync(self._fh.fileno())
+            self._last_sync = now
+
+    def update_meta(self, **changes: Any) -> None:
+        """Change metadata for the complete file, e.g. ``frames_lost=3`` or ``notes``.
+
+        ``pendulum`` cannot change (it fixes the columns). Validated at once.
+        """
+        if "pendulum" in changes and bool(changes["pendulum"]) != self._meta["pendulum"]:
+            raise self._err("pendulum cannot change while recording (it fixes the columns)")
+        self._meta = _normalize_meta({**self._meta, **changes})
+
+    def abort(self) -> None:
+        """Stop writing and keep the partial file (marked ``incomplete: true``)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            os.fsync(self._fh.fileno())
+        finally:
+            self._fh.close()
+
+    def close(self) -> Path:
+        """Finish cleanly: replace the partial file by the complete one.
+
+        Returns
+        -------
+        pathlib.Path
+            The recording file.
+
+        Raises
+        ------
+        RecordingError
+            Fewer than 2 samples were written; the partial file is kept.
+        """
+        if self._closed:
+            return self.path
+        self.abort()
+        if self._rows < 2:
+            raise self._err(
+                f"only {self._rows} sample(s) were written and a recording needs at least 2; "
+                "the partial file is kept (incomplete: true)"
+            )
+        head = "\n".join(
+            [*_meta_lines(self._meta, rows=self._rows), ",".join(self.columns)]
+        ) + "\n"
+        _atomic_write(self.path, [head.encode("utf-8"), (self.path, self._data_offset)])
+        return self.path
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+# --------------------------------------------------------------------------------- helpers
+
+
+def make_meta(
+    experiment: str,
+    *,
+    rate: float,
+    pendulum: bool,
+    source: str,
+    created: str | datetime | None = None,
+    **extra: Any,
+) -> dict[str, Any]:
+    """Validated metadata with ``created`` (now, UTC) and ``labkit_version`` filled in.
+
+    Parameters
+    ----------
+    experiment : str
+        One of :data:`EXPERIMENTS`.
+    rate : float
+        Nominal sample rate, Hz.
+    pendulum : bool
+        Whether the pendulum is attached.
+    source : str
+        How the recording was made (free text).
+    created : str or datetime, optional
+        ISO 8601 time stamp; default: now, UTC, to the second.
+    **extra
+        Any other keys of the module docstring (SI units: ``Kp1`` in V/rad, ``m0`` in kg,
+        ...) or unknown keys with text values.
+
+    Returns
+    -------
+    dict
+        Normalized metadata, ready for :class:`Recording` or :class:`RecordingWriter`.
+    """
+    if created is None:
+        created = datetime.now(timezone.utc).isoformat(timespec="seconds")  # noqa: UP017
+    meta = {"experiment": experiment, "rate": rate, "pendulum": pendulum, "source": source,
+            "created": created, **extra}
+    if "labkit_version" not in meta:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            meta["labkit_version"] = version("labkit")
+        except PackageNotFoundError:
+            meta["labkit_version"] = "0.0.0+unknown"
+    return _normalize_meta(meta)
+
+
+_SUMMARY_COLUMNS = ("file", "experiment", "pendulum", "Kp1", "m0", "trial", "rows",
+                    "duration", "rate", "incomplete")
+
+
+def list_recordings(
+    folder: str | os.PathLike, *, pattern: str = "*.csv", errors: str = "raise"
+) -> pd.DataFrame:
+    """Summary table of the recordings in a folder, one row per file, sorted by name.
+
+    Truncated files are loaded with ``allow_incomplete=True`` and flagged in the
+    ``incomplete`` column.
+
+    Parameters
+    ----------
+    folder : str or path-like
+        The folder (not searched recursively).
+    pattern : str, optional
+        Glob pattern of the files (default ``"*.csv"``).
+    errors : {"raise", "report"}, optional
+        ``"raise"`` (default): a file that is not a valid recording raises its
+        :class:`RecordingError`. ``"report"``: it gets a row with the message in an
+        ``error`` column (empty for good files).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``file`` (name within the folder), ``experiment``, ``pendulum``, ``Kp1``
+        (V/rad), ``m0`` (kg), ``trial``, ``rows``, ``duration`` (s), ``rate`` (Hz),
+        ``incomplete`` (and ``error``); NaN/NA where a file lacks a value.
+    """
+    if errors not in ("raise", "report"):
+        raise ValueError(f"errors must be 'raise' or 'report', got {errors!r}")
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise NotADirectoryError(f"{folder}: not a folder")
+    records = []
+    for path in sorted(folder.glob(pattern)):
+        if not path.is_file():
+            continue
+        try:
+            rec = load_recording(path, allow_incomplete=True)
+        except RecordingError as exc:
+            if errors == "raise":
+                raise
+            records.append({"file": path.name, "error": str(exc)})
+            continue
+        m = rec.meta
+        records.append({
+            "file": path.name, "experiment": m["experiment"], "pendulum": m["pendulum"],
+            "Kp1": m.get("Kp1", np.nan), "m0": m.get("m0", np.nan), "trial": m.get("trial"),
+            "rows": len(rec), "duration": rec.duration, "rate": m["rate"],
+            "incomplete": rec.incomplete, "error": "",
+        })
+    columns = list(_SUMMARY_COLUMNS) + (["error"] if errors == "report" else [])
+    table = pd.DataFrame.from_records(records, columns=columns)
+    table["trial"] = table["trial"].astype("Int64")
+    table["rows"] = table["rows"].astype("Int64")
+    return table
