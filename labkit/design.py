@@ -1,0 +1,948 @@
+"""Controller design for the rotary pendulum: pole placement, LQR, rig gains, feedback laws.
+
+Conventions (GUIDE.md section 2, binding): the state is ``x = [theta1, theta2, theta1_dot,
+theta2_dot]`` in rad and rad/s; about the upright, :func:`labkit.model.linearize` gives A, B in
+the deviation ``phi = theta2 - pi`` (measured in the same sense as theta2), and every gain here
+acts on that deviation. The control law is ``u = -K x`` (handout eq. (26)). A gain designed with
+the handout's B (torque input, ``tau`` in N m) is called ``K_tau`` and has units N m/rad and
+N m s/rad; the rig's computer output is ``u`` in V with ``tau = Km u``, so ``K_u = K_tau / Km``
+(V/rad, V s/rad) and ``K_tau = Km [Kp1, Kp2, Kd1, Kd2]`` (handout eq. (17), (27)).
+
+Layout of this module (one responsibility: turning a linear model and specifications into
+gains and controllers; no simulation, no plotting, no I/O):
+
+1. polynomials and poles: :func:`characteristic_polynomial`, :func:`poles_from_polynomial`,
+   :func:`poles_from_specs`, :func:`damping_ratios`, :func:`natural_frequencies`;
+2. controllability and pole placement: :func:`controllability`, :func:`place`,
+   :func:`verify_placement`, :func:`coefficient_matching`, :func:`closed_loop_poles`;
+3. LQR: :func:`lqr` (python-control);
+4. rig gains: :func:`rig_gains`, :func:`gain_vector`;
+5. controllers for ``labkit.simulate`` and the rig: :func:`state_feedback`.
+
+Closed-loop evaluation on the nonlinear model (``evaluate``, ``region_of_attraction``,
+``robustness``) will follow as a sixth section: those functions take a controller from section 5
+and a :class:`~labkit.params.PendulumParams` and call the simulation engine; nothing above needs
+to change for them.
+
+Numerics of :func:`place` (single input)
+----------------------------------------
+python-control's ``place`` (SciPy's ``place_poles``) refuses a pole repeated more than
+``rank(B)`` times (so any repeated pole for one input) and can return wrong, huge gains for
+nearly repeated poles; ``acker`` inverts the controllability matrix, whose condition number grows
+quickly with n, and returns a 1-D array (GUIDE.md section 3). Here the pair (A, b) is first
+brought to controller-Hessenberg form by orthogonal transformations only,
+``Q^T A Q = H`` (upper Hessenberg) and ``Q^T b = beta e1`` (a Householder reflection, then
+:func:`scipy.linalg.hessenberg`). In those coordinates the controllability matrix is upper
+triangular with last diagonal entry ``beta h21 h32 ... h_{n,n-1}``, so Ackermann's formula
+needs no matrix inverse:
+
+    K_H = e_n^T p(H) / (beta h21 ... h_{n,n-1}),    K = K_H Q^T,
+
+with the row vector ``e_n^T p(H)`` built factor by factor, a real linear factor ``(H - s I)``
+per real pole and a real quadratic ``(H^2 - 2 Re(s) H + |s|^2 I)`` per conjugate pair (the
+recursive single-input method of Datta, IEEE TAC 32 (1987) 414, in its simplest form). Repeated
+and complex poles need no special case, and nothing is raised to a power in the original
+coordinates. The pair is declared uncontrollable when the controllability matrix is rank
+deficient or a Hessenberg subdiagonal entry vanishes (relative to the norm of A).
+
+Verification (:func:`verify_placement`): eigenvalues of a matrix with a k-fold eigenvalue are
+perturbed like ``eps**(1/k)``, so comparing the computed poles with the request at a fixed
+tolerance would reject correct designs with repeated poles. Two checks are made, both with one
+relative tolerance ``rtol`` (default ``1e-6``):
+
+* characteristic polynomial coefficients (well conditioned even for repeated roots): with
+  ``rho`` the largest pole magnitude (requested or obtained), the coefficient of ``s^(n-j)`` may
+  differ by at most ``rtol * binom(n, j) * rho**j`` (``binom(n, j) rho^j`` bounds that
+  coefficient for any polynomial with roots in ``|s| <= rho``);
+* pole sets, multiplicity-aware: a requested pole counts as m-fold when at least m requested
+  poles (itself included) lie within ``tol_m = rho * rtol**(1/m)`` of it, and the obtained pole
+  matched to it (optimal assignment) must lie within ``tol_m``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal, NamedTuple
+
+import control
+import numpy as np
+import scipy.linalg
+from scipy.optimize import linear_sum_assignment
+
+from .model import wrap_angle
+
+__all__ = [
+    "PlacementError",
+    "Controllability",
+    "PlacementCheck",
+    "LqrResult",
+    "StateFeedback",
+    "GAIN_NAMES",
+    "characteristic_polynomial",
+    "poles_from_polynomial",
+    "poles_from_specs",
+    "damping_ratios",
+    "natural_frequencies",
+    "controllability",
+    "place",
+    "verify_placement",
+    "coefficient_matching",
+    "closed_loop_poles",
+    "lqr",
+    "rig_gains",
+    "gain_vector",
+    "state_feedback",
+]
+
+#: Default relative tolerance of :func:`verify_placement` (see the module docstring).
+DEFAULT_RTOL = 1e-6
+#: Rig gain names in the order of the state (handout eq. (17), (27)).
+GAIN_NAMES: tuple[str, ...] = ("Kp1", "Kp2", "Kd1", "Kd2")
+_GAIN_UNITS = {"Kp1": "V/rad", "Kp2": "V/rad", "Kd1": "V s/rad", "Kd2": "V s/rad"}
+# A pole whose imaginary part is below this fraction of the largest pole magnitude is real, and
+# two poles closer than this (relative) are each other's conjugates.
+_CONJ_RTOL = 1e-9
+_EPS = np.finfo(float).eps
+
+
+class PlacementError(ValueError):
+    """Pole placement is impossible or its result misses the request; the message says why."""
+
+
+class Controllability(NamedTuple):
+    """Result of :func:`controllability`."""
+
+    matrix: np.ndarray
+    """``[B, AB, ..., A^(n-1) B]``, shape (n, n m)."""
+    rank: int
+    """Numerical rank (SVD, NumPy's default tolerance)."""
+    cond: float
+    """2-norm condition number (``inf`` when rank deficient); depends on the state units."""
+
+
+class PlacementCheck(NamedTuple):
+    """Result of :func:`verify_placement` (returned only when both checks pass)."""
+
+    poles: np.ndarray
+    """Obtained closed-loop poles, matched one to one to the requested ones, 1/s."""
+    requested: np.ndarray
+    """Requested poles, sorted, 1/s."""
+    coefficient_error: float
+    """Largest normalized coefficient difference (compare with ``rtol``)."""
+    pole_errors: np.ndarray
+    """``|obtained - requested|`` per pole, 1/s."""
+    pole_tolerances: np.ndarray
+    """Multiplicity-aware tolerance per pole, 1/s."""
+
+
+class LqrResult(NamedTuple):
+    """Result of :func:`lqr`."""
+
+    K: np.ndarray
+    """Gain, shape (m, n), for ``u = -K x`` (same input as B)."""
+    poles: np.ndarray
+    """Closed-loop poles ``eig(A - B K)``, sorted, 1/s."""
+    S: np.ndarray
+    """Stabilizing solution of the continuous algebraic Riccati equation, shape (n, n)."""
+
+
+# --------------------------------------------------------------------------------------------
+# input checking
+
+
+def _matrix(name: str, value, *, what: str) -> np.ndarray:
+    try:
+        if np.iscomplexobj(value):
+            raise TypeError
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise PlacementError(
+            f"{name} ({what}) must be a real numeric array, got {value!r}"
+        ) from None
+    if not np.all(np.isfinite(arr)):
+        raise PlacementError(f"{name} ({what}) contains NaN or infinite entries:\n{arr}")
+    return arr
+
+
+def _system(A, B) -> tuple[np.ndarray, np.ndarray]:
+    """Check ``A`` (n, n) and ``B`` (n, m); a 1-D ``B`` of length n is one input column."""
+    A = _matrix("A", A, what="state matrix")
+    B = _matrix("B", B, what="input matrix")
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] == 0:
+        raise PlacementError(f"A must be a square (n, n) state matrix, got shape {A.shape}")
+    n = A.shape[0]
+    if B.ndim == 1:
+        B = B[:, None]
+    if B.ndim != 2 or B.shape[0] != n or B.shape[1] == 0:
+        raise PlacementError(
+            f"B must have shape ({n}, m) to match A of shape {A.shape} "
+            f"(or ({n},) for one input), got {B.shape}"
+        )
+    return A, B
+
+
+def _single_input(A, B) -> tuple[np.ndarray, np.ndarray]:
+    A, B = _system(A, B)
+    if B.shape[1] != 1:
+        raise PlacementError(
+            f"this pole placement is for one input (B of shape ({A.shape[0]}, 1)), got B of "
+            f"shape {B.shape}; for several inputs use control.place (distinct poles only) or lqr"
+        )
+    return A, B
+
+
+def _gain(K, n: int, *, m: int = 1) -> np.ndarray:
+    K = _matrix("K", K, what="state-feedback gain for u = -K x")
+    if K.ndim == 1 and m == 1:
+        K = K[None, :]
+    if K.shape != (m, n):
+        raise PlacementError(
+            f"K must have shape ({m}, {n}) (or ({n},) for one input) for u = -K x, got {K.shape}"
+        )
+    return K
+
+
+def _sort(poles: np.ndarray) -> np.ndarray:
+    poles = np.asarray(poles, dtype=complex)
+    return poles[np.lexsort((poles.imag, poles.real))]
+
+
+def _pole_array(poles, n: int | None = None) -> np.ndarray:
+    try:
+        arr = np.asarray(poles, dtype=complex)
+    except (TypeError, ValueError):
+        raise PlacementError(f"poles must be numbers (1/s), got {poles!r}") from None
+    if arr.ndim != 1 or arr.size == 0:
+        raise PlacementError(f"poles must be a non-empty 1-D sequence, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise PlacementError(f"poles must be finite, got {arr}")
+    if n is not None and arr.size != n:
+        raise PlacementError(
+            f"a system with {n} states needs exactly {n} closed-loop poles, got {arr.size}: {arr}"
+        )
+    return arr
+
+
+def _conjugate_split(poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split poles closed under conjugation into real poles and one representative (Im > 0)
+    per conjugate pair; raise :class:`PlacementError` otherwise."""
+    rho = max(float(np.max(np.abs(poles))), 1.0)
+    tol = _CONJ_RTOL * rho
+    is_real = np.abs(poles.imag) <= tol
+    real = poles[is_real].real
+    cplx = poles[~is_real]
+    upper, lower = cplx[cplx.imag > 0], cplx[cplx.imag < 0]
+    if upper.size == lower.size and upper.size:
+        cost = np.abs(upper[:, None] - np.conj(lower)[None, :])
+        rows, cols = linear_sum_assignment(cost)
+        if np.max(cost[rows, cols]) <= tol:
+            # symmetrize each pair, so the polynomial is exactly real
+            return real, 0.5 * (upper[rows] + np.conj(lower[cols]))
+    elif upper.size == lower.size:
+        return real, upper
+    lonely = [p for p in cplx if np.min(np.abs(cplx - np.conj(p))) > tol] or list(cplx)
+    raise PlacementError(
+        "complex poles must come in conjugate pairs (a real system has a real characteristic "
+        f"polynomial); {', '.join(f'{p:.6g}' for p in lonely)} "
+        f"{'has' if len(lonely) == 1 else 'have'} no conjugate partner in {poles}"
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# 1. polynomials and poles
+
+
+def characteristic_polynomial(poles) -> np.ndarray:
+    """Monic real polynomial with the given roots, ``prod_i (s - s_i)``.
+
+    This is the desired closed-loop characteristic polynomial ``D_cl(s)`` of handout eq. (29).
+
+    Parameters
+    ----------
+    poles : array_like, shape (n,)
+        Roots in 1/s (real, or complex in conjugate pairs; repeats allowed).
+
+    Returns
+    -------
+    ndarray, shape (n + 1,)
+        Real coefficients, highest power first (NumPy's ``np.poly`` order), leading 1.
+
+    Raises
+    ------
+    PlacementError
+        If the poles are not finite numbers or not closed under conjugation.
+
+    Examples
+    --------
+    >>> characteristic_polynomial([-1, -2])
+    array([1., 3., 2.])
+    """
+    real, pairs = _conjugate_split(_pole_array(poles))
+    coeffs = np.ones(1)
+    for s in real:
+        coeffs = np.convolve(coeffs, [1.0, -s])
+    for s in pairs:
+        coeffs = np.convolve(coeffs, [1.0, -2.0 * s.real, abs(s) ** 2])
+    return coeffs
+
+
+def poles_from_polynomial(coeffs) -> np.ndarray:
+    """Roots of a real polynomial (the inverse of :func:`characteristic_polynomial`).
+
+    Parameters
+    ----------
+    coeffs : array_like, shape (n + 1,)
+        Real coefficients, highest power first; the leading one must be nonzero (it need not
+        be 1).
+
+    Returns
+    -------
+    ndarray of complex, shape (n,)
+        Roots in 1/s, sorted by real part, then imaginary part. Repeated roots come back only
+        to about ``eps**(1/k)`` relative accuracy (k the multiplicity): that is the conditioning
+        of polynomial roots, not an error.
+    """
+    c = np.asarray(coeffs)
+    if c.ndim != 1 or c.size < 2:
+        raise ValueError(
+            f"coeffs must be a 1-D array of at least 2 coefficients (highest power first), "
+            f"got shape {c.shape}"
+        )
+    if np.iscomplexobj(c) or not np.all(np.isfinite(c.astype(float))):
+        raise ValueError(f"coeffs must be finite real numbers, got {c}")
+    c = c.astype(float)
+    if c[0] == 0.0:
+        raise ValueError(f"the leading coefficient (of s^{c.size - 1}) must be nonzero, got {c}")
+    return _sort(np.roots(c))
+
+
+def poles_from_specs(zeta, omega_n) -> np.ndarray:
+    """Closed-loop poles from damping ratios and natural frequencies, one pair per entry.
+
+    Each ``(zeta, omega_n)`` gives the roots of ``s^2 + 2 zeta omega_n s + omega_n^2``:
+    ``-zeta omega_n +- j omega_n sqrt(1 - zeta^2)`` for ``zeta < 1``, a double pole at
+    ``-omega_n`` for ``zeta = 1`` and two real poles for ``zeta > 1``. For the pendulum (four
+    states) give two pairs, e.g. ``poles_from_specs([0.7, 0.9], [6.0, 12.0])``.
+
+    ``zeta`` is the dimensionless damping ratio, not the handout's decay rate of eq. (20)-(21)
+    (errata item 5): the decay rate is ``sigma = zeta * omega_n`` in 1/s.
+
+    Parameters
+    ----------
+    zeta : float or array_like, shape (k,)
+        Damping ratios, >= 0 (dimensionless).
+    omega_n : float or array_like, shape (k,)
+        Natural frequencies in rad/s, > 0; broadcast against ``zeta``.
+
+    Returns
+    -------
+    ndarray of complex, shape (2 k,)
+        Poles in 1/s, sorted by real part, then imaginary part.
+    """
+    try:
+        zeta, omega_n = np.broadcast_arrays(
+            np.atleast_1d(np.asarray(zeta, dtype=float)),
+            np.atleast_1d(np.asarray(omega_n, dtype=float)),
+        )
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"zeta and omega_n must be numbers or equal-length arrays ({exc})"
+        ) from None
+    if zeta.ndim != 1:
+        raise ValueError(f"zeta and omega_n must be scalars or 1-D, got shape {zeta.shape}")
+    if not (np.all(np.isfinite(zeta)) and np.all(zeta >= 0)):
+        raise ValueError(f"damping ratios zeta must be finite and >= 0, got {zeta}")
+    if not (np.all(np.isfinite(omega_n)) and np.all(omega_n > 0)):
+        raise ValueError(f"natural frequencies omega_n must be finite and > 0 rad/s, got {omega_n}")
+    poles = []
+    for z, w in zip(zeta, omega_n, strict=True):
+        if z < 1.0:
+            wd = w * math.sqrt(1.0 - z * z)
+            poles += [complex(-z * w, wd), complex(-z * w, -wd)]
+        else:
+            r = w * math.sqrt(z * z - 1.0)
+            poles += [complex(-z * w - r), complex(-w * w / (z * w + r))]  # no cancellation
+    return _sort(np.array(poles))
+
+
+def natural_frequencies(poles) -> np.ndarray:
+    """Natural frequency ``omega_n = |s|`` of each pole, rad/s.
+
+    Parameters
+    ----------
+    poles : array_like
+        Poles in 1/s.
+
+    Returns
+    -------
+    ndarray of float, same shape as ``poles``
+    """
+    return np.abs(np.asarray(poles, dtype=complex))
+
+
+def damping_ratios(poles) -> np.ndarray:
+    """Damping ratio ``zeta = -Re(s) / |s|`` of each pole (dimensionless).
+
+    1 for a stable real pole, between 0 and 1 for a stable complex pair, negative for an
+    unstable pole, NaN for a pole at 0. The decay rate (the handout's "zeta" of eq. (20)) is
+    ``-Re(s)`` in 1/s.
+
+    Parameters
+    ----------
+    poles : array_like
+        Poles in 1/s.
+
+    Returns
+    -------
+    ndarray of float, same shape as ``poles``
+    """
+    s = np.asarray(poles, dtype=complex)
+    w = np.abs(s)
+    out = np.full(s.shape, np.nan)
+    np.divide(-s.real, w, out=out, where=w > 0)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# 2. controllability and pole placement
+
+
+def controllability(A, B) -> Controllability:
+    """Controllability matrix, its numerical rank and its condition number.
+
+    The pair (A, B) is controllable when ``[B, AB, ..., A^(n-1) B]`` has rank n; then the
+    closed-loop characteristic polynomial can be chosen freely (handout section 2.3, the text
+    after eq. (29)).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m) or (n,)
+
+    Returns
+    -------
+    Controllability
+        ``(matrix, rank, cond)``. The condition number depends on the units of the state
+        (rad vs. rad/s) and of the input (N m vs. V); it measures how sensitive Ackermann-type
+        formulas are, not how hard the plant is to control physically.
+    """
+    A, B = _system(A, B)
+    n = A.shape[0]
+    blocks = [B]
+    for _ in range(n - 1):
+        blocks.append(A @ blocks[-1])
+    C = np.hstack(blocks)
+    sv = np.linalg.svd(C, compute_uv=False)
+    rank = int(np.linalg.matrix_rank(C))
+    cond = float(sv[0] / sv[n - 1]) if rank == n and sv[n - 1] > 0 else math.inf
+    return Controllability(C, rank, cond)
+
+
+def _controller_hessenberg(A: np.ndarray, b: np.ndarray):
+    """Orthogonal Q with ``Q^T A Q = H`` upper Hessenberg and ``Q^T b = beta e1``."""
+    n = A.shape[0]
+    Q0, r = np.linalg.qr(b[:, None], mode="complete")  # Q0^T b = r[0, 0] e1 (Householder)
+    H, Q1 = scipy.linalg.hessenberg(Q0.T @ A @ Q0, calc_q=True)  # Q1 e1 = e1
+    Q = Q0 @ Q1
+    return H, Q, float(r[0, 0]), (np.diag(H, -1) if n > 1 else np.zeros(0))
+
+
+def _uncontrollable_reason(A, B, info: Controllability, H, sub, beta) -> str | None:
+    n = A.shape[0]
+    scale = max(np.linalg.norm(A), 1.0)
+    small = np.flatnonzero(np.abs(sub) <= 10 * n * _EPS * scale)
+    if info.rank == n and beta != 0.0 and small.size == 0:
+        return None
+    if beta == 0.0:
+        stuck = np.linalg.eigvals(A)
+    else:
+        k = int(small[0]) + 1 if small.size else n
+        stuck = np.linalg.eigvals(H[k:, k:]) if k < n else np.array([])
+    modes = (
+        f"; the uncontrollable mode(s) {', '.join(f'{s:.6g}' for s in _sort(stuck))} 1/s stay "
+        "whatever K is"
+        if stuck.size
+        else ""
+    )
+    return (
+        f"the pair (A, B) is not controllable: the controllability matrix [B, AB, ..., "
+        f"A^{n - 1} B] has rank {info.rank} < {n} (condition number {info.cond:.3g}){modes}. "
+        "Check the model (a missing coupling term or a zero entry of B)."
+    )
+
+
+def place(A, B, poles, *, rtol: float = DEFAULT_RTOL) -> np.ndarray:
+    """Single-input pole placement: K with ``eig(A - B K)`` equal to ``poles``.
+
+    Solves handout eq. (28)-(29) for ``u = -K x`` (eq. (26)): repeated poles and complex
+    conjugate pairs are accepted. The method (orthogonal reduction to controller-Hessenberg
+    form, then Ackermann's formula in those coordinates) and the verification are described in
+    the module docstring; the result is always checked with :func:`verify_placement`.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix, 1/s (e.g. from :func:`labkit.model.linearize`).
+    B : array_like, shape (n, 1) or (n,)
+        Input matrix. Its input decides the gain's units: torque input (the handout's B) gives
+        ``K_tau`` in N m/rad, N m s/rad; voltage input gives ``K_u`` in V/rad, V s/rad.
+    poles : array_like, shape (n,)
+        Desired closed-loop poles in 1/s; complex ones in conjugate pairs.
+    rtol : float, optional
+        Relative tolerance of the verification (default ``1e-6``).
+
+    Returns
+    -------
+    ndarray, shape (1, n)
+        The gain K (unique for one input).
+
+    Raises
+    ------
+    PlacementError
+        (a ``ValueError``) for wrong shapes or non-finite entries, a number of poles other than
+        n, poles not closed under conjugation, an uncontrollable pair (A, B), or a result that
+        misses the request (ill-conditioning); the message gives the reason and the condition
+        number of the controllability matrix.
+
+    Examples
+    --------
+    >>> from labkit import example_params
+    >>> from labkit.model import linearize
+    >>> A, B = linearize(example_params(), "up")
+    >>> K = place(A, B, [-5, -5, -5, -5])
+    >>> K.shape
+    (1, 4)
+    """
+    A, B = _single_input(A, B)
+    n = A.shape[0]
+    requested = _pole_array(poles, n)
+    real, pairs = _conjugate_split(requested)
+    info = controllability(A, B)
+    H, Q, beta, sub = _controller_hessenberg(A, B[:, 0])
+    reason = _uncontrollable_reason(A, B, info, H, sub, beta)
+    if reason:
+        raise PlacementError(reason)
+    # e_n^T p(H), one real factor at a time (module docstring)
+    row = np.zeros(n)
+    row[-1] = 1.0
+    for s in real:
+        row = row @ H - s * row
+    for s in pairs:
+        rH = row @ H
+        row = rH @ H - 2.0 * s.real * rH + abs(s) ** 2 * row
+    K = (row / (beta * np.prod(sub))) @ Q.T
+    verify_placement(A, B, K[None, :], requested, rtol=rtol, _cond=info.cond)
+    return K[None, :]
+
+
+def _multiplicity_tolerances(requested: np.ndarray, rho: float, rtol: float) -> np.ndarray:
+    n = requested.size
+    dist = np.abs(requested[:, None] - requested[None, :])
+    tol = np.empty(n)
+    for i in range(n):
+        m = 1
+        for k in range(2, n + 1):
+            if np.count_nonzero(dist[i] <= rho * rtol ** (1.0 / k)) >= k:
+                m = k
+        tol[i] = rho * rtol ** (1.0 / m)
+    return tol
+
+
+def verify_placement(A, B, K, poles, *, rtol: float = DEFAULT_RTOL, _cond=None) -> PlacementCheck:
+    """Check that ``eig(A - B K)`` is the requested pole set, allowing for repeated poles.
+
+    Two checks with one relative tolerance (details in the module docstring): the
+    characteristic polynomial coefficients of ``A - B K`` (handout eq. (29)) against
+    :func:`characteristic_polynomial` of the request, and the pole sets with a tolerance
+    ``rho * rtol**(1/m)`` for an m-fold pole, ``rho`` the largest pole magnitude. Use it on a
+    gain from anywhere (``place``, ``control.acker``, a hand calculation).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, 1) or (n,)
+    K : array_like, shape (1, n) or (n,)
+        Gain for ``u = -K x``, in the units of B's input.
+    poles : array_like, shape (n,)
+        Requested poles in 1/s.
+    rtol : float, optional
+        Relative tolerance (default ``1e-6``).
+
+    Returns
+    -------
+    PlacementCheck
+
+    Raises
+    ------
+    PlacementError
+        If either check fails; the message lists requested and obtained poles, the errors and
+        the condition number of the controllability matrix.
+    """
+    A, B = _single_input(A, B)
+    n = A.shape[0]
+    K = _gain(K, n)
+    requested = _sort(_pole_array(poles, n))
+    want = characteristic_polynomial(requested)
+    if not (isinstance(rtol, float | int) and 0 < rtol < 1):
+        raise ValueError(f"rtol must be a number in (0, 1), got {rtol!r}")
+    got = _sort(np.linalg.eigvals(A - B @ K))
+    have = np.poly(got).real
+    rho = max(float(np.max(np.abs(requested))), float(np.max(np.abs(got))), _EPS)
+    scale = np.array([math.comb(n, j) * rho**j for j in range(n + 1)])
+    coef_err = float(np.max(np.abs(have - want) / scale))
+    rows, cols = linear_sum_assignment(np.abs(requested[:, None] - got[None, :]))
+    matched = got[cols[np.argsort(rows)]]
+    errors = np.abs(matched - requested)
+    tols = _multiplicity_tolerances(requested, rho, rtol)
+    if coef_err <= rtol and np.all(errors <= tols):
+        return PlacementCheck(matched, requested, coef_err, errors, tols)
+    cond = controllability(A, B).cond if _cond is None else _cond
+    sensitivity = float(np.linalg.norm(A - B @ K, 2)) / rho
+    worst = int(np.argmax(errors / tols))
+    raise PlacementError(
+        "the closed-loop poles eig(A - B K) miss the request.\n  requested: "
+        f"{requested}\n  obtained:  {matched}\n  largest normalized coefficient error "
+        f"{coef_err:.3g} (allowed rtol = {rtol:g}); worst pole {requested[worst]:.6g} off by "
+        f"{errors[worst]:.3g} (allowed {tols[worst]:.3g}).\n  Either K is wrong or the "
+        "placement is ill-conditioned: condition number of the controllability matrix "
+        f"{cond:.3g}, ||A - B K|| / max|pole| = {sensitivity:.3g} (the larger, the more the "
+        "poles move when K is rounded). Slower or less clustered poles help."
+    )
+
+
+def coefficient_matching(A, B, coeffs) -> np.ndarray:
+    """Gain by matching the coefficients of ``det(sI - (A - B K))`` to a desired polynomial.
+
+    This is what the handout asks students to do by hand (section 2.3: choose the
+    characteristic polynomial of eq. (29) and solve for the entries of K), done numerically.
+    For one input the closed-loop coefficients are affine in K:
+    ``D_cl = a + K C T`` with ``a`` the open-loop coefficients (eq. (24)), ``C`` the
+    controllability matrix and ``T`` the upper-triangular Toeplitz matrix of ``a``
+    (the Bass-Gura formula), so K solves one linear system. It inherits the conditioning of
+    ``C``: use :func:`place` for design, this to cross-check it or a hand calculation.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, 1) or (n,)
+    coeffs : array_like, shape (n + 1,)
+        Desired monic characteristic polynomial, highest power first (e.g. from
+        :func:`characteristic_polynomial`).
+
+    Returns
+    -------
+    ndarray, shape (1, n)
+        Gain for ``u = -K x`` in the units of B's input.
+
+    Raises
+    ------
+    PlacementError
+        For wrong shapes, a polynomial that is not monic of degree n, or an uncontrollable pair.
+    """
+    A, B = _single_input(A, B)
+    n = A.shape[0]
+    d = _matrix("coeffs", coeffs, what="desired characteristic polynomial")
+    if d.shape != (n + 1,) or d[0] != 1.0:
+        raise PlacementError(
+            f"coeffs must be a monic polynomial of degree {n} (shape ({n + 1},), leading 1, "
+            f"highest power first), got {d}"
+        )
+    info = controllability(A, B)
+    if info.rank < n:
+        raise PlacementError(
+            f"the pair (A, B) is not controllable: the controllability matrix has rank "
+            f"{info.rank} < {n} (condition number {info.cond:.3g}); no K matches the coefficients"
+        )
+    a = np.poly(A).real
+    T = np.zeros((n, n))
+    for i in range(n):
+        T[: i + 1, i] = a[i::-1]
+    K = np.linalg.solve((info.matrix @ T).T, d[1:] - a[1:])
+    return K[None, :]
+
+
+def closed_loop_poles(A, B, K) -> np.ndarray:
+    """Eigenvalues of ``A - B K`` (handout eq. (28)-(29)), sorted, in 1/s.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m) or (n,)
+    K : array_like, shape (m, n) (or (n,) for one input)
+        Gain for ``u = -K x`` in the units of B's input (N m/rad... with the handout's B).
+
+    Returns
+    -------
+    ndarray of complex, shape (n,)
+    """
+    A, B = _system(A, B)
+    K = _gain(K, A.shape[0], m=B.shape[1])
+    return _sort(np.linalg.eigvals(A - B @ K))
+
+
+# --------------------------------------------------------------------------------------------
+# 3. LQR
+
+
+def _weight(name: str, W, size: int, *, definite: bool) -> np.ndarray:
+    W = _matrix(name, W, what="LQR weight")
+    if W.ndim == 0:
+        W = W.reshape(1, 1)
+    if W.shape != (size, size):
+        raise ValueError(f"{name} must have shape ({size}, {size}), got {W.shape}")
+    scale = max(float(np.max(np.abs(W))), np.finfo(float).tiny)
+    if np.max(np.abs(W - W.T)) > 1e-10 * scale:
+        raise ValueError(f"{name} must be symmetric (LQR weights are quadratic forms), got\n{W}")
+    W = 0.5 * (W + W.T)
+    lam = np.linalg.eigvalsh(W)
+    if definite and lam[0] <= 1e-12 * scale:
+        raise ValueError(
+            f"{name} must be positive definite (every input must cost something); its smallest "
+            f"eigenvalue is {lam[0]:.3g}:\n{W}"
+        )
+    if not definite and lam[0] < -1e-10 * scale:
+        raise ValueError(
+            f"{name} must be positive semidefinite (no state may be rewarded); its smallest "
+            f"eigenvalue is {lam[0]:.3g}:\n{W}"
+        )
+    return W
+
+
+def lqr(A, B, Q, R) -> LqrResult:
+    """Linear-quadratic regulator via :func:`control.lqr`, the method students compare with.
+
+    Minimizes ``integral(x^T Q x + u^T R u) dt`` for ``x_dot = A x + B u`` with ``u = -K x``;
+    ``K = R^-1 B^T S`` where S solves ``A^T S + S A - S B R^-1 B^T S + Q = 0``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m) or (n,)
+        Its input sets the units of R and K (torque: R in 1/(N m)^2; voltage: 1/V^2).
+    Q : array_like, shape (n, n)
+        State weight, symmetric positive semidefinite (units 1/(state unit)^2).
+    R : float or array_like, shape (m, m)
+        Input weight, symmetric positive definite.
+
+    Returns
+    -------
+    LqrResult
+        ``(K, poles, S)``: K of shape (m, n) (``(1, n)`` for one input), the sorted closed-loop
+        poles ``eig(A - B K)`` in 1/s, and the Riccati solution S.
+
+    Raises
+    ------
+    ValueError
+        (``PlacementError`` for A and B) wrong shapes, non-symmetric or indefinite weights, or
+        no stabilizing solution (an unstable or marginal mode that Q does not see, or that B
+        cannot move).
+    """
+    A, B = _system(A, B)
+    n, m = B.shape
+    Q = _weight("Q", Q, n, definite=False)
+    R = _weight("R", R, m, definite=True)
+    try:
+        K, S, _ = control.lqr(A, B, Q, R)
+    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        raise ValueError(
+            "the Riccati equation has no stabilizing solution: every unstable or marginally "
+            "stable mode of A must be controllable through B and seen by Q (e.g. give theta1 a "
+            f"positive weight, the arm angle is a pure integrator); python-control says: {exc}"
+        ) from None
+    K = np.asarray(K, dtype=float).reshape(m, n)
+    return LqrResult(K, _sort(np.linalg.eigvals(A - B @ K)), np.asarray(S, dtype=float))
+
+
+# --------------------------------------------------------------------------------------------
+# 4. rig gains
+
+
+def _km(Km) -> float:
+    if isinstance(Km, bool) or not isinstance(Km, int | float | np.floating | np.integer):
+        raise ValueError(f"Km (computer output to torque, N m/V) must be a number, got {Km!r}")
+    Km = float(Km)
+    if not (math.isfinite(Km) and Km > 0):
+        raise ValueError(f"Km (computer output to torque) must be finite and > 0 N m/V, got {Km}")
+    return Km
+
+
+def rig_gains(K, Km) -> dict[str, float]:
+    """Rig gains ``{Kp1, Kp2, Kd1, Kd2}`` from a torque-input gain, handout eq. (27) inverted.
+
+    The rig applies ``tau = -Km (Kp1 theta1 + Kp2 theta2 + Kd1 theta1_dot + Kd2 theta2_dot)``
+    (eq. (17)) with theta2 the upright deviation ``phi = theta2 - pi`` when balancing, so
+    ``K_tau = Km [Kp1, Kp2, Kd1, Kd2]`` (eq. (27)).
+
+    Signs of a stabilizing upright design with labkit's model (angles in the same sense as
+    theta2, GUIDE.md section 2): ``Kp2 > 0`` and ``Kd2 > 0`` (when the pendulum leans to
+    ``phi > 0`` the arm is driven with negative torque, which swings the pendulum back: B[3] > 0),
+    and ``Kp1 < 0`` always: the constant coefficient of eq. (29) is ``det(B K - A)``, which is
+    ``Kp1 Km det([B, -A[:, 1:]])`` because theta1 does not appear in A, and stability needs it
+    positive. The "wrong" sign of Kp1 is the non-minimum-phase arm: to bring the arm back the
+    controller first tips the pendulum towards the target. Typically ``Kd1 < 0`` too.
+
+    Parameters
+    ----------
+    K : array_like, shape (1, 4) or (4,)
+        ``K_tau`` for ``tau = -K x``, designed with torque input (the handout's B): N m/rad for
+        the angles, N m s/rad for the rates.
+    Km : float
+        Gain from computer output to torque, N m/V (``PendulumParams.Km``).
+
+    Returns
+    -------
+    dict
+        ``{"Kp1", "Kp2"}`` in V/rad and ``{"Kd1", "Kd2"}`` in V s/rad, as floats.
+    """
+    Km = _km(Km)
+    K = _gain(K, 4)[0]
+    return {name: float(k / Km) for name, k in zip(GAIN_NAMES, K, strict=True)}
+
+
+def gain_vector(gains, Km) -> np.ndarray:
+    """Torque-input gain ``K_tau = Km [Kp1, Kp2, Kd1, Kd2]``, handout eq. (27).
+
+    Parameters
+    ----------
+    gains : mapping
+        Exactly the keys ``Kp1, Kp2`` (V/rad) and ``Kd1, Kd2`` (V s/rad), as returned by
+        :func:`rig_gains`.
+    Km : float
+        Gain from computer output to torque, N m/V.
+
+    Returns
+    -------
+    ndarray, shape (1, 4)
+        ``K_tau`` in N m/rad and N m s/rad for ``tau = -K x``.
+    """
+    Km = _km(Km)
+    try:
+        keys = set(gains)
+    except TypeError:
+        raise ValueError(f"gains must be a mapping with keys {GAIN_NAMES}, got {gains!r}") from None
+    if keys != set(GAIN_NAMES):
+        missing, extra = set(GAIN_NAMES) - keys, keys - set(GAIN_NAMES)
+        raise ValueError(
+            f"gains must have exactly the keys {', '.join(GAIN_NAMES)} "
+            f"({', '.join(f'{k} in {u}' for k, u in _GAIN_UNITS.items())})"
+            + (f"; missing {sorted(missing)}" if missing else "")
+            + (f"; unknown {sorted(extra)}" if extra else "")
+        )
+    values = []
+    for name in GAIN_NAMES:
+        v = gains[name]
+        if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
+            raise ValueError(f"gain {name} must be a number in {_GAIN_UNITS[name]}, got {v!r}")
+        if not math.isfinite(v):
+            raise ValueError(f"gain {name} must be finite, got {v!r} {_GAIN_UNITS[name]}")
+        values.append(float(v))
+    return Km * np.array([values])
+
+
+# --------------------------------------------------------------------------------------------
+# 5. controllers
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StateFeedback:
+    """Full state feedback ``u = -K_u (x - x_eq)`` returning the computer output in volts.
+
+    Build it with :func:`state_feedback`. Call it as ``controller(t, x)``: ``x`` of shape (4,)
+    gives a float, a batch of shape (n, 4) gives shape (n,). The theta2 deviation is wrapped to
+    (-pi, pi] with :func:`labkit.model.wrap_angle`; theta1 is not wrapped (the arm's revolutions
+    count). ``t`` (s) is accepted for the ``simulate``/rig interface and ignored.
+    """
+
+    K_u: np.ndarray
+    """Gain for voltage input, shape (4,): V/rad (angles), V s/rad (rates)."""
+    about: Literal["up", "down"]
+    """Equilibrium: ``"up"`` (theta2 = pi) or ``"down"`` (theta2 = 0)."""
+
+    @property
+    def theta2_eq(self) -> float:
+        """theta2 at the equilibrium, rad."""
+        return math.pi if self.about == "up" else 0.0
+
+    def __call__(self, t, x):
+        x = np.asarray(x, dtype=float)
+        if x.shape[-1:] != (4,) or x.ndim > 2:
+            raise ValueError(
+                "x must have shape (4,) or (n, 4): [theta1, theta2, theta1_dot, theta2_dot] in "
+                f"rad and rad/s, got shape {x.shape}"
+            )
+        k = self.K_u
+        phi = wrap_angle(x[..., 1] - self.theta2_eq)
+        u = -(k[0] * x[..., 0] + k[1] * phi + k[2] * x[..., 2] + k[3] * x[..., 3])
+        return float(u) if x.ndim == 1 else u
+
+    def __repr__(self) -> str:
+        g = ", ".join(f"{v:.6g}" for v in self.K_u)
+        return f"StateFeedback(K_u=[{g}] V per rad, rad/s; about={self.about!r})"
+
+
+def state_feedback(
+    K,
+    *,
+    input: Literal["torque", "voltage"],
+    Km: float | None = None,
+    about: Literal["up", "down"] = "up",
+) -> StateFeedback:
+    """Controller ``(t, x) -> u`` in volts for ``labkit.simulate`` and the rig (eq. (17), (26)).
+
+    ``u = -K_u [theta1, wrap(theta2 - theta2_eq), theta1_dot, theta2_dot]`` with
+    ``theta2_eq = pi`` upright, 0 hanging; the raw state has theta2 = pi upright and the
+    deviation is wrapped to (-pi, pi], so theta2 = pi + 2 pi gives the same u as theta2 = pi.
+
+    The controller always returns volts (the computer output; the plant sees ``tau = Km u``).
+    To make the units impossible to confuse, ``input`` has no default: say which input K was
+    designed for.
+
+    Parameters
+    ----------
+    K : array_like, shape (1, 4) or (4,)
+        Gain for ``u = -K x``.
+    input : {"torque", "voltage"}
+        ``"torque"``: K is ``K_tau`` (N m/rad, N m s/rad; designed with the handout's B) and
+        ``Km`` is required; the controller uses ``K_u = K_tau / Km``. ``"voltage"``: K is
+        already ``K_u`` (V/rad, V s/rad; designed with ``linearize(..., input="voltage")``),
+        and ``Km`` must not be given.
+    Km : float, optional
+        Gain from computer output to torque, N m/V; only with ``input="torque"``.
+    about : {"up", "down"}, optional
+        Equilibrium the gain was designed about (default ``"up"``).
+
+    Returns
+    -------
+    StateFeedback
+        Immutable callable; ``controller.K_u`` holds the voltage gains.
+
+    Examples
+    --------
+    >>> ctrl = state_feedback([-0.005, 0.1, -0.004, 0.01], input="torque", Km=0.005)
+    >>> round(ctrl(0.0, [0.0, 3.0, 0.0, 0.0]), 4)  # leaning to phi = 3 - pi < 0: push u > 0
+    2.8319
+    """
+    if about not in ("up", "down"):
+        raise ValueError(f"about must be 'up' (theta2 = pi) or 'down' (theta2 = 0), got {about!r}")
+    if input == "torque":
+        if Km is None:
+            raise ValueError(
+                "input='torque': K is in N m/rad and N m s/rad, so Km (N m/V) is needed to turn "
+                "it into volts; pass Km=p.Km"
+            )
+        scale = 1.0 / _km(Km)
+    elif input == "voltage":
+        if Km is not None:
+            raise ValueError(
+                "input='voltage': K is already in V/rad and V s/rad, so Km must not be given "
+                "(did you mean input='torque'?)"
+            )
+        scale = 1.0
+    else:
+        raise ValueError(
+            f"input must be 'torque' (K in N m/rad) or 'voltage' (K in V/rad), got {input!r}"
+        )
+    K_u = scale * _gain(K, 4)[0]
+    K_u.setflags(write=False)
+    return StateFeedback(K_u, about)
