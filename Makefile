@@ -35,7 +35,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks
 
 notebooks: $(STAMP)
-	$(PY) -m labkit.notebooks solutions notebooks
+	$(PY) -m labkit.release solutions notebooks
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check labkit tests benchmarks solutions
