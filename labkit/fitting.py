@@ -1,0 +1,1325 @@
+"""Damped-oscillation fits and parameter identification with uncertainties (handout section 2.1).
+
+The lab identifies the arm's effective mass ``m1``, its damping ``b1`` and the motor gain ``Km``
+from damped oscillations of the arm under a proportional law (handout eq. (19)-(22)), and the
+pendulum's damping ``b2`` from a free swing. This module holds the numerics, on plain arrays,
+with thin recording-level wrappers on top:
+
+* :func:`fit_damped_oscillation` -- nonlinear least squares of
+  ``A exp(-sigma t) cos(omega_d t + phase) + offset`` (the handout's eq. (21) with the offset
+  included), started from a matrix-pencil guess, analytic Jacobian; every parameter an
+  ``uncertainties`` ufloat carrying its correlations.
+* :func:`log_decrement` -- the by-hand method (peak-to-peak ratios), for comparison. It is
+  biased low in damping on noisy samples (GUIDE.md section 3); the fit is not.
+* :func:`fit_friction_models` -- viscous (exponential envelope), Coulomb (linear envelope) and
+  combined decay models of a linear oscillator, fitted to the whole record and compared by AIC
+  and F-tests ("the only way to determine what type of friction is present is through
+  experimentation", handout section 1.2).
+* :func:`identify_arm_from_values` / :func:`identify_arm` -- ``m1, b1, Km`` from any number of
+  ``(omega_n, sigma)`` pairs with known ``Kp1, m0, r0`` (handout eq. (19), (22), errata 10).
+* :func:`pendulum_damping` / :func:`identify_pendulum_damping` -- ``b2`` and the friction model
+  from a free swing, large amplitudes included (nonlinear pendulum, see the function).
+
+Conventions (ERRATA item 5): the handout's "zeta" of eq. (20)-(21) is a decay rate in 1/s; here
+it is ``sigma``. ``zeta`` is the dimensionless damping ratio ``sigma / omega_n`` and
+``omega_n**2 = omega_d**2 + sigma**2``.
+
+Every failure on bad input raises :class:`FitError` (a ``ValueError``) whose message names the
+reason: too few cycles, not oscillating (overdamped or diverging), clipped or saturated signal,
+NaN, constant signal, mismatched lengths, non-increasing time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from dataclasses import replace as dataclasses_replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy import optimize, special, stats
+from uncertainties import UFloat, correlated_values, covariance_matrix, ufloat, umath
+
+__all__ = [
+    "FitError",
+    "OscillationFit",
+    "LogDecrement",
+    "FrictionFit",
+    "FrictionSelection",
+    "ArmIdentification",
+    "LineFit",
+    "PendulumDamping",
+    "fit_damped_oscillation",
+    "damped_oscillation_jacobian",
+    "log_decrement",
+    "fit_friction_models",
+    "coulomb_viscous_response",
+    "identify_arm_from_values",
+    "identify_arm",
+    "pendulum_damping",
+    "identify_pendulum_damping",
+]
+
+G_STANDARD = 9.81  # m/s^2, the default of PendulumParams.g
+
+
+class FitError(ValueError):
+    """A fit or an identification cannot be done on the given data; the message says why."""
+
+
+# =============================================================================== input checks
+
+
+def _as_series(t: Any, y: Any, what: str = "y") -> tuple[np.ndarray, np.ndarray]:
+    """Validated float64 copies of ``t`` and ``y`` (1-D, same length, finite, t increasing)."""
+    try:
+        t = np.asarray(t, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise FitError(f"t and {what} must be numeric arrays: {exc}") from None
+    if t.ndim != 1 or y.ndim != 1:
+        raise FitError(
+            f"t and {what} must be 1-D arrays, got shapes {t.shape} and {y.shape}"
+        )
+    if t.size != y.size:
+        raise FitError(
+            f"mismatched lengths: t has {t.size} samples but {what} has {y.size}"
+        )
+    for name, arr in (("t", t), (what, y)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise FitError(
+                f"{name} contains NaN or infinite values ({bad.size} of {arr.size}, first at "
+                f"index {bad[0]}: {arr[bad[0]]!r}); drop or repair those samples first"
+            )
+    if t.size < 10:
+        raise FitError(f"too few samples: {t.size} (need at least 10 to fit a damped oscillation)")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        i = int(np.flatnonzero(dt <= 0)[0])
+        raise FitError(
+            f"t must strictly increase: t[{i}] = {t[i]!r} s, t[{i + 1}] = {t[i + 1]!r} s"
+        )
+    ptp = float(np.ptp(y))
+    if ptp <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
+        raise FitError(f"constant signal: every {what} sample equals {y[0]!r}; nothing oscillates")
+    if np.unique(y).size < 4:
+        raise FitError(
+            f"constant signal (within quantization): {what} takes only {np.unique(y).size} "
+            f"distinct values; the motion is below the sensor resolution"
+        )
+    return t, y
+
+
+def _quantum(y: np.ndarray) -> float:
+    """Smallest nonzero step between successive samples (the sensor resolution, if quantized)."""
+    d = np.abs(np.diff(y))
+    d = d[d > 0]
+    return float(d.min()) if d.size else 0.0
+
+
+def _noise_scale(y: np.ndarray) -> float:
+    """Robust white-noise standard deviation from second differences (MAD / 0.6745 / sqrt 6)."""
+    d2 = np.diff(y, 2)
+    return float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / math.sqrt(6.0))
+
+
+def _hysteresis_band(y: np.ndarray) -> float:
+    return max(3.0 * _noise_scale(y), 1.5 * _quantum(y), 1e-3 * float(np.ptp(y)))
+
+
+def _crossings(y: np.ndarray, level: float, band: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices where ``y`` passes from one side of ``level +- band`` to the other.
+
+    Returns the index of the first sample on the new side and the new side (+1 or -1).
+    Vectorized: samples inside the band are ignored, so noise cannot create crossings.
+    """
+    state = np.where(y > level + band, 1, np.where(y < level - band, -1, 0))
+    idx = np.flatnonzero(state)
+    s = state[idx]
+    flips = np.flatnonzero(s[1:] != s[:-1]) + 1
+    return idx[flips], s[flips]
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    if not mask.any():
+        return 0
+    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return int((ends - starts).max())
+
+
+def _check_clipping(t: np.ndarray, y: np.ndarray, omega: float, what: str) -> None:
+    """Raise FitError if ``y`` sits at its global max or min longer than a peak can.
+
+    A sinusoid of amplitude A read with resolution q stays within one step of its peak for a
+    fraction ``arccos(1 - q/A)/pi`` of a period; a clipped or saturated signal stays at its rail
+    much longer. We allow twice the quantized dwell (two steps) plus three samples.
+    """
+    dt = float(np.median(np.diff(t)))
+    q = _quantum(y)
+    mid = float(np.median(y))
+    period = 2.0 * math.pi / omega if omega > 0 else float(t[-1] - t[0])
+    for side, extreme in (("maximum", float(y.max())), ("minimum", float(y.min()))):
+        amp = abs(extreme - mid)
+        if amp <= 0:
+            continue
+        tol = 1e-9 * max(1.0, abs(extreme))
+        run = _longest_run(np.abs(y - extreme) <= tol)
+        frac = math.acos(max(-1.0, 1.0 - 2.0 * q / amp)) / math.pi
+        allowed = 2.0 * frac * period / dt + 3.0
+        if run > max(allowed, 4.0):
+            raise FitError(
+                f"clipped or saturated signal: {what} stays at its {side} {extreme:.6g} for "
+                f"{run} consecutive samples ({run * dt:.3g} s), longer than any unclipped peak "
+                f"could (about {allowed:.0f} samples); reduce the amplitude or the gain, or cut "
+                f"the clipped part before fitting"
+            )
+
+
+# ============================================================================ initial guesses
+
+
+def _uniform(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
+    """``y`` on a uniform grid (interpolated if the sampling jitters by more than 1 %)."""
+    dt = np.diff(t)
+    step = float(np.median(dt))
+    if np.ptp(dt) <= 0.01 * step:
+        return y, step
+    grid = np.arange(t[0], t[-1], step)
+    return np.interp(grid, t, y), step
+
+
+def _fft_peak(x: np.ndarray, dt: float) -> float:
+    """Angular frequency of the largest spectral peak (Hann window, zero-padded, parabolic)."""
+    n = x.size
+    nfft = 1 << int(math.ceil(math.log2(4 * n)))
+    spec = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(n), nfft))
+    freqs = np.fft.rfftfreq(nfft, dt)
+    lo = max(1, int(math.ceil(0.5 / (n * dt) / freqs[1])))  # below half a cycle per record
+    if lo >= spec.size - 1:
+        return 0.0
+    k = lo + int(np.argmax(spec[lo:-1]))
+    a, b, c = np.log(spec[k - 1 : k + 2] + 1e-300)
+    den = a - 2 * b + c
+    shift = 0.5 * (a - c) / den if den < 0 else 0.0
+    return 2.0 * math.pi * (freqs[k] + shift * freqs[1])
+
+
+def _pencil_guess(x: np.ndarray, dt: float, omega_fft: float) -> tuple[float, float] | None:
+    """(omega_d, sigma) from a matrix pencil of order 3 (a complex pole pair plus DC).
+
+    The samples are first block-averaged: a moving average is a linear filter, so it keeps the
+    poles of a sum of damped exponentials exactly while cutting the noise and the matrix size.
+    Returns None when no oscillatory pole pair is found.
+    """
+    n = x.size
+    period = 2 * math.pi / omega_fft / dt if omega_fft > 0 else n
+    stride = max(1, min(math.ceil(n / 300), int(period / 6)))
+    nb = min(n // stride, 300)
+    if nb < 12:
+        return None
+    xb = x[: nb * stride].reshape(nb, stride).mean(axis=1)
+    L = nb // 3
+    H = sliding_window_view(xb, L + 1)
+    try:
+        _, _, vh = np.linalg.svd(H, full_matrices=False)
+        V = vh[:3].T
+        z = np.linalg.eigvals(np.linalg.lstsq(V[:-1], V[1:], rcond=None)[0])
+    except np.linalg.LinAlgError:
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.log(z.astype(complex)) / (stride * dt)
+    s = s[np.isfinite(s) & (s.imag > 0)]
+    if s.size == 0:
+        return None
+    ref = omega_fft if omega_fft > 0 else float(s.imag.max())
+    best = s[np.argmin(np.abs(s.imag - ref))]
+    if omega_fft > 0 and not (0.5 * omega_fft < best.imag < 2.0 * omega_fft):
+        return None
+    return float(best.imag), float(-best.real)
+
+
+def _linear_part(tau: np.ndarray, y: np.ndarray, omega: float, sigma: float) -> np.ndarray:
+    """Least-squares (a, b, c) of ``exp(-sigma tau)(a cos + b sin)(omega tau) + c``."""
+    e = np.exp(np.clip(-sigma * tau, -700, 700))
+    X = np.column_stack([e * np.cos(omega * tau), e * np.sin(omega * tau), np.ones_like(tau)])
+    return np.linalg.lstsq(X, y, rcond=None)[0]
+
+
+# ==================================================================== damped-oscillation fit
+
+
+def _model(p: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    omega, sigma, a, b, c = p
+    e = np.exp(np.clip(-sigma * tau, -700, 700))
+    return e * (a * np.cos(omega * tau) + b * np.sin(omega * tau)) + c
+
+
+def damped_oscillation_jacobian(p: Sequence[float], tau: np.ndarray) -> np.ndarray:
+    """Analytic Jacobian of ``exp(-sigma tau)(a cos(omega tau) + b sin(omega tau)) + c``.
+
+    Parameters
+    ----------
+    p : sequence of 5 floats
+        ``(omega, sigma, a, b, c)``: damped angular frequency (rad/s), decay rate (1/s), cosine
+        and sine amplitudes and offset (units of the signal).
+    tau : ndarray, shape (n,)
+        Time relative to the reference instant, s.
+
+    Returns
+    -------
+    ndarray, shape (n, 5)
+        Partial derivatives of the model at every sample with respect to ``p``. Also used to
+        compute the Fisher information (Cramer-Rao bound) in the benchmark.
+    """
+    omega, sigma, a, b, _ = (float(v) for v in p)
+    e = np.exp(np.clip(-sigma * tau, -700, 700))
+    co, si = np.cos(omega * tau), np.sin(omega * tau)
+    osc = a * co + b * si
+    return np.column_stack(
+        [e * tau * (b * co - a * si), -tau * e * osc, e * co, e * si, np.ones_like(tau)]
+    )
+
+
+@dataclass(frozen=True)
+class OscillationFit:
+    """Result of :func:`fit_damped_oscillation`.
+
+    The model is ``y(t) = amplitude * exp(-sigma t) * cos(omega_d t + phase) + offset``
+    (handout eq. (21) with ``zeta -> sigma``, ERRATA item 5), with ``t`` on the caller's time
+    axis. All parameters are ``uncertainties`` ufloats (value and standard error) that carry
+    their mutual correlations, so ``omega_n``, ``zeta`` and any expression of them propagate
+    errors correctly.
+
+    Attributes
+    ----------
+    omega_d : UFloat
+        Damped angular frequency, rad/s.
+    sigma : UFloat
+        Decay rate of the envelope, 1/s (positive for a decaying oscillation).
+    omega_n : UFloat
+        Undamped natural frequency ``sqrt(omega_d**2 + sigma**2)``, rad/s.
+    zeta : UFloat
+        Dimensionless damping ratio ``sigma / omega_n``.
+    amplitude : UFloat
+        Amplitude at ``t = 0`` of the given time axis, units of ``y``.
+    phase : UFloat
+        Phase at ``t = 0``, rad, in (-pi, pi].
+    offset : UFloat
+        Rest value the oscillation decays to, units of ``y``.
+    rms : float
+        Root-mean-square residual, units of ``y``.
+    covariance : ndarray, shape (5, 5)
+        Covariance of ``(omega_d, sigma, amplitude, phase, offset)``.
+    n : int
+        Number of samples fitted.
+    cycles : float
+        Number of damped periods spanned by the record.
+    noise : float
+        Noise standard deviation used for the covariance (estimated from the residuals unless
+        given), units of ``y``.
+    """
+
+    omega_d: UFloat
+    sigma: UFloat
+    omega_n: UFloat
+    zeta: UFloat
+    amplitude: UFloat
+    phase: UFloat
+    offset: UFloat
+    rms: float
+    covariance: np.ndarray = field(repr=False)
+    n: int
+    cycles: float
+    noise: float
+
+    def evaluate(self, t: Any) -> np.ndarray:
+        """Fitted curve at times ``t`` (s), nominal parameter values."""
+        t = np.asarray(t, dtype=float)
+        A, s, w = self.amplitude.n, self.sigma.n, self.omega_d.n
+        return A * np.exp(-s * t) * np.cos(w * t + self.phase.n) + self.offset.n
+
+
+def _fit_core(
+    t: np.ndarray, y: np.ndarray, guess: tuple[float, float] | None = None
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Unchecked NLS on validated arrays. Returns (p, jac, rss, t_ref) in centred time."""
+    t_ref = 0.5 * (t[0] + t[-1])
+    tau = t - t_ref
+    if guess is None:
+        x, dt = _uniform(t, y)
+        w_fft = _fft_peak(x, dt)
+        guess = _pencil_guess(x, dt, w_fft) or (w_fft, 0.0)
+    omega0, sigma0 = guess
+    p0 = np.concatenate([[omega0, sigma0], _linear_part(tau, y, omega0, sigma0)])
+    res = optimize.least_squares(
+        lambda p: _model(p, tau) - y,
+        p0,
+        jac=lambda p: damped_oscillation_jacobian(p, tau),
+        method="lm",
+        x_scale="jac",
+    )
+    p = res.x.copy()
+    if p[0] < 0:  # cos(-w t) = cos(w t), sin(-w t) = -sin(w t)
+        p[0], p[3] = -p[0], -p[3]
+    jac = damped_oscillation_jacobian(p, tau)
+    rss = float(np.sum((_model(p, tau) - y) ** 2))
+    return p, jac, rss, t_ref
+
+
+def _covariance(jac: np.ndarray, var: float) -> np.ndarray:
+    """``var * (J^T J)^-1`` via the SVD (stable when columns have very different scales)."""
+    _, s, vt = np.linalg.svd(jac, full_matrices=False)
+    s = np.where(s > s[0] * 1e-12, s, np.inf)
+    return var * (vt.T / s**2) @ vt
+
+
+def fit_damped_oscillation(
+    t: Any,
+    y: Any,
+    *,
+    min_cycles: float = 1.5,
+    noise_std: float | None = None,
+    allow_growth: bool = False,
+) -> OscillationFit:
+    """Fit ``A exp(-sigma t) cos(omega_d t + phase) + offset`` by nonlinear least squares.
+
+    Handout eq. (21) (with its "zeta" read as the decay rate sigma, ERRATA item 5) plus an
+    offset: the rest value is never exactly zero on a real rig, and leaving it out biases the
+    damping. The start comes from a matrix pencil (order 3: one complex pole pair and DC) on a
+    block-averaged copy of the signal, seeded by the FFT peak; the linear parameters are then
+    solved exactly and ``scipy.optimize.least_squares`` (Levenberg-Marquardt, analytic Jacobian)
+    refines all five. Time is centred internally for conditioning; the reported amplitude and
+    phase refer to ``t = 0`` of the caller's axis. With white noise the estimates reach the
+    Cramer-Rao bound (see ``benchmarks/bench_fitting.py``); quantized angles (2048 or 4096
+    counts/rev) are fine, the quantization error is absorbed into the residual noise.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Sample times, s, strictly increasing (need not be uniform).
+    y : array_like, shape (n,)
+        Signal, any unit (usually an angle in rad).
+    min_cycles : float, optional
+        Fewest damped periods the record must span (default 1.5).
+    noise_std : float, optional
+        Known noise standard deviation of ``y``. By default it is estimated from the residuals
+        (``rss / (n - 5)``), which also absorbs quantization and small model errors.
+    allow_growth : bool, optional
+        Accept a growing envelope (sigma significantly < 0). Default False: a diverging record
+        is refused.
+
+    Returns
+    -------
+    OscillationFit
+        Parameters as correlated ufloats, residual RMS and covariance.
+
+    Raises
+    ------
+    FitError
+        Mismatched lengths, NaN/inf, non-increasing ``t``, fewer than 10 samples, a constant
+        signal, a clipped/saturated signal, a signal that does not oscillate (overdamped or
+        diverging), or fewer than ``min_cycles`` visible cycles.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 5, 1001)
+    >>> y = 0.5 * np.exp(-0.4 * t) * np.cos(6.0 * t + 0.2) + 0.01
+    >>> fit = fit_damped_oscillation(t, y)
+    >>> round(fit.omega_d.n, 6), round(fit.sigma.n, 6)
+    (6.0, 0.4)
+    """
+    t, y = _as_series(t, y)
+    x, dt = _uniform(t, y)
+    w_fft = _fft_peak(x, dt)
+    _check_clipping(t, y, w_fft, "y")
+    guess = _pencil_guess(x, dt, w_fft)
+    if guess is None:
+        guess = (w_fft, 0.0)
+    p, jac, rss, t_ref = _fit_core(t, y, guess)
+    n = t.size
+    dof = n - 5
+    var = float(noise_std) ** 2 if noise_std is not None else rss / dof
+    if not math.isfinite(var) or var < 0:
+        raise FitError(f"noise_std must be a finite number >= 0, got {noise_std!r}")
+    cov = _covariance(jac, max(var, 1e-300))
+    omega, sigma = float(p[0]), float(p[1])
+    span = float(t[-1] - t[0])
+    cycles = omega * span / (2.0 * math.pi)
+    se_sigma = math.sqrt(max(cov[1, 1], 0.0))
+
+    # --- is it an oscillation at all? ------------------------------------------------------
+    zeta = sigma / math.hypot(omega, sigma) if omega > 0 else math.inf
+    n_cross = _crossings(y, float(p[4]), _hysteresis_band(y))[0].size
+    if not math.isfinite(zeta) or zeta > 0.5 and n_cross < 2:
+        raise FitError(
+            f"not oscillating: the signal crosses its rest value {n_cross} time(s) and the "
+            f"best damped-cosine fit has damping ratio zeta = {zeta:.3g}; an overdamped or "
+            f"aperiodic response (a step, a drift) has no frequency to fit"
+        )
+    if sigma < 0 and not allow_growth and -sigma > 3.0 * se_sigma:
+        raise FitError(
+            f"not oscillating stably: the envelope grows (sigma = {sigma:.4g} +- {se_sigma:.2g}"
+            f" 1/s, a factor {math.exp(-sigma * span):.3g} over the record): the loop is "
+            f"diverging; pass allow_growth=True to fit it anyway"
+        )
+    visible = 0.5 * (n_cross + 1)
+    if cycles < min_cycles or visible < min_cycles:
+        raise FitError(
+            f"too few cycles: the record spans {cycles:.2f} damped period(s) with "
+            f"{n_cross} crossing(s) of the rest value above the noise ({visible:.1f} visible "
+            f"cycles); need at least {min_cycles:g}: record longer or damp less"
+        )
+
+    # --- parameters on the caller's time axis, with correlations ---------------------------
+    w_u, s_u, a_u, b_u, c_u = correlated_values(p, cov)
+    amp_ref = umath.sqrt(a_u**2 + b_u**2)
+    phase_ref = umath.atan2(-b_u, a_u)
+    amplitude = amp_ref * umath.exp(s_u * t_ref)
+    phase = phase_ref - w_u * t_ref
+    phase = phase - 2.0 * math.pi * math.floor((phase.n + math.pi) / (2.0 * math.pi))
+    if phase.n <= -math.pi:
+        phase = phase + 2.0 * math.pi
+    omega_n = umath.sqrt(w_u**2 + s_u**2)
+    params = [w_u, s_u, amplitude, phase, c_u]
+    return OscillationFit(
+        omega_d=w_u,
+        sigma=s_u,
+        omega_n=omega_n,
+        zeta=s_u / omega_n,
+        amplitude=amplitude,
+        phase=phase,
+        offset=c_u,
+        rms=math.sqrt(rss / n),
+        covariance=np.array(covariance_matrix(params)),
+        n=n,
+        cycles=cycles,
+        noise=math.sqrt(var),
+    )
+
+
+# ======================================================================= logarithmic decrement
+
+
+@dataclass(frozen=True)
+class LogDecrement:
+    """Result of :func:`log_decrement` (plain floats: the by-hand method has no error model).
+
+    Attributes
+    ----------
+    delta : float
+        Logarithmic decrement per period, ``ln(h_0 / h_N) / N`` (dimensionless).
+    sigma : float
+        Decay rate ``delta / T_d``, 1/s.
+    omega_d : float
+        Damped angular frequency ``2 pi / T_d``, rad/s, from the first and last peak times.
+    omega_n : float
+        ``sqrt(omega_d**2 + sigma**2)``, rad/s.
+    zeta : float
+        ``delta / sqrt(4 pi^2 + delta^2)``.
+    cycles : int
+        Number of periods ``N`` between the first and last peak used.
+    peak_times : ndarray
+        Times of the maxima used, s.
+    heights : ndarray
+        Peak-to-peak heights (maximum minus the following minimum), units of ``y``.
+    """
+
+    delta: float
+    sigma: float
+    omega_d: float
+    omega_n: float
+    zeta: float
+    cycles: int
+    peak_times: np.ndarray = field(repr=False)
+    heights: np.ndarray = field(repr=False)
+
+
+def _extrema(t: np.ndarray, y: np.ndarray, level: float, band: float):
+    """Sample extremum of every complete half cycle: (index, side) arrays."""
+    cross, side = _crossings(y, level, band)
+    edges = np.concatenate([[0], cross, [y.size]])
+    sides = np.concatenate([[-side[0]] if side.size else [1], side])
+    idx, sgn = [], []
+    for k in range(edges.size - 1):
+        lo, hi = edges[k], edges[k + 1]
+        if hi - lo < 3:
+            continue
+        j = lo + int(np.argmax(sides[k] * y[lo:hi]))
+        if 0 < j < y.size - 1:  # an extreme at the record's edge is not a peak
+            idx.append(j)
+            sgn.append(int(sides[k]))
+    return np.array(idx, dtype=int), np.array(sgn, dtype=int)
+
+
+def log_decrement(t: Any, y: Any) -> LogDecrement:
+    """Logarithmic decrement of a decaying oscillation: the by-hand method.
+
+    What a student does on a printout: read the successive maxima and the minima that follow,
+    take the peak-to-peak heights ``h_k`` (so the offset cancels) and compute
+    ``delta = ln(h_0 / h_N) / N`` over the ``N`` periods between the first and last maximum;
+    ``sigma = delta / T_d`` and ``omega_d = 2 pi / T_d`` with ``T_d`` the mean period (handout
+    eq. (20)-(21), ERRATA item 5). Peaks are the raw sample extremes, so noise inflates the small
+    late peaks more than the early ones and the damping comes out biased low (GUIDE.md
+    section 3); :func:`fit_damped_oscillation` does not have that bias. Half cycles are found by
+    crossings of the median with a noise-sized hysteresis band; peaks at the record's edges are
+    not used.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Sample times, s, strictly increasing.
+    y : array_like, shape (n,)
+        Signal (e.g. an angle in rad).
+
+    Returns
+    -------
+    LogDecrement
+
+    Raises
+    ------
+    FitError
+        On invalid input (as :func:`fit_damped_oscillation`), or fewer than two complete
+        cycles of peaks above the noise ("too few cycles").
+    """
+    t, y = _as_series(t, y)
+    level = float(np.median(y))
+    idx, sgn = _extrema(t, y, level, _hysteresis_band(y))
+    # pair each maximum with the minimum that follows it
+    pairs = [(idx[k], idx[k + 1]) for k in range(idx.size - 1) if sgn[k] > 0 and sgn[k + 1] < 0]
+    if len(pairs) < 3:
+        raise FitError(
+            f"too few cycles for a logarithmic decrement: {len(pairs)} complete maximum-minimum "
+            f"pair(s) above the noise (need at least 3, i.e. 2 periods)"
+        )
+    imax = np.array([p[0] for p in pairs])
+    heights = y[imax] - y[np.array([p[1] for p in pairs])]
+    n_cyc = len(pairs) - 1
+    periods = np.diff(t[imax])
+    # successive maxima one period apart only (a missed peak would double a period)
+    Td = float((t[imax[-1]] - t[imax[0]]) / n_cyc)
+    if np.any(periods > 1.5 * np.median(periods)):
+        raise FitError(
+            "log decrement: the maxima are not evenly spaced (a peak was lost in the noise); "
+            "use fit_damped_oscillation instead"
+        )
+    if heights[-1] <= 0 or heights[0] <= 0:
+        raise FitError("log decrement: non-positive peak-to-peak height; the signal is too noisy")
+    delta = math.log(heights[0] / heights[-1]) / n_cyc
+    sigma = delta / Td
+    omega_d = 2.0 * math.pi / Td
+    return LogDecrement(
+        delta=delta,
+        sigma=sigma,
+        omega_d=omega_d,
+        omega_n=math.hypot(omega_d, sigma),
+        zeta=delta / math.sqrt(4.0 * math.pi**2 + delta**2),
+        cycles=n_cyc,
+        peak_times=t[imax],
+        heights=heights,
+    )
+
+
+# ============================================================================ friction models
+
+
+def coulomb_viscous_response(
+    t: Any,
+    omega_d: float,
+    sigma: float,
+    band: float,
+    a_ref: float,
+    t_ref: float,
+    offset: float = 0.0,
+) -> np.ndarray:
+    """Exact free response of ``x'' + 2 sigma x' + omega_n^2 x + f sign(x') = 0``.
+
+    A linear oscillator with viscous (``sigma``, 1/s) and Coulomb friction (``f``, expressed as
+    the dead band ``band = f / omega_n**2`` in units of ``x``), started at rest at ``a_ref``
+    (relative to ``offset``) at time ``t_ref``. Between two turning points the velocity keeps
+    its sign, so the motion is a damped oscillation about ``+-band``; turning points are
+    ``pi / omega_d`` apart and the turning amplitudes obey the exact recursion
+    ``a_{k+1} = r a_k - (1 + r) band`` with ``r = exp(-sigma pi / omega_d)``: geometric decay
+    (exponential envelope) for pure viscous friction, a fall of ``2 band`` per half cycle
+    (linear envelope) for pure Coulomb friction. Motion stops at the first turning point with
+    ``|a_k| <= band`` (the spring force cannot overcome the friction; static = kinetic
+    friction). Times before ``t_ref`` follow the same recursion backwards.
+
+    Parameters
+    ----------
+    t : array_like
+        Times, s.
+    omega_d : float
+        Damped angular frequency ``sqrt(omega_n**2 - sigma**2)``, rad/s (> 0).
+    sigma : float
+        Viscous decay rate, 1/s.
+    band : float
+        Coulomb dead band ``f / omega_n**2``, units of ``x`` (>= 0).
+    a_ref : float
+        Signed turning-point displacement from ``offset`` at ``t_ref``, units of ``x``.
+    t_ref : float
+        Time of that turning point, s.
+    offset : float, optional
+        Centre of the spring (the controller's zero), units of ``x``.
+
+    Returns
+    -------
+    ndarray
+        ``x(t)``, same shape as ``t``.
+    """
+    t = np.asarray(t, dtype=float)
+    half = math.pi / omega_d
+    rel = t - t_ref
+    k = np.floor(rel / half).astype(np.int64)
+    tau = rel - k * half
+    lam = sigma * half
+    r = math.exp(-lam)
+    s0 = 1.0 if a_ref >= 0 else -1.0
+    a0 = abs(a_ref)
+
+    def amp(kk: np.ndarray) -> np.ndarray:
+        kk = kk.astype(float)
+        if abs(lam) < 1e-12:
+            geo = kk
+        else:
+            geo = np.expm1(-lam * kk) / math.expm1(-lam)  # (1 - r^k) / (1 - r)
+        return a0 * np.exp(-lam * kk) - (1.0 + r) * band * geo
+
+    kmax = int(k.max()) if k.size else 0
+    ak_all = amp(np.arange(0, max(kmax, 0) + 1))
+    stuck = np.flatnonzero(ak_all <= band)
+    k_stop = int(stuck[0]) if stuck.size else kmax + 1
+    kk = np.minimum(k, k_stop)
+    a_k = amp(kk)
+    s_k = s0 * np.where(kk % 2 == 0, 1.0, -1.0)
+    h = np.exp(-sigma * tau) * (np.cos(omega_d * tau) + sigma / omega_d * np.sin(omega_d * tau))
+    x = s_k * (band + (a_k - band) * h)
+    if stuck.size:
+        x = np.where(k >= k_stop, s_k * a_k, x)
+    return offset + x
+
+
+@dataclass(frozen=True)
+class FrictionFit:
+    """One friction model fitted to a decay (see :func:`fit_friction_models`).
+
+    Attributes
+    ----------
+    model : str
+        ``"viscous"``, ``"coulomb"`` or ``"combined"``.
+    omega : UFloat
+        Damped angular frequency, rad/s (for a nonlinear pendulum: the small-amplitude
+        natural frequency).
+    sigma : UFloat
+        Viscous decay rate, 1/s (exactly 0 for ``"coulomb"``); viscous damping is
+        ``b = 2 J sigma``.
+    coulomb_accel : UFloat
+        Coulomb friction torque over the inertia, rad/s^2 (0 for ``"viscous"``); the torque is
+        ``J * coulomb_accel``.
+    coulomb_band : UFloat
+        The same as a dead band ``coulomb_accel / omega_n**2`` in units of the signal: the
+        oscillation loses ``2 * coulomb_band`` of amplitude per half cycle and stops within
+        ``+- coulomb_band`` of its centre.
+    offset : UFloat
+        Centre of the oscillation, units of the signal.
+    rss : float
+        Residual sum of squares.
+    n : int
+        Number of residuals (samples, or turning points for the pendulum).
+    n_params : int
+        Number of fitted parameters.
+    aic : float
+        Akaike information criterion (small-sample corrected) ``n ln(rss/n) + 2k + ...``.
+    params : tuple
+        Raw fitted parameter vector (model specific), for :meth:`evaluate`.
+    """
+
+    model: str
+    omega: UFloat
+    sigma: UFloat
+    coulomb_accel: UFloat
+    coulomb_band: UFloat
+    offset: UFloat
+    rss: float
+    n: int
+    n_params: int
+    aic: float
+    params: tuple = field(repr=False, default=())
+
+    @property
+    def rms(self) -> float:
+        """Root-mean-square residual, units of the signal."""
+        return math.sqrt(self.rss / self.n)
+
+    def evaluate(self, t: Any) -> np.ndarray:
+        """Fitted time response at ``t`` (s); only for fits of a linear oscillator."""
+        if len(self.params) != 6:
+            raise FitError(f"the {self.model} fit of turning points has no time response")
+        return coulomb_viscous_response(t, *self.params)
+
+
+@dataclass(frozen=True)
+class FrictionSelection:
+    """Viscous, Coulomb and combined friction models compared on one record.
+
+    Attributes
+    ----------
+    fits : dict of str to FrictionFit
+        ``"viscous"``, ``"coulomb"``, ``"combined"``.
+    best : str
+        Model with the smallest AIC: the friction type the data supports.
+    delta_aic : dict of str to float
+        AIC of each model minus the best one (0 for the best; > 10 means essentially no
+        support for that model).
+    p_values : dict of str to float
+        F-test p-values of the combined model against each single one: ``p_values["viscous"]``
+        small means adding Coulomb friction to the viscous model is justified, and so on.
+    basis : str
+        What was fitted (the whole time record, or the turning points of a nonlinear swing).
+    """
+
+    fits: dict
+    best: str
+    delta_aic: dict
+    p_values: dict
+    basis: str
+
+    @property
+    def best_fit(self) -> FrictionFit:
+        """The :class:`FrictionFit` of :attr:`best`."""
+        return self.fits[self.best]
+
+
+def _aicc(rss: float, n: int, k: int) -> float:
+    rss = max(rss, 1e-300)
+    corr = 2.0 * k * (k + 1) / (n - k - 1) if n - k - 1 > 0 else math.inf
+    return n * math.log(rss / n) + 2.0 * k + corr
+
+
+def _select(fits: dict, basis: str) -> FrictionSelection:
+    aic = {name: f.aic for name, f in fits.items()}
+    best = min(aic, key=aic.get)
+    comb = fits["combined"]
+    dof = comb.n - comb.n_params
+    p_values = {}
+    for name in ("viscous", "coulomb"):
+        simple = fits[name]
+        extra = comb.n_params - simple.n_params
+        if dof <= 0 or comb.rss <= 0:
+            p_values[name] = math.nan
+            continue
+        F = max(simple.rss - comb.rss, 0.0) / extra / (comb.rss / dof)
+        p_values[name] = float(stats.f.sf(F, extra, dof))
+    return FrictionSelection(
+        fits=fits,
+        best=best,
+        delta_aic={k: v - aic[best] for k, v in aic.items()},
+        p_values=p_values,
+        basis=basis,
+    )
+
+
+def _first_turning_point(fit: OscillationFit, t0: float) -> tuple[float, float]:
+    """Time and signed displacement of the viscous model's first turning point at/after t0."""
+    w, s, ph = fit.omega_d.n, fit.sigma.n, fit.phase.n
+    base = -math.atan2(s, w) - ph  # w t + ph = -atan(s/w) + j pi
+    j = math.ceil((w * t0 - base) / math.pi)
+    t_ext = (base + j * math.pi) / w
+    return t_ext, float(fit.evaluate(t_ext) - fit.offset.n)
+
+
+def fit_friction_models(
+    t: Any, y: Any, *, viscous: OscillationFit | None = None
+) -> FrictionSelection:
+    """Fit viscous, Coulomb and combined friction to a free decay and say which the data supports.
+
+    The handout assumes viscous damping (eq. (7)) but notes that "the only way to determine
+    what type of friction is present is through experimentation" (section 1.2). Three models
+    of a linear oscillator are fitted by least squares to the whole record, all with a free
+    frequency, turning-point amplitude, timing and offset:
+
+    * ``viscous``: exponential envelope (eq. (21); 5 parameters, the same as
+      :func:`fit_damped_oscillation`);
+    * ``coulomb``: dry friction only, a linear envelope that loses a fixed amplitude per half
+      cycle and stops inside a dead band (5 parameters);
+    * ``combined``: both (6 parameters), via :func:`coulomb_viscous_response` (exact).
+
+    The models are compared by the small-sample AIC; F-tests of the combined model against
+    each single one are reported too. Both assume independent residuals: quantization,
+    loop delay or an unmodelled nonlinearity make them overconfident, so read a small
+    ``delta_aic`` (< ~10) as "not distinguishable".
+
+    Parameters
+    ----------
+    t, y : array_like, shape (n,)
+        Times (s, strictly increasing) and the decaying signal (e.g. an angle in rad).
+    viscous : OscillationFit, optional
+        An existing :func:`fit_damped_oscillation` of the same data (saves one fit).
+
+    Returns
+    -------
+    FrictionSelection
+        The three fits (with ``sigma`` in 1/s and the Coulomb friction as an acceleration in
+        rad/s^2 and a dead band in units of ``y``), the best model, AIC differences and
+        F-test p-values.
+
+    Raises
+    ------
+    FitError
+        As :func:`fit_damped_oscillation`.
+    """
+    t, y = _as_series(t, y)
+    v = viscous if viscous is not None else fit_damped_oscillation(t, y)
+    n = t.size
+    w0, s0, c0 = v.omega_d.n, max(v.sigma.n, 0.0), v.offset.n
+    t_ref, a_ref = _first_turning_point(v, float(t[0]))
+    # Coulomb start: the same total amplitude loss spread linearly over the half cycles
+    half = math.pi / w0
+    n_half = max((t[-1] - t_ref) / half, 1.0)
+    a_end = abs(a_ref) * math.exp(-s0 * (t[-1] - t_ref))
+    band0 = max((abs(a_ref) - a_end) / (2.0 * n_half), 1e-6 * abs(a_ref))
+    scale = abs(a_ref)
+
+    def run(free: list[int], p_full: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        p_full = p_full.astype(float).copy()
+        lo = np.array([0.5 * w0, 0.0, 0.0, -np.inf, -np.inf, -np.inf])[free]
+        hi = np.array([2.0 * w0, np.inf, np.inf, np.inf, np.inf, np.inf])[free]
+
+        def resid(q: np.ndarray) -> np.ndarray:
+            p = p_full.copy()
+            p[free] = q
+            return coulomb_viscous_response(t, *p) - y
+
+        x0 = np.clip(p_full[free], lo, hi)
+        nudge = 1e-9 * np.maximum(np.abs(np.where(np.isfinite(lo), lo, 0.0)), scale)
+        x0 = np.where(x0 <= lo, lo + nudge, x0)
+        typical = np.array([w0, max(s0, 0.01 * w0), scale, scale, half, scale])[free]
+        res = optimize.least_squares(
+            resid, x0, bounds=(lo, hi), x_scale=typical, jac="2-point", method="trf"
+        )
+        p_full[free] = res.x
+        rss = float(np.sum(res.fun**2))
+        var = rss / max(n - len(free), 1)
+        cov = np.zeros((6, 6))
+        cov[np.ix_(free, free)] = _covariance(res.jac, var)
+        return p_full, cov, rss
+
+    def package(name: str, p: np.ndarray, cov: np.ndarray, rss: float, k: int) -> FrictionFit:
+        w, s, b, _, _, c = correlated_values(p, cov)
+        wn2 = w**2 + s**2
+        return FrictionFit(
+            model=name, omega=w, sigma=s, coulomb_accel=b * wn2, coulomb_band=b, offset=c,
+            rss=rss, n=n, n_params=k, aic=_aicc(rss, n, k), params=tuple(float(x) for x in p),
+        )
+
+    fits = {}
+    pv = np.array([w0, s0, 0.0, a_ref, t_ref, c0])
+    p, cov, rss = run([0, 1, 3, 4, 5], pv)
+    fits["viscous"] = package("viscous", p, cov, rss, 5)
+    pc = np.array([w0, 0.0, band0, a_ref, t_ref, c0])
+    p, cov, rss = run([0, 2, 3, 4, 5], pc)
+    fits["coulomb"] = package("coulomb", p, cov, rss, 5)
+    best = None
+    for start in (fits["viscous"].params, fits["coulomb"].params):
+        st = np.array(start)
+        st[1] = max(st[1], 0.05 * s0 + 1e-9)
+        st[2] = max(st[2], 0.05 * band0)
+        cand = run([0, 1, 2, 3, 4, 5], st)
+        if best is None or cand[2] < best[2]:
+            best = cand
+    fits["combined"] = package("combined", *best, 6)
+    return _select(fits, "whole time record, linear oscillator")
+
+
+# ============================================================================ arm identification
+
+
+@dataclass(frozen=True)
+class LineFit:
+    """Weighted straight line ``y = slope * x + intercept`` (ufloats, correlated).
+
+    Attributes
+    ----------
+    x, y : str
+        Names of the columns of :attr:`ArmIdentification.points` that were fitted.
+    slope, intercept : UFloat
+        Fitted coefficients.
+    x_intercept : UFloat
+        Where the line crosses ``y = 0``: ``-m1`` for both straight-line forms of the arm.
+    """
+
+    x: str
+    y: str
+    slope: UFloat
+    intercept: UFloat
+    x_intercept: UFloat
+
+
+@dataclass(frozen=True)
+class ArmIdentification:
+    """Result of :func:`identify_arm_from_values` / :func:`identify_arm`.
+
+    Attributes
+    ----------
+    m1 : UFloat
+        Effective point mass at the arm tip, kg (handout eq. (19)).
+    b1 : UFloat
+        Viscous damping of the arm joint, N m s/rad.
+    Km : UFloat
+        Gain from computer output to motor torque, N m/V.
+    covariance : ndarray, shape (3, 3)
+        Covariance of ``(m1, b1, Km)``.
+    l1 : float
+        Arm length used, m.
+    chi2 : float
+        Weighted sum of squared residuals at the solution.
+    dof : int
+        ``2 * n_recordings - 3``.
+    points : pandas.DataFrame
+        One row per recording: ``Kp1`` (V/rad), ``m0`` (kg), ``r0`` (m), ``m0_eq`` (the added
+        mass moved to the arm tip, ``m0 r0^2 / l1^2``, kg), ``omega_n`` (rad/s), ``sigma``
+        (1/s) with their ``_err`` (standard errors including the systematic floors), the
+        straight-line ordinates ``Kp_over_omega2`` (V s^2/rad^2... i.e. V/rad per (rad/s)^2) and
+        ``inv_2sigma`` (s) with errors, and the model values ``omega_n_fit``, ``sigma_fit``.
+    frequency_line : LineFit
+        ``Kp1 / omega_n^2 = (l1^2 / Km) (m1 + m0_eq)``: slope ``l1^2/Km``, x-intercept ``-m1``.
+    damping_line : LineFit
+        ``1 / (2 sigma) = (l1^2 / b1) (m1 + m0_eq)``: slope ``l1^2/b1``, x-intercept ``-m1``.
+    fits : tuple
+        The :class:`OscillationFit` of every recording (empty for the value-level function).
+    """
+
+    m1: UFloat
+    b1: UFloat
+    Km: UFloat
+    covariance: np.ndarray = field(repr=False)
+    l1: float
+    chi2: float
+    dof: int
+    points: pd.DataFrame = field(repr=False)
+    frequency_line: LineFit = field(repr=False)
+    damping_line: LineFit = field(repr=False)
+    fits: tuple = field(repr=False, default=())
+
+
+def _nominal_and_cov(values: Sequence[Any], name: str) -> tuple[np.ndarray, list]:
+    out, items = [], []
+    for i, v in enumerate(values):
+        if isinstance(v, UFloat):
+            out.append(float(v.nominal_value))
+            items.append(v)
+        else:
+            try:
+                out.append(float(v))
+            except (TypeError, ValueError):
+                raise FitError(f"{name}[{i}] must be a number or a ufloat, got {v!r}") from None
+            items.append(None)
+    return np.array(out), items
+
+
+def _weighted_line(x: np.ndarray, y: np.ndarray, err: np.ndarray, xname: str, yname: str):
+    X = np.column_stack([x, np.ones_like(x)])
+    w = 1.0 / err
+    coef, *_ = np.linalg.lstsq(X * w[:, None], y * w, rcond=None)
+    dof = x.size - 2
+    chi2 = float(np.sum(((X @ coef - y) * w) ** 2))
+    cov = np.linalg.inv((X * w[:, None]).T @ (X * w[:, None]))
+    if dof > 0:
+        cov = cov * max(1.0, chi2 / dof)
+    slope, intercept = correlated_values(coef, cov)
+    return LineFit(xname, yname, slope, intercept, -intercept / slope)
+
+
+def identify_arm_from_values(
+    omega_n: Sequence[Any],
+    sigma: Sequence[Any],
+    Kp1: Sequence[float],
+    m0: Sequence[float],
+    r0: Sequence[float],
+    l1: float,
+    *,
+    frequency_rel_error: float = 2e-3,
+    damping_rel_error: float = 0.2,
+) -> ArmIdentification:
+    """Identify ``m1, b1, Km`` from measured ``(omega_n, sigma)`` of the arm oscillation.
+
+    Physics (handout eq. (19) and (22), ERRATA item 10): with the pendulum removed and the
+    proportional law ``tau = -Km Kp1 theta1``, the arm with a known mass ``m0`` at radius
+    ``r0`` obeys ``J theta1'' + b1 theta1' + Km Kp1 theta1 = 0`` with
+    ``J = m1 l1^2 + m0 r0^2``, so ``omega_n^2 = Km Kp1 / J`` and ``sigma = b1 / (2 J)``.
+    All pairs are fitted at once by weighted nonlinear least squares (analytic Jacobian).
+
+    Weighting: each residual is divided by its total standard error, the statistical one (if
+    ``omega_n``/``sigma`` are ufloats, with their correlation) combined in quadrature with a
+    systematic floor: ``frequency_rel_error * omega_n`` and ``damping_rel_error * sigma``.
+    The frequency is therefore weighted far above the damping, deliberately: the frequency of a
+    decay is its most repeatable number (it depends on the stiffness and the inertia only, and
+    Coulomb friction or loop delay barely move it), while the decay rate is small and carries
+    whatever friction is not viscous, amplitude dependence and delay (GUIDE.md section 3,
+    ERRATA 10: "The frequency is the far more repeatable measurement"); its fit error
+    understates that. So ``m1`` and ``Km`` come from the frequencies and ``b1`` from the
+    dampings given ``m1``. When the residuals exceed their errors (chi2/dof > 1) the covariance
+    is scaled up by chi2/dof.
+
+    Identifiability: the data must contain at least two different added inertias
+    ``m0 r0^2`` (e.g. no mass and one mass). With a single inertia ``J`` every recording gives
+    only ``Km Kp1 / J`` and ``b1 / J``; since ``Kp1`` is known, varying it just rescales
+    ``omega_n^2`` and brings nothing new, so only ``Km/m1`` and ``b1/m1`` can be found. Two
+    inertias, even at a single ``Kp1``, fix ``m1`` from the frequency ratio
+    (``omega_a^2 / omega_b^2 = J_b / J_a``) and then ``Km`` and ``b1``.
+
+    Parameters
+    ----------
+    omega_n : sequence of float or UFloat
+        Natural frequencies, rad/s (> 0), e.g. ``OscillationFit.omega_n``.
+    sigma : sequence of float or UFloat
+        Decay rates, 1/s, e.g. ``OscillationFit.sigma``.
+    Kp1 : sequence of float
+        Proportional gain of each run, V/rad (> 0).
+    m0 : sequence of float
+        Added mass of each run, kg (>= 0).
+    r0 : sequence of float
+        Radius of the added mass, m (>= 0).
+    l1 : float
+        Arm length, m (> 0); ``m1`` is referred to this radius.
+    frequency_rel_error, damping_rel_error : float, optional
+        Systematic relative errors of ``omega_n`` (default 0.2 %) and ``sigma`` (default 20 %).
+
+    Returns
+    -------
+    ArmIdentification
+        ``m1`` (kg), ``b1`` (N m s/rad), ``Km`` (N m/V) as correlated ufloats, and the
+        straight-line forms for the student's plot.
+
+    Raises
+    ------
+    FitError
+        Fewer than two recordings, mismatched lengths, invalid values, fewer than two distinct
+        added inertias (the message explains why), or data that give a non-positive mass or
+        gain.
+    """
+    w_nom, w_items = _nominal_and_cov(omega_n, "omega_n")
+    s_nom, s_items = _nominal_and_cov(sigma, "sigma")
+    Kp = np.asarray(Kp1, dtype=float).ravel()
+    m0a = np.asarray(m0, dtype=float).ravel()
+    r0a = np.asarray(r0, dtype=float).ravel()
+    n = w_nom.size
+    lengths = {"omega_n": n, "sigma": s_nom.size, "Kp1": Kp.size, "m0": m0a.size, "r0": r0a.size}
+    if len(set(lengths.values())) != 1:
+        raise FitError(f"mismatched lengths: {lengths}; give one value of each per recording")
+    l1 = float(l1)
+    if not (math.isfinite(l1) and l1 > 0):
+        raise FitError(f"l1 (arm length) must be a finite number > 0 m, got {l1!r}")
+    for name, arr, ok, rule in (
+        ("omega_n", w_nom, lambda a: a > 0, "> 0 rad/s"),
+        ("sigma", s_nom, lambda a: np.isfinite(a), "finite (1/s)"),
+        ("Kp1", Kp, lambda a: a > 0, "> 0 V/rad"),
+        ("m0", m0a, lambda a: a >= 0, ">= 0 kg"),
+        ("r0", r0a, lambda a: a >= 0, ">= 0 m"),
+    ):
+        bad = np.flatnonzero(~(np.isfinite(arr) & ok(arr)))
+        if bad.size:
+            raise FitError(f"{name}[{bad[0]}] = {arr[bad[0]]!r}: must be {rule}")
+    if n < 2:
+        raise FitError(f"need at least 2 recordings to identify m1, b1 and Km, got {n}")
+    I0 = m0a * r0a**2
+    if np.ptp(I0) <= 1e-6 * max(float(I0.max()), 1e-30):
+        raise FitError(
+            f"cannot identify m1, b1 and Km: all {n} recordings have the same added inertia "
+            f"m0 r0^2 = {I0[0]:.4g} kg m^2 (Kp1 values {sorted(set(Kp.tolist()))} V/rad). With "
+            f"one inertia J = m1 l1^2 + m0 r0^2 each run gives only omega_n^2 = Km Kp1 / J and "
+            f"sigma = b1 / (2 J); Kp1 is known, so changing it merely rescales omega_n^2 and "
+            f"only Km/m1 and b1/m1 can be found (handout section 2.1, ERRATA 10). Add runs "
+            f"with a known mass m0 at radius r0 (handout eq. (22)) - one extra mass at a "
+            f"single Kp1 is enough"
+        )
+    if frequency_rel_error < 0 or damping_rel_error < 0:
+        raise FitError("frequency_rel_error and damping_rel_error must be >= 0")
+
+    # statistical covariance of all observations, then the systematic floors
+    obs_items = [w_items[i] for i in range(n)] + [s_items[i] for i in range(n)]
+    cov = np.zeros((2 * n, 2 * n))
+    present = [i for i, it in enumerate(obs_items) if it is not None]
+    if present:
+        cov[np.ix_(present, present)] = np.array(covariance_matrix([obs_items[i] for i in present]))
+    floor = np.concatenate([(frequency_rel_error * w_nom) ** 2, (damping_rel_error * s_nom) ** 2])
+    cov = cov + np.diag(floor)
+    if np.any(np.diag(cov) <= 0):
+        raise FitError(
+            "every omega_n and sigma needs an uncertainty: pass ufloats (e.g. from "
+            "fit_damped_oscillation) or keep frequency_rel_error and damping_rel_error > 0"
+        )
+    try:
+        chol = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        raise FitError("the covariance of omega_n and sigma is not positive definite") from None
+    obs = np.concatenate([w_nom, s_nom])
+
+    def model(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m1, b1, Km = p
+        J = m1 * l1**2 + I0
+        w = np.sqrt(np.maximum(Km * Kp / J, 0.0))
+        s = b1 / (2.0 * J)
+        jac = np.zeros((2 * n, 3))
+        jac[:n, 0] = -w * l1**2 / (2.0 * J)
+        jac[:n, 2] = w / (2.0 * Km)
+        jac[n:, 0] = -b1 * l1**2 / (2.0 * J**2)
+        jac[n:, 1] = 1.0 / (2.0 * J)
+        return np.concatenate([w, s]), jac
+
+    # start: the straight-line forms, unweighted
+    m0_eq = I0 / l1**2
+    yk = Kp / w_nom**2
+    slope, icpt = np.polyfit(m0_eq, yk, 1)
+    if slope <= 0 or icpt <= 0:
+        raise FitError(
+            f"inconsistent data: Kp1/omega_n^2 should grow linearly with the added mass and be "
+            f"positive at m0 = 0 (slope l1^2/Km, intercept m1 l1^2/Km), got slope {slope:.3g}, "
+            f"intercept {icpt:.3g}; check the Kp1, m0 and r0 of each recording"
+        )
+    Km0, m10 = l1**2 / slope, icpt / slope
+    b10 = float(np.mean(2.0 * s_nom * (m10 * l1**2 + I0)))
+    p0 = np.array([m10, b10, Km0])
+    typical = np.array([m10, max(abs(b10), 1e-9), Km0])
+
+    def resid(p):
+        return np.linalg.solve(chol, model(p)[0] - obs)
+
+    def jac(p):
+        return np.linalg.solve(chol, model(p)[1])
+
+    res = optimize.least_squares(resid, p0, jac=jac, method="lm", x_scale=typical)
+    p = res.x
+    if p[0] <= 0 or p[2] <= 0:
+        raise FitError(
+            f"inconsistent data: the best fit has m1 = {p[0]:.3g} kg, Km = {p[2]:.3g} N m/V "
+            f"(both must be > 0); check the metadata of the recordings"
+        )
+    chi2 = float(np.sum(res.fun**2))
+    dof = 2 * n - 3
+    Jw = jac(p)
+    cov_p = np.linalg.inv(Jw.T @ Jw)
+    if dof > 0:
+        cov_p = cov_p * max(1.0, chi2 / dof)
+    m1_u, b1_u, Km_u = correlated_values(p, cov_p)
+
+    # straight-line forms for the student's plot
+    tot_err = np.sqrt(np.diag(cov))
+    w_err, s_err = tot_err[:n], tot_err[n:]
+    pred = model(p)[0]
+    points = pd.DataFrame(
+        {
+            "Kp1": Kp, "m0": m0a, "r0": r0a, "m0_eq": m0_eq,
+            "omega_n": w_nom, "omega_n_err": w_err, "sigma": s_nom, "sigma_err": s_err,
+            "Kp_over_omega2": yk, "Kp_over_omega2_err": 2.0 * Kp / w_nom**3 * w_err,
+        }
+    )
+    with np.errstate(divide="ignore"):
+        points["inv_2sigma"] = 1.0 / (2.0 * s_nom)
+        points["inv_2sigma_err"] = s_err / (2.0 * s_nom**2)
+    points["omega_n_fit"] = pred[:n]
+    points["sigma_fit"] = pred[n:]
+    freq_line = _weighted_line(
+        m0_eq, yk, points["Kp_over_omega2_err"].to_numpy(), "m0_eq", "Kp_over_omega2"
+    )
+    if np.all(s_nom > 0):
+        damp_line = _weighted_line(
+            m0_eq, points["inv_2sigma"].to_numpy(), points["inv_2sigma_err"].to_numpy(),
+            "m0_eq", "inv_2sigma",
+        )
+    else:
+        nan = ufloat(math.nan, math.nan)
+        damp_line = LineFit("m0_eq", "inv_2sigma", nan, nan, nan)
+    return ArmIdentification(
+        m1=m1_u, b1=b1_u, Km=Km_u, covariance=np.array(covariance_matrix([m1_u, b1_u, Km_u])),
+        l1=l1, chi2=chi2, dof=dof, points=points, frequency_line=freq_line,
+        damping_line=damp_line,
+    )
+
+
+def _motion_start(y: np.ndarray) -> int:
+    """Index at which a record that starts held at rest begins to move (0 if it moves at once)."""
+    band = _hysteresis_band(y)
+    moved = np.flatnonzero(np.abs(y - y[0]) > band)
+    return max(int(moved[0]) - 1, 0) if moved.size else 0
+
+
+def identify_arm(
+    recordings: Sequence[Any],
+    l1: float,
+    *,
+    frequency_rel_error: float = 2e-3,
+    damping_rel_error: float = 0.2,
+) -> ArmIdentification:
+    """Identify ``m1, b1, Km`` from arm-oscillation recordings (handout section 2.1).
+
+    Each recording (``labkit.data.Recording`` with ``meta["experiment"] == "arm_oscillation"``,
+    pendulum removed, proportional gain ``Kp1`` in the metadata, optional added mass ``m0``
+    at radius ``r0``) is fitted with :func:`fit_damped_oscillation` on ``theta1`` from the
+    moment it starts to move (a leading stretch held at rest is cut off), then
+    :func:`identify_arm_from_values` fits all ``(omega_n, sigma)`` pairs together; see there for
+    the physics (handout eq. (19), (22)), the weighting and the identifiability condition.
+
+    Parameters
+    ----------
+    recordings : sequence of Recording
+        At least two runs with at least two different added inertias ``m0 r0^2``.
+        ``m0`` missing means no added mass; ``r0`` missing means the mass sits at the tip
+        (``r0 = l1``, as in handout eq. (22)).
+    l1 : float
+        Arm length, m.
+    frequency_rel_error, damping_rel_error : float, optional
+        Systematic relative errors, see :func:`identify_arm_from_values`.
+
+    Returns
+    -------
+    ArmIdentification
+        With :attr:`ArmIdentification.fits` holding each recording's oscillation fit.
+
+    Raises
+    ------
+    FitError
+        A recording of the wrong kind or without ``Kp1``, a fit that fails (the message names
+        the recording), or a set that cannot identify all three parameters.
+    """
+    omegas, sigmas, Kps, m0s, r0s, fits = [], [], [], [], [], []
+    for i, rec in enumerate(recordings):
+        meta = getattr(rec, "meta", None)
+        frame = getattr(rec, "frame", None)
+        if meta is None or frame is None:
+            raise FitError(f"recordings[{i}] is not a Recording (got {type(rec).__name__})")
+        label = f"recordings[{i}] (trial {meta.get('trial', '?')}, source {meta.get('source')!r})"
+        if meta.get("experiment") != "arm_oscillation":
+            raise FitError(
+                f"{label} has experiment {meta.get('experiment')!r}; identify_arm needs "
+                f"'arm_oscillation' runs (pendulum removed, proportional law on the arm)"
+            )
+        if meta.get("Kp1") is None:
+            raise FitError(f"{label} has no Kp1 in its metadata; the gain is needed (V/rad)")
+        m0 = float(meta.get("m0", 0.0) or 0.0)
+        r0 = float(meta.get("r0", l1)) if meta.get("r0") is not None else float(l1)
+        t = frame["t"].to_numpy()
+        y = frame["theta1"].to_numpy()
+        start = _motion_start(y) if y.size > 10 else 0
+        try:
+            fit = fit_damped_oscillation(t[start:], y[start:])
+        except FitError as exc:
+            raise FitError(f"{label}: {exc}") from None
+        omegas.append(fit.omega_n)
+        sigmas.append(fit.sigma)
+        Kps.append(float(meta["Kp1"]))
+        m0s.append(m0)
+        r0s.append(r0)
+        fits.append(fit)
+    result = identify_arm_from_values(
+        omegas, sigmas, Kps, m0s, r0s, l1,
+        frequency_rel_error=frequency_rel_error, damping_rel_error=damping_rel_error,
+    )
+    trials = [getattr(r, "meta", {}).get("trial") for r in recordings]
+    result.points.insert(0, "trial", trials)
+    return dataclasses_replace(result, fits=tuple(fits))
