@@ -1,0 +1,108 @@
+"""PendulumParams: validation on construction and the JSON round trip."""
+
+import json
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from labkit.params import FIELDS, UNITS, PendulumParams, example_params
+
+GOOD = dict(m1=0.03, m2=0.018, l1=0.085, l2=0.086, b1=5e-4, b2=2e-6, Km=0.005)
+
+
+def test_keyword_construction_and_default_g():
+    p = PendulumParams(**GOOD)
+    assert p.g == 9.81
+    assert p.to_dict() == {**GOOD, "g": 9.81}
+    with pytest.raises(TypeError):
+        PendulumParams(0.03, 0.018, 0.085, 0.086, 5e-4, 2e-6, 0.005)  # positional refused
+
+
+def test_frozen():
+    p = PendulumParams(**GOOD)
+    with pytest.raises(AttributeError):
+        p.m1 = 1.0
+
+
+@pytest.mark.parametrize("field", ["m1", "m2", "l1", "l2", "Km", "g"])
+@pytest.mark.parametrize("value", [0.0, -0.1])
+def test_non_positive_mass_length_gain_refused(field, value):
+    with pytest.raises(ValueError, match=rf"PendulumParams\.{field}\b.*> 0.*{value!r}"):
+        PendulumParams(**{**GOOD, field: value})
+
+
+@pytest.mark.parametrize("field", ["b1", "b2"])
+def test_negative_damping_refused_zero_allowed(field):
+    with pytest.raises(ValueError, match=rf"{field}.*negative.*-1e-05"):
+        PendulumParams(**{**GOOD, field: -1e-5})
+    assert getattr(PendulumParams(**{**GOOD, field: 0.0}), field) == 0.0
+
+
+@pytest.mark.parametrize("field", FIELDS)
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_nan_and_infinity_refused(field, value):
+    with pytest.raises(ValueError, match=rf"PendulumParams\.{field}\b.*finite"):
+        PendulumParams(**{**GOOD, field: value})
+
+
+@pytest.mark.parametrize("value", ["0.03", None, True, [0.03], 1j])
+def test_non_numbers_refused_with_type(value):
+    with pytest.raises(ValueError, match=r"m1 .*real number in kg"):
+        PendulumParams(**{**GOOD, "m1": value})
+
+
+def test_numpy_scalars_become_floats():
+    import numpy as np
+
+    p = PendulumParams(**{**GOOD, "m1": np.float32(0.5), "l1": np.int64(1)})
+    assert type(p.m1) is float and type(p.l1) is float
+
+
+@given(
+    st.fixed_dictionaries(
+        {
+            name: st.floats(min_value=1e-9, max_value=1e6, allow_nan=False)
+            if name not in ("b1", "b2")
+            else st.floats(min_value=0.0, max_value=1e3)
+            for name in FIELDS
+        }
+    )
+)
+def test_json_round_trip_exact(values):
+    p = PendulumParams(**values)
+    assert PendulumParams.from_json(p.to_json()) == p
+
+
+def test_json_has_units_and_g_optional():
+    p = example_params()
+    data = json.loads(p.to_json())
+    assert data["units"] == UNITS
+    del data["g"], data["units"]
+    assert PendulumParams.from_json(json.dumps(data)).g == 9.81
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("{not json", r"rig\.json: not valid JSON"),
+        ("[1, 2]", r"rig\.json: expected a JSON object"),
+        (json.dumps({**GOOD, "mass": 1.0}), r"rig\.json: unknown parameter\(s\) mass"),
+        (json.dumps({k: v for k, v in GOOD.items() if k != "Km"}), r"rig\.json: missing Km \(Km in N m/V\)"),
+        (json.dumps({**GOOD, "m1": -1}), r"rig\.json: PendulumParams\.m1"),
+        (json.dumps({**GOOD, "units": {"m1": "g"}}), r"rig\.json: m1 is given in 'g'.*'kg'"),
+    ],
+)
+def test_from_json_errors_name_source_and_key(text, message):
+    with pytest.raises(ValueError, match=message):
+        PendulumParams.from_json(text, source="rig.json")
+
+
+def test_with_validates_and_rejects_unknown():
+    p = example_params()
+    assert p.with_(b1=0.0).b1 == 0.0
+    with pytest.raises(ValueError, match="m2"):
+        p.with_(m2=0.0)
+    with pytest.raises(ValueError, match=r"unknown parameter\(s\) mass"):
+        p.with_(mass=1.0)

@@ -1,0 +1,194 @@
+"""The notebook pipeline: solutions/ -> notebooks/ (labkit.release)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook, new_output
+
+from labkit import release
+
+ROOT = Path(__file__).resolve().parents[1]
+SOLUTIONS = sorted((ROOT / "solutions").glob("*.ipynb"))
+
+
+def read(path):
+    return nbformat.read(str(path), as_version=4)
+
+
+def nbgrader(solution=False, grade=False, points=None, grade_id="x"):
+    meta = {"grade": grade, "grade_id": grade_id, "locked": not solution, "schema_version": 3,
+            "solution": solution, "task": False}
+    if points is not None:
+        meta["points"] = points
+    return {"nbgrader": meta}
+
+
+def tiny_solution():
+    nb = new_notebook(cells=[
+        new_markdown_cell("# Tiny"),
+        new_code_cell("x = 1\nprint(x)", outputs=[new_output("stream", text="1\n")], execution_count=1),
+        new_code_cell("answer = ...\n### BEGIN SOLUTION\nanswer = secret_formula(42)\n### END SOLUTION",
+                      metadata=nbgrader(solution=True, grade_id="ex1")),
+        new_code_cell("print(answer)\n### BEGIN HIDDEN TESTS\nassert hidden_check(answer)\n### END HIDDEN TESTS",
+                      metadata=nbgrader(grade=True, points=1, grade_id="ex1-check")),
+        new_markdown_cell("### BEGIN SOLUTION\nBecause the ratio Km/m1 is all the data show.\n### END SOLUTION",
+                          metadata=nbgrader(solution=True, grade=True, points=1, grade_id="ex2")),
+    ])
+    nb.metadata["kernelspec"] = {"name": "python3", "language": "python", "display_name": "Python 3"}
+    for i, cell in enumerate(nb.cells):
+        cell["id"] = f"c{i}"
+    return nb
+
+
+def test_solutions_exist_and_are_executed_top_to_bottom():
+    assert SOLUTIONS, "no solution notebooks"
+    for path in SOLUTIONS:
+        counts = [c.execution_count for c in read(path).cells if c.cell_type == "code"]
+        assert counts == list(range(1, len(counts) + 1)), f"{path.name}: run it top to bottom"
+
+
+def test_committed_student_notebooks_are_up_to_date():
+    stale = release.release(ROOT / "solutions", ROOT / "notebooks", check=True)
+    assert stale == [], f"run `make notebooks`: stale {stale}"
+    assert sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb")) == [p.name for p in SOLUTIONS]
+
+
+@pytest.mark.parametrize("path", SOLUTIONS, ids=lambda p: p.name)
+def test_student_notebook_leaks_nothing(path):
+    student = read(ROOT / "notebooks" / path.name)
+    assert release.find_leaks(read(path), student) == []
+    text = (ROOT / "notebooks" / path.name).read_text()
+    assert '"outputs": []' in text and "BEGIN SOLUTION" not in text and "HIDDEN TESTS" not in text
+
+
+@pytest.mark.parametrize("path", SOLUTIONS, ids=lambda p: p.name)
+def test_student_notebook_keeps_order_and_prose(path):
+    solution, student = read(path), read(ROOT / "notebooks" / path.name)
+    assert [c.cell_type for c in solution.cells] == [c.cell_type for c in student.cells]
+    assert [c.id for c in solution.cells] == [c.id for c in student.cells]
+    exercises = 0
+    for sol, stu in zip(solution.cells, student.cells, strict=True):
+        meta = sol.metadata.get("nbgrader", {})
+        if meta.get("solution") or "HIDDEN TESTS" in sol.source:
+            exercises += meta.get("solution", False)
+            assert stu.source != sol.source
+            if sol.cell_type == "code" and meta.get("solution"):
+                assert release.CODE_STUB in stu.source
+                assert "= ..." in stu.source, "keep placeholder assignments above the solution region"
+        else:
+            assert stu.source == sol.source
+    assert exercises >= 1
+
+
+def test_find_leaks_catches_each_kind_of_leak():
+    solution = tiny_solution()
+    student = release.student_version(solution, source_name="tiny.ipynb")
+    assert release.find_leaks(solution, student) == []
+    assert "secret_formula" not in nbformat.writes(student)
+    assert "hidden_check" not in nbformat.writes(student)
+    assert "Because the ratio" not in nbformat.writes(student)
+
+    leaky = release.student_version(solution)
+    leaky.cells[1].outputs = [new_output("stream", text="1\n")]
+    assert any("stored output" in p for p in release.find_leaks(solution, leaky))
+
+    leaky = release.student_version(solution)
+    leaky.cells[2].source += "\nanswer = secret_formula(42)"
+    assert any("secret_formula" in p for p in release.find_leaks(solution, leaky))
+
+    leaky = release.student_version(solution)
+    leaky.cells[3].source += "\nassert hidden_check(answer)"
+    assert any("hidden_check" in p for p in release.find_leaks(solution, leaky))
+
+    leaky = release.student_version(solution)
+    leaky.cells[4].source = "Because the ratio Km/m1 is all the data show."
+    assert any("Because the ratio" in p for p in release.find_leaks(solution, leaky))
+
+    leaky = release.student_version(solution)
+    leaky.cells[0].source += "\n### BEGIN SOLUTION"
+    assert any("marker" in p for p in release.find_leaks(solution, leaky))
+
+
+def test_generation_is_deterministic_and_hash_stamped():
+    solution = tiny_solution()
+    a = nbformat.writes(release.student_version(solution, source_name="t"))
+    b = nbformat.writes(release.student_version(solution, source_name="t"))
+    assert a == b
+    assert "generated_sha256" in a
+
+
+def test_solution_region_outside_a_solution_cell_is_refused():
+    nb = tiny_solution()
+    nb.cells[1].source = "### BEGIN SOLUTION\nx = 2\n### END SOLUTION"
+    with pytest.raises(release.ReleaseError, match="tiny.ipynb.*non-solution cell"):
+        release.student_version(nb, source_name="tiny.ipynb")
+    nb = tiny_solution()
+    del nb.cells[3].metadata["nbgrader"]["points"]
+    with pytest.raises(release.ReleaseError, match="grade cell without 'points'"):
+        release.student_version(nb, source_name="tiny.ipynb")
+
+
+def test_release_never_overwrites_student_work_silently(tmp_path):
+    src, dst = tmp_path / "solutions", tmp_path / "notebooks"
+    src.mkdir()
+    nbformat.write(tiny_solution(), str(src / "tiny.ipynb"))
+    assert release.release(src, dst) == ["tiny.ipynb"]
+    assert release.release(src, dst) == []  # up to date: nothing rewritten
+    assert release.release(src, dst, check=True) == []
+
+    # a student answers and saves
+    work = read(dst / "tiny.ipynb")
+    work.cells[2].source = "answer = 42"
+    nbformat.write(work, str(dst / "tiny.ipynb"))
+    saved = (dst / "tiny.ipynb").read_text()
+    # the solution changes; regeneration must not clobber the student's file
+    sol = tiny_solution()
+    sol.cells[0].source = "# Tiny, revised"
+    nbformat.write(sol, str(src / "tiny.ipynb"))
+    assert release.release(src, dst, check=True) == ["tiny.ipynb"]
+    with pytest.raises(release.ReleaseError, match="was changed after it was generated"):
+        release.release(src, dst)
+    assert (dst / "tiny.ipynb").read_text() == saved
+    # --force keeps a backup
+    assert release.release(src, dst, force=True) == ["tiny.ipynb"]
+    backups = list((dst / ".backup").glob("tiny-*.ipynb"))
+    assert len(backups) == 1 and backups[0].read_text() == saved
+    assert "Tiny, revised" in (dst / "tiny.ipynb").read_text()
+
+
+def test_release_errors_name_the_folder(tmp_path):
+    with pytest.raises(release.ReleaseError, match="no solution notebooks"):
+        release.release(tmp_path, tmp_path / "out")
+    (tmp_path / "broken.ipynb").write_text("{not json")
+    with pytest.raises(release.ReleaseError, match=r"broken\.ipynb: not a readable notebook"):
+        release.release(tmp_path, tmp_path / "out")
+
+
+def test_cli_check_exit_status(tmp_path):
+    src = tmp_path / "solutions"
+    src.mkdir()
+    nbformat.write(tiny_solution(), str(src / "tiny.ipynb"))
+    assert release.main([str(src), str(tmp_path / "nb"), "--check"]) == 1
+    assert release.main([str(src), str(tmp_path / "nb")]) == 0
+    assert release.main([str(src), str(tmp_path / "nb"), "--check"]) == 0
+
+
+def test_nbval_strict_mode_catches_a_changed_output(tmp_path):
+    """Guards the suite's own configuration: the sanitize file must not mask real numbers."""
+    nb = new_notebook(cells=[new_code_cell("print(f'{2 * 0.1234:.4f}')", execution_count=1,
+                                           outputs=[new_output("stream", text="0.2468\n")])])
+    nb.metadata["kernelspec"] = {"name": "python3", "language": "python", "display_name": "Python 3"}
+    nbformat.write(nb, str(tmp_path / "n.ipynb"))
+    args = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--nbval",
+            "--nbval-sanitize-with", str(ROOT / "tests" / "nbval_sanitize.cfg"), str(tmp_path / "n.ipynb"),
+            "-c", str(tmp_path / "none.ini"), "--rootdir", str(tmp_path)]
+    (tmp_path / "none.ini").write_text("[pytest]\n")
+    ok = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    nb.cells[0].outputs[0].text = "0.2469\n"
+    nbformat.write(nb, str(tmp_path / "n.ipynb"))
+    bad = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert bad.returncode == 1, bad.stdout + bad.stderr
