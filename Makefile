@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.labkit-installed
 ROOT_FLAG := $(if $(filter 0,$(shell id -u)),--allow-root,)
 
-.PHONY: lab test unit notebook-tests bench notebooks data lock lint clean help
+.PHONY: lab test bench notebooks solutions lock lint clean help
 
 help:
 	@echo "make lab    start JupyterLab on notebooks/ (creates .venv/ on first use)"
@@ -45,3 +45,6 @@ lock: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
+
+solutions: $(STAMP)
+	cd solutions && ../$(VENV)/bin/jupyter nbconvert --to notebook --execute --inplace *.ipynb
