@@ -85,7 +85,8 @@ seed              int          random seed of a simulated run (>= 0)
 ================  ===========  =============================================================
 
 Any other key is kept as text (forward compatible). Text values are single lines; leading
-and trailing spaces are dropped.
+and trailing spaces and trailing commas are dropped (a spreadsheet pads short rows with
+commas), also from values given in Python.
 
 Functions
 ---------
@@ -198,6 +199,7 @@ _NONEMPTY_STR = {"source", "labkit_version"}
 _FILE_KEYS = ("format", "rows")
 FORMAT_ID = "labkit-recording 1"
 _KEY_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_TRAILING = re.compile(r"[\s,]+\Z")  # spreadsheets pad short rows with commas
 _RIG_RE = re.compile(r"[A-Za-z][A-Za-z0-9_-]*:\S.*\Z")
 
 
@@ -252,7 +254,7 @@ def _check_text(key: str, value: Any) -> str:
         raise RecordingError(_bad(key, "text (str)", value))
     if "\n" in value or "\r" in value:
         raise RecordingError(f"metadata {key} must be a single line of text, got {value!r}")
-    return value.strip()
+    return _TRAILING.sub("", value).strip()
 
 
 def _normalize_value(key: str, value: Any) -> Any:
@@ -692,7 +694,7 @@ def _split_meta_line(line: str) -> str:
         if not cells or any(c.strip() for c in cells[1:]):
             raise RecordingError("a quoted metadata line must hold a single cell")
         return cells[0].strip()
-    return line.rstrip().rstrip(",").rstrip()  # spreadsheets pad short rows with commas
+    return _TRAILING.sub("", line)
 
 
 def parse_recording(
@@ -988,8 +990,13 @@ class RecordingWriter:
         self._last_t: float | None = None
         self._last_sync = time.monotonic()
         self._closed = False
-        self._write(head_bytes)
-        os.fsync(self._fh.fileno())
+        try:
+            self._write(head_bytes)
+            os.fsync(self._fh.fileno())
+        except BaseException:
+            self._fh.close()
+            self.path.unlink(missing_ok=True)  # we created it; nothing recorded yet
+            raise
 
     @property
     def rows(self) -> int:
