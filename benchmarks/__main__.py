@@ -28,7 +28,8 @@ def main(argv: list[str]) -> int:
         print(f"== {name}")
         module = importlib.import_module(f"benchmarks.{name}")
         results[name] = bool(module.main())
-    print("== summary: " + ", ".join(f"{n} {'PASS' if ok else 'MISS'}" for n, ok in results.items()))
+    summary = ", ".join(f"{n} {'PASS' if ok else 'MISS'}" for n, ok in results.items())
+    print(f"== summary: {summary}")
     return 0
 
 

@@ -123,8 +123,10 @@ def _compare_matrix(student, truth, allowed, what, samples, other=None) -> None:
             got = _evaluate(student[idx], allowed, f"{what}[{idx[0]}, {idx[1]}]", sample)
             want = complex(truth[idx].subs(_symbol_values(truth[idx], allowed, what, sample)))
             if not _close(got, want):
-                hint = "has the wrong sign" if _close(got, -want) and want != 0 else (
-                    f"should be {want.real:.6g} at {_fmt(sample)}, yours is {got.real:.6g}"
+                hint = (
+                    "has the wrong sign"
+                    if _close(got, -want) and want != 0
+                    else (f"should be {want.real:.6g} at {_fmt(sample)}, yours is {got.real:.6g}")
                 )
                 wrong.append(f"{what}[{idx[0]}, {idx[1]}] {hint}")
                 break
@@ -168,8 +170,12 @@ def down_linearization(A, B) -> CheckResult:
     A_true, B_true = derivation.linearize("down")
     A_up, B_up = derivation.linearize("up")
     samples = _samples(sorted(_MODEL_SYMBOLS))
-    _compare_matrix(_as_matrix(A, (4, 4), "A_down"), A_true, _MODEL_SYMBOLS, "A_down", samples, A_up)
-    _compare_matrix(_as_matrix(B, (4, 1), "B_down"), B_true, _MODEL_SYMBOLS, "B_down", samples, B_up)
+    _compare_matrix(
+        _as_matrix(A, (4, 4), "A_down"), A_true, _MODEL_SYMBOLS, "A_down", samples, A_up
+    )
+    _compare_matrix(
+        _as_matrix(B, (4, 1), "B_down"), B_true, _MODEL_SYMBOLS, "B_down", samples, B_up
+    )
     return CheckResult(name, "correct", "A_down and B_down are correct")
 
 
@@ -203,7 +209,9 @@ def arm_identification(m1, Km, b1) -> CheckResult:
     """
     name = "m1, Km, b1 from two oscillation experiments"
     if _unanswered(m1) or _unanswered(Km) or _unanswered(b1):
-        return CheckResult(name, "unanswered", "not answered yet: fill in m1_expr, Km_expr, b1_expr")
+        return CheckResult(
+            name, "unanswered", "not answered yet: fill in m1_expr, Km_expr, b1_expr"
+        )
     sol = derivation.identification_solution()
     samples = _samples(sorted(_ID_SYMBOLS))
     # the "b" run must be slower (added mass): make omega_b < omega_a in every sample

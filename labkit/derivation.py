@@ -109,7 +109,10 @@ def potential_energy() -> sp.Expr:
 
 @cache
 def generalized_forces() -> sp.Matrix:
-    """Generalized forces, handout eq. (7): ``Q1 = tau - b1 theta1_dot``, ``Q2 = -b2 theta2_dot``."""
+    """Generalized forces, handout eq. (7).
+
+    ``Q1 = tau - b1 theta1_dot`` and ``Q2 = -b2 theta2_dot``, in N m.
+    """
     s = symbols()
     return sp.Matrix([s.tau - s.b1 * s.qd[0], -s.b2 * s.qd[1]])
 
@@ -121,9 +124,7 @@ def lagrange_equations() -> sp.Matrix:
     s = symbols()
     L = kinetic_energy() - potential_energy()  # eq. (1)
     Q = generalized_forces()
-    rows = [
-        sp.diff(L, s.qd[i]).diff(s.t) - sp.diff(L, s.q[i]) - Q[i] for i in range(2)
-    ]
+    rows = [sp.diff(L, s.qd[i]).diff(s.t) - sp.diff(L, s.q[i]) - Q[i] for i in range(2)]
     return sp.Matrix([sp.expand(r) for r in rows])
 
 
@@ -177,7 +178,10 @@ def handout_matrices() -> tuple[sp.Matrix, sp.Matrix, sp.Matrix]:
     th1d, th2d = s.qd
     S, Co = sp.sin(th2), sp.cos(th2)
     M = sp.Matrix(
-        [[l1**2 * (m1 + m2) + l2**2 * m2 * S**2, l1 * l2 * m2 * Co], [l1 * l2 * m2 * Co, l2**2 * m2]]
+        [
+            [l1**2 * (m1 + m2) + l2**2 * m2 * S**2, l1 * l2 * m2 * Co],
+            [l1 * l2 * m2 * Co, l2**2 * m2],
+        ]
     )
     C = sp.Matrix(
         [
@@ -199,7 +203,12 @@ def handout_linearization_up() -> tuple[sp.Matrix, sp.Matrix]:
             [0, 0, 1, 0],
             [0, 0, 0, 1],
             [0, g * m2 / (l1 * m1), -b1 / (l1**2 * m1), -b2 / (l1 * l2 * m1)],
-            [0, g * (m1 + m2) / (l2 * m1), -b1 / (l1 * l2 * m1), -b2 * (m1 + m2) / (l2**2 * m1 * m2)],
+            [
+                0,
+                g * (m1 + m2) / (l2 * m1),
+                -b1 / (l1 * l2 * m1),
+                -b2 * (m1 + m2) / (l2**2 * m1 * m2),
+            ],
         ]
     )
     B = sp.Matrix([0, 0, 1 / (l1**2 * m1), 1 / (l1 * l2 * m1)])

@@ -183,10 +183,14 @@ def energy(p: PendulumParams, x) -> np.ndarray:
     x = _state(x)
     th2, th1d, th2d = x[..., 1], x[..., 2], x[..., 3]
     t1 = 0.5 * p.m1 * p.l1**2 * th1d**2
-    t2 = 0.5 * p.m2 * (
-        (p.l1**2 + p.l2**2 * np.sin(th2) ** 2) * th1d**2
-        + p.l2**2 * th2d**2
-        + 2 * p.l1 * p.l2 * th1d * th2d * np.cos(th2)
+    t2 = (
+        0.5
+        * p.m2
+        * (
+            (p.l1**2 + p.l2**2 * np.sin(th2) ** 2) * th1d**2
+            + p.l2**2 * th2d**2
+            + 2 * p.l1 * p.l2 * th1d * th2d * np.cos(th2)
+        )
     )
     v = p.m2 * p.g * p.l2 * (1 - np.cos(th2))
     return t1 + t2 + v

@@ -184,8 +184,7 @@ class PendulumParams:
 
 def _unknown_message(unknown: set[str]) -> str:
     return (
-        f"unknown parameter(s) {', '.join(sorted(unknown))}; "
-        f"PendulumParams has {', '.join(FIELDS)}"
+        f"unknown parameter(s) {', '.join(sorted(unknown))}; PendulumParams has {', '.join(FIELDS)}"
     )
 
 

@@ -252,11 +252,17 @@ def release(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m labkit.release", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m labkit.release", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("src", nargs="?", default="solutions")
     parser.add_argument("dst", nargs="?", default="notebooks")
-    parser.add_argument("--check", action="store_true", help="report stale notebooks, write nothing")
-    parser.add_argument("--force", action="store_true", help="replace edited notebooks (after a backup)")
+    parser.add_argument(
+        "--check", action="store_true", help="report stale notebooks, write nothing"
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="replace edited notebooks (after a backup)"
+    )
     args = parser.parse_args(argv)
     try:
         changed = release(args.src, args.dst, check=args.check, force=args.force)

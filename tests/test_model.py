@@ -10,14 +10,22 @@ from labkit.params import PendulumParams
 P = example_params()
 RNG = np.random.default_rng(7)
 STATES = np.column_stack(
-    [RNG.uniform(-3, 3, 20), RNG.uniform(-np.pi, np.pi, 20), RNG.normal(0, 3, 20), RNG.normal(0, 5, 20)]
+    [
+        RNG.uniform(-3, 3, 20),
+        RNG.uniform(-np.pi, np.pi, 20),
+        RNG.normal(0, 3, 20),
+        RNG.normal(0, 5, 20),
+    ]
 )
 
 
 def numerical_jacobian(p, x0, h=1e-6):
     """Central differences of model.dynamics in x and in tau."""
     A = np.column_stack(
-        [(model.dynamics(p, x0 + h * e) - model.dynamics(p, x0 - h * e)) / (2 * h) for e in np.eye(4)]
+        [
+            (model.dynamics(p, x0 + h * e) - model.dynamics(p, x0 - h * e)) / (2 * h)
+            for e in np.eye(4)
+        ]
     )
     B = (model.dynamics(p, x0, h) - model.dynamics(p, x0, -h)) / (2 * h)
     return A, B[:, None]
@@ -39,7 +47,12 @@ def test_linearize_up_is_handout_eq_16():
             [0, 0, 1, 0],
             [0, 0, 0, 1],
             [0, g * m2 / (l1 * m1), -b1 / (l1**2 * m1), -b2 / (l1 * l2 * m1)],
-            [0, g * (m1 + m2) / (l2 * m1), -b1 / (l1 * l2 * m1), -b2 * (m1 + m2) / (l2**2 * m1 * m2)],
+            [
+                0,
+                g * (m1 + m2) / (l2 * m1),
+                -b1 / (l1 * l2 * m1),
+                -b2 * (m1 + m2) / (l2**2 * m1 * m2),
+            ],
         ]
     )
     B16 = np.array([[0], [0], [1 / (l1**2 * m1)], [1 / (l1 * l2 * m1)]])
@@ -140,8 +153,14 @@ def test_bad_about_and_input():
 def test_energy_and_vertical_momentum_conserved_without_damping(x0):
     p = P.with_(b1=0.0, b2=0.0)
     sol = solve_ivp(
-        lambda t, x: model.dynamics(p, x), (0, 5), x0, method="DOP853", rtol=1e-11, atol=1e-12,
-        dense_output=False, t_eval=np.linspace(0, 5, 201),
+        lambda t, x: model.dynamics(p, x),
+        (0, 5),
+        x0,
+        method="DOP853",
+        rtol=1e-11,
+        atol=1e-12,
+        dense_output=False,
+        t_eval=np.linspace(0, 5, 201),
     )
     assert sol.success
     X = sol.y.T

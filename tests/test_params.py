@@ -89,7 +89,10 @@ def test_json_has_units_and_g_optional():
         ("{not json", r"rig\.json: not valid JSON"),
         ("[1, 2]", r"rig\.json: expected a JSON object"),
         (json.dumps({**GOOD, "mass": 1.0}), r"rig\.json: unknown parameter\(s\) mass"),
-        (json.dumps({k: v for k, v in GOOD.items() if k != "Km"}), r"rig\.json: missing Km \(Km in N m/V\)"),
+        (
+            json.dumps({k: v for k, v in GOOD.items() if k != "Km"}),
+            r"rig\.json: missing Km \(Km in N m/V\)",
+        ),
         (json.dumps({**GOOD, "m1": -1}), r"rig\.json: PendulumParams\.m1"),
         (json.dumps({**GOOD, "units": {"m1": "g"}}), r"rig\.json: m1 is given in 'g'.*'kg'"),
     ],

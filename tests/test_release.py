@@ -19,25 +19,47 @@ def read(path):
 
 
 def nbgrader(solution=False, grade=False, points=None, grade_id="x"):
-    meta = {"grade": grade, "grade_id": grade_id, "locked": not solution, "schema_version": 3,
-            "solution": solution, "task": False}
+    meta = {
+        "grade": grade,
+        "grade_id": grade_id,
+        "locked": not solution,
+        "schema_version": 3,
+        "solution": solution,
+        "task": False,
+    }
     if points is not None:
         meta["points"] = points
     return {"nbgrader": meta}
 
 
 def tiny_solution():
-    nb = new_notebook(cells=[
-        new_markdown_cell("# Tiny"),
-        new_code_cell("x = 1\nprint(x)", outputs=[new_output("stream", text="1\n")], execution_count=1),
-        new_code_cell("answer = ...\n### BEGIN SOLUTION\nanswer = secret_formula(42)\n### END SOLUTION",
-                      metadata=nbgrader(solution=True, grade_id="ex1")),
-        new_code_cell("print(answer)\n### BEGIN HIDDEN TESTS\nassert hidden_check(answer)\n### END HIDDEN TESTS",
-                      metadata=nbgrader(grade=True, points=1, grade_id="ex1-check")),
-        new_markdown_cell("### BEGIN SOLUTION\nBecause the ratio Km/m1 is all the data show.\n### END SOLUTION",
-                          metadata=nbgrader(solution=True, grade=True, points=1, grade_id="ex2")),
-    ])
-    nb.metadata["kernelspec"] = {"name": "python3", "language": "python", "display_name": "Python 3"}
+    nb = new_notebook(
+        cells=[
+            new_markdown_cell("# Tiny"),
+            new_code_cell(
+                "x = 1\nprint(x)", outputs=[new_output("stream", text="1\n")], execution_count=1
+            ),
+            new_code_cell(
+                "answer = ...\n### BEGIN SOLUTION\nanswer = secret_formula(42)\n### END SOLUTION",
+                metadata=nbgrader(solution=True, grade_id="ex1"),
+            ),
+            new_code_cell(
+                "print(answer)\n### BEGIN HIDDEN TESTS\n"
+                "assert hidden_check(answer)\n### END HIDDEN TESTS",
+                metadata=nbgrader(grade=True, points=1, grade_id="ex1-check"),
+            ),
+            new_markdown_cell(
+                "### BEGIN SOLUTION\nBecause the ratio Km/m1 is all the data show.\n"
+                "### END SOLUTION",
+                metadata=nbgrader(solution=True, grade=True, points=1, grade_id="ex2"),
+            ),
+        ]
+    )
+    nb.metadata["kernelspec"] = {
+        "name": "python3",
+        "language": "python",
+        "display_name": "Python 3",
+    }
     for i, cell in enumerate(nb.cells):
         cell["id"] = f"c{i}"
     return nb
@@ -53,7 +75,9 @@ def test_solutions_exist_and_are_executed_top_to_bottom():
 def test_committed_student_notebooks_are_up_to_date():
     stale = release.release(ROOT / "solutions", ROOT / "notebooks", check=True)
     assert stale == [], f"run `make notebooks`: stale {stale}"
-    assert sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb")) == [p.name for p in SOLUTIONS]
+    assert sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb")) == [
+        p.name for p in SOLUTIONS
+    ]
 
 
 @pytest.mark.parametrize("path", SOLUTIONS, ids=lambda p: p.name)
@@ -77,7 +101,9 @@ def test_student_notebook_keeps_order_and_prose(path):
             assert stu.source != sol.source
             if sol.cell_type == "code" and meta.get("solution"):
                 assert release.CODE_STUB in stu.source
-                assert "= ..." in stu.source, "keep placeholder assignments above the solution region"
+                assert "= ..." in stu.source, (
+                    "keep placeholder assignments above the solution region"
+                )
         else:
             assert stu.source == sol.source
     assert exercises >= 1
@@ -178,13 +204,37 @@ def test_cli_check_exit_status(tmp_path):
 
 def test_nbval_strict_mode_catches_a_changed_output(tmp_path):
     """Guards the suite's own configuration: the sanitize file must not mask real numbers."""
-    nb = new_notebook(cells=[new_code_cell("print(f'{2 * 0.1234:.4f}')", execution_count=1,
-                                           outputs=[new_output("stream", text="0.2468\n")])])
-    nb.metadata["kernelspec"] = {"name": "python3", "language": "python", "display_name": "Python 3"}
+    nb = new_notebook(
+        cells=[
+            new_code_cell(
+                "print(f'{2 * 0.1234:.4f}')",
+                execution_count=1,
+                outputs=[new_output("stream", text="0.2468\n")],
+            )
+        ]
+    )
+    nb.metadata["kernelspec"] = {
+        "name": "python3",
+        "language": "python",
+        "display_name": "Python 3",
+    }
     nbformat.write(nb, str(tmp_path / "n.ipynb"))
-    args = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--nbval",
-            "--nbval-sanitize-with", str(ROOT / "tests" / "nbval_sanitize.cfg"), str(tmp_path / "n.ipynb"),
-            "-c", str(tmp_path / "none.ini"), "--rootdir", str(tmp_path)]
+    args = [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-q",
+        "-p",
+        "no:cacheprovider",
+        "--nbval",
+        "--nbval-sanitize-with",
+        str(ROOT / "tests" / "nbval_sanitize.cfg"),
+        str(tmp_path / "n.ipynb"),
+        "-c",
+        str(tmp_path / "none.ini"),
+        "--rootdir",
+        str(tmp_path),
+    ]
     (tmp_path / "none.ini").write_text("[pytest]\n")
     ok = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert ok.returncode == 0, ok.stdout + ok.stderr
