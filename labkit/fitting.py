@@ -81,13 +81,9 @@ def _as_series(t: Any, y: Any, what: str = "y") -> tuple[np.ndarray, np.ndarray]
     except (TypeError, ValueError) as exc:
         raise FitError(f"t and {what} must be numeric arrays: {exc}") from None
     if t.ndim != 1 or y.ndim != 1:
-        raise FitError(
-            f"t and {what} must be 1-D arrays, got shapes {t.shape} and {y.shape}"
-        )
+        raise FitError(f"t and {what} must be 1-D arrays, got shapes {t.shape} and {y.shape}")
     if t.size != y.size:
-        raise FitError(
-            f"mismatched lengths: t has {t.size} samples but {what} has {y.size}"
-        )
+        raise FitError(f"mismatched lengths: t has {t.size} samples but {what} has {y.size}")
     for name, arr in (("t", t), (what, y)):
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
@@ -913,8 +909,17 @@ def fit_friction_models(
         w, s, b, _, _, c = correlated_values(p, cov)
         wn2 = w**2 + s**2
         return FrictionFit(
-            model=name, omega=w, sigma=s, coulomb_accel=b * wn2, coulomb_band=b, offset=c,
-            rss=rss, n=n, n_params=k, aic=_aicc(rss, n, k), params=tuple(float(x) for x in p),
+            model=name,
+            omega=w,
+            sigma=s,
+            coulomb_accel=b * wn2,
+            coulomb_band=b,
+            offset=c,
+            rss=rss,
+            n=n,
+            n_params=k,
+            aic=_aicc(rss, n, k),
+            params=tuple(float(x) for x in p),
         )
 
     fits = {}
@@ -1214,9 +1219,16 @@ def identify_arm_from_values(
     pred = model(p)[0]
     points = pd.DataFrame(
         {
-            "Kp1": Kp, "m0": m0a, "r0": r0a, "m0_eq": m0_eq,
-            "omega_n": w_nom, "omega_n_err": w_err, "sigma": s_nom, "sigma_err": s_err,
-            "Kp_over_omega2": yk, "Kp_over_omega2_err": 2.0 * Kp / w_nom**3 * w_err,
+            "Kp1": Kp,
+            "m0": m0a,
+            "r0": r0a,
+            "m0_eq": m0_eq,
+            "omega_n": w_nom,
+            "omega_n_err": w_err,
+            "sigma": s_nom,
+            "sigma_err": s_err,
+            "Kp_over_omega2": yk,
+            "Kp_over_omega2_err": 2.0 * Kp / w_nom**3 * w_err,
         }
     )
     with np.errstate(divide="ignore"):
@@ -1229,15 +1241,25 @@ def identify_arm_from_values(
     )
     if np.all(s_nom > 0):
         damp_line = _weighted_line(
-            m0_eq, points["inv_2sigma"].to_numpy(), points["inv_2sigma_err"].to_numpy(),
-            "m0_eq", "inv_2sigma",
+            m0_eq,
+            points["inv_2sigma"].to_numpy(),
+            points["inv_2sigma_err"].to_numpy(),
+            "m0_eq",
+            "inv_2sigma",
         )
     else:
         nan = ufloat(math.nan, math.nan)
         damp_line = LineFit("m0_eq", "inv_2sigma", nan, nan, nan)
     return ArmIdentification(
-        m1=m1_u, b1=b1_u, Km=Km_u, covariance=np.array(covariance_matrix([m1_u, b1_u, Km_u])),
-        l1=l1, chi2=chi2, dof=dof, points=points, frequency_line=freq_line,
+        m1=m1_u,
+        b1=b1_u,
+        Km=Km_u,
+        covariance=np.array(covariance_matrix([m1_u, b1_u, Km_u])),
+        l1=l1,
+        chi2=chi2,
+        dof=dof,
+        points=points,
+        frequency_line=freq_line,
         damping_line=damp_line,
     )
 
@@ -1317,8 +1339,14 @@ def identify_arm(
         r0s.append(r0)
         fits.append(fit)
     result = identify_arm_from_values(
-        omegas, sigmas, Kps, m0s, r0s, l1,
-        frequency_rel_error=frequency_rel_error, damping_rel_error=damping_rel_error,
+        omegas,
+        sigmas,
+        Kps,
+        m0s,
+        r0s,
+        l1,
+        frequency_rel_error=frequency_rel_error,
+        damping_rel_error=damping_rel_error,
     )
     trials = [getattr(r, "meta", {}).get("trial") for r in recordings]
     result.points.insert(0, "trial", trials)
@@ -1466,9 +1494,7 @@ class PendulumDamping:
         return self.inertia * self.friction.best_fit.coulomb_accel
 
 
-def _fit_turning_points(
-    tk: np.ndarray, pk: np.ndarray
-) -> tuple[dict, UFloat, float]:
+def _fit_turning_points(tk: np.ndarray, pk: np.ndarray) -> tuple[dict, UFloat, float]:
     """Friction fits of the turning points of a nonlinear swing (see :func:`pendulum_damping`)."""
     count = pk.size
     alt = np.where(np.arange(count) % 2 == 0, 1.0, -1.0)
@@ -1538,8 +1564,12 @@ def _fit_turning_points(
                     return ((pred[1:] - pred[0]) / h[:, None]).T
 
                 res = optimize.least_squares(
-                    resid, x0, jac=jac, bounds=(lo, np.full(len(free), np.inf)),
-                    x_scale=typical, method="trf",
+                    resid,
+                    x0,
+                    jac=jac,
+                    bounds=(lo, np.full(len(free), np.inf)),
+                    x_scale=typical,
+                    method="trf",
                 )
                 if best is None or res.cost < best[1].cost:
                     best = (full, res)
@@ -1685,9 +1715,14 @@ def pendulum_damping(
         amps = np.abs(pk - v.offset.n)
         used = amps[tk >= t_start]
         return PendulumDamping(
-            b2=2.0 * inertia * v.sigma, sigma=v.sigma, omega0=v.omega_n,
-            l2_from_frequency=g / v.omega_n**2, offset=v.offset, friction=sel,
-            inertia=inertia, method=method,
+            b2=2.0 * inertia * v.sigma,
+            sigma=v.sigma,
+            omega0=v.omega_n,
+            l2_from_frequency=g / v.omega_n**2,
+            offset=v.offset,
+            friction=sel,
+            inertia=inertia,
+            method=method,
             amplitude_range=(float(used.max()), float(used.min())),
             turning_points=pd.DataFrame({"t": tk, "angle": pk, "amplitude": amps}),
         )
@@ -1707,8 +1742,16 @@ def pendulum_damping(
     for name, (p, cov, rss, k) in fits_raw.items():
         a0u, cu, su, fu = correlated_values(p, cov)
         fits[name] = FrictionFit(
-            model=name, omega=omega0, sigma=su, coulomb_accel=fu, coulomb_band=fu / w0**2,
-            offset=cu, rss=rss, n=pk.size, n_params=k, aic=_aicc(rss, pk.size, k),
+            model=name,
+            omega=omega0,
+            sigma=su,
+            coulomb_accel=fu,
+            coulomb_band=fu / w0**2,
+            offset=cu,
+            rss=rss,
+            n=pk.size,
+            n_params=k,
+            aic=_aicc(rss, pk.size, k),
             params=tuple(float(x) for x in p),
         )
     sel = _select(fits, "turning points of the whole swing, nonlinear pendulum")
@@ -1722,9 +1765,15 @@ def pendulum_damping(
             )
     amps = np.abs(pk - visc.offset.n)
     return PendulumDamping(
-        b2=2.0 * inertia * visc.sigma, sigma=visc.sigma, omega0=omega0,
-        l2_from_frequency=g / omega0**2, offset=visc.offset, friction=sel, inertia=inertia,
-        method=method, amplitude_range=(float(amps.max()), float(amps.min())),
+        b2=2.0 * inertia * visc.sigma,
+        sigma=visc.sigma,
+        omega0=omega0,
+        l2_from_frequency=g / omega0**2,
+        offset=visc.offset,
+        friction=sel,
+        inertia=inertia,
+        method=method,
+        amplitude_range=(float(amps.max()), float(amps.min())),
         turning_points=pd.DataFrame({"t": tk, "angle": pk, "amplitude": amps}),
         dropped=dropped,
     )
@@ -1767,8 +1816,14 @@ def identify_pendulum_damping(
         raise FitError(f"{label} has no pendulum angle theta2 (pendulum: false)")
     try:
         return pendulum_damping(
-            frame["t"].to_numpy(), frame["theta2"].to_numpy(), m2, l2,
-            method=method, max_amplitude=max_amplitude, g=g, drop_release=drop_release,
+            frame["t"].to_numpy(),
+            frame["theta2"].to_numpy(),
+            m2,
+            l2,
+            method=method,
+            max_amplitude=max_amplitude,
+            g=g,
+            drop_release=drop_release,
         )
     except FitError as exc:
         raise FitError(f"{label}: {exc}") from None
