@@ -697,6 +697,116 @@ def _split_meta_line(line: str) -> str:
     return _TRAILING.sub("", line)
 
 
+class _Lines:
+    """The lines of a file being parsed, with its name for error messages."""
+
+    def __init__(self, data: bytes, name: str) -> None:
+        self.name = name
+        self.raw = data.split(b"\n")
+        self.unterminated = self.raw[-1] != b""  # the last line has no line break
+        if not self.unterminated:
+            self.raw.pop()
+        self.n = len(self.raw)
+
+    def err(self, message: str, line: int | None = None) -> RecordingError:
+        """A RecordingError naming the file and (1-based) ``line``."""
+        return RecordingError(message, path=self.name, line=line)
+
+    def is_cut(self, i: int) -> bool:
+        """Whether line ``i`` (0-based) is the last one and lacks its line break."""
+        return self.unterminated and i == self.n - 1
+
+    def text(self, i: int) -> str | None:
+        """Line ``i`` (0-based) as text; None if it is the cut-off last line and not UTF-8."""
+        try:
+            return self.raw[i].decode("utf-8").removesuffix("\r")
+        except UnicodeDecodeError as exc:
+            if self.is_cut(i):
+                return None
+            message = f"not UTF-8 text ({exc.reason} at column {exc.start + 1})"
+            raise self.err(message, i + 1) from None
+
+
+def _parse_meta_value(key: str, value_text: str) -> Any:
+    """In-memory value of one metadata line's value, file keys included."""
+    if key == "format":
+        if " ".join(value_text.split()) != FORMAT_ID:
+            raise RecordingError(
+                f"format must be {FORMAT_ID!r} (this labkit reads version 1), got {value_text!r}"
+            )
+        return FORMAT_ID
+    if key == "rows":
+        if not _INT_RE.match(value_text) or int(value_text) < 0:
+            raise RecordingError(f"rows must be a whole number >= 0, got {value_text!r}")
+        return int(value_text)
+    return _normalize_value(key, _parse_value(key, value_text))
+
+
+def _parse_metadata(lines: _Lines) -> tuple[dict[str, Any], dict[str, int], int]:
+    """Metadata values (file keys included), the line of each key, and the header's index."""
+    values: dict[str, Any] = {}
+    key_line: dict[str, int] = {}
+    for i in range(lines.n):
+        text = lines.text(i)
+        if text is None:
+            raise lines.err("the file ends in the middle of this line (truncated, no data)", i + 1)
+        stripped = text.strip()
+        if not stripped or stripped == "#":
+            continue
+        if not (stripped.startswith("#") or stripped.startswith('"#')):
+            return values, key_line, i
+        try:
+            body = _split_meta_line(stripped)
+        except RecordingError as exc:
+            raise lines.err(str(exc), i + 1) from None
+        m = re.match(r"#\s*([^:]*?)\s*:(.*)\Z", body)
+        if m is None:
+            raise lines.err(f"expected a metadata line '# key: value', got {text!r}", i + 1)
+        key, value_text = m.group(1), m.group(2).strip()
+        if not _KEY_RE.match(key):
+            raise lines.err(
+                f"metadata key {key!r} is not valid: use letters, digits and _ "
+                "(not starting with a digit)",
+                i + 1,
+            )
+        if key in key_line:
+            raise lines.err(
+                f"metadata key {key} appears twice (first on line {key_line[key]})", i + 1
+            )
+        try:
+            values[key] = _parse_meta_value(key, value_text)
+        except RecordingError as exc:
+            raise lines.err(str(exc), i + 1) from None
+        key_line[key] = i + 1
+    raise lines.err(
+        "no column header after the metadata (the file is truncated or has no data); "
+        "expected a line like " + ",".join(COLUMNS)
+    )
+
+
+def _row_problem(text: str, names: list[str]) -> tuple[list[float] | None, str | None]:
+    """Parse one data line: (values, None), or (None, what is wrong)."""
+    cells = text.split(",")
+    if len(cells) != len(names):
+        return None, f"has {len(cells)} cells, expected {len(names)} ({','.join(names)})"
+    try:
+        if "_" in text or not text.isascii():  # float() would take 1_000 and other digits
+            raise ValueError
+        return [float(c) for c in cells], None
+    except ValueError:
+        pass
+    for name, cell in zip(names, cells, strict=True):
+        try:
+            if "_" in cell or not cell.isascii():
+                raise ValueError
+            float(cell)
+        except ValueError:
+            if not cell.strip():
+                return None, f"column {name} is empty"
+            return None, f"column {name}: {cell.strip()!r} is not a number"
+    raise AssertionError("unreachable: some cell failed to parse")  # pragma: no cover
+
+
 def parse_recording(
     data: bytes | str, *, name: str = "<string>", allow_incomplete: bool = False
 ) -> Recording:
@@ -722,185 +832,96 @@ def parse_recording(
     ------
     RecordingError
         On any problem; the message names ``name``, the line and what is wrong.
+
+    Notes
+    -----
+    The last line counts as cut off (truncated) if it has no line break and either does
+    not parse, or the file was written by labkit (it has a ``rows`` line or is marked
+    ``incomplete``: labkit ends every line with a line break). A hand-written file may
+    lack the final line break.
     """
     if isinstance(data, str):
         data = data.encode("utf-8", errors="surrogatepass")
     if not isinstance(data, bytes | bytearray):
         raise TypeError(f"parse_recording needs bytes or str, got {type(data).__name__}")
-    data = bytes(data)
-    if data.startswith(b"\xef\xbb\xbf"):
-        data = data[3:]
+    data = bytes(data).removeprefix(b"\xef\xbb\xbf")
     if not data.strip():
         raise RecordingError("the file is empty", path=name)
-    raw = data.split(b"\n")
-    unterminated = raw[-1] != b""  # the last line has no line break
-    if not unterminated:
-        raw.pop()
-    n_lines = len(raw)
+    lines = _Lines(data, name)
 
-    def err(message: str, line: int | None = None) -> RecordingError:
-        return RecordingError(message, path=name, line=line)
-
-    def decode(i: int) -> str | None:
-        """Line i (0-based) as text; None if it is the cut-off last line and not UTF-8."""
-        try:
-            return raw[i].decode("utf-8").removesuffix("\r")
-        except UnicodeDecodeError as exc:
-            if i == n_lines - 1 and unterminated:
-                return None
-            raise err(f"not UTF-8 text ({exc.reason} at column {exc.start + 1})", i + 1) from None
-
-    # --- metadata
-    values: dict[str, Any] = {}
-    key_line: dict[str, int] = {}
-    file_keys: dict[str, Any] = {}
-    i = 0
-    header: str | None = None
-    while i < n_lines:
-        text = decode(i)
-        if text is None:
-            raise err("the file ends in the middle of this line (truncated, no data)", i + 1)
-        stripped = text.strip()
-        if not stripped or stripped == "#":
-            i += 1
-            continue
-        if not (stripped.startswith("#") or stripped.startswith('"#')):
-            header = stripped
-            break
-        try:
-            body = _split_meta_line(stripped)
-        except RecordingError as exc:
-            raise err(str(exc), i + 1) from None
-        m = re.match(r"#\s*([^:]*?)\s*:(.*)\Z", body)
-        if m is None:
-            raise err(f"expected a metadata line '# key: value', got {text!r}", i + 1)
-        key, value_text = m.group(1), m.group(2).strip()
-        if not _KEY_RE.match(key):
-            raise err(
-                f"metadata key {key!r} is not valid: use letters, digits and _ "
-                "(not starting with a digit)",
-                i + 1,
-            )
-        if key in key_line:
-            raise err(f"metadata key {key} appears twice (first on line {key_line[key]})", i + 1)
-        try:
-            if key == "format":
-                if " ".join(value_text.split()) != FORMAT_ID:
-                    raise RecordingError(
-                        f"format must be {FORMAT_ID!r} (this labkit reads version 1), "
-                        f"got {value_text!r}"
-                    )
-                file_keys["format"] = value_text
-            elif key == "rows":
-                if not _INT_RE.match(value_text) or int(value_text) < 0:
-                    raise RecordingError(f"rows must be a whole number >= 0, got {value_text!r}")
-                file_keys["rows"] = int(value_text)
-            else:
-                values[key] = _normalize_value(key, _parse_value(key, value_text))
-        except RecordingError as exc:
-            raise err(str(exc), i + 1) from None
-        key_line[key] = i + 1
-        i += 1
-    if header is None:
-        raise err(
-            "no column header after the metadata (the file is truncated or has no data); "
-            "expected a line like " + ",".join(COLUMNS)
-        )
-    header_line = i + 1
+    # --- metadata and header
+    values, key_line, h = _parse_metadata(lines)
+    declared = values.pop("rows", None)
+    values.pop("format", None)
     try:
         meta = _normalize_meta(values)
     except RecordingError as exc:
-        raise err(str(exc)) from None
-    if unterminated and i == n_lines - 1:
-        raise err("the file ends inside the column header (truncated, no data)", header_line)
-
-    # --- header
+        raise lines.err(str(exc)) from None
+    header = lines.text(h).strip()
+    if lines.is_cut(h):
+        raise lines.err("the file ends inside the column header (truncated, no data)", h + 1)
     names = [c.strip() for c in header.split(",")]
     try:
         _check_columns(names, meta["pendulum"])
     except RecordingError as exc:
-        raise err(f"bad column header {header!r}: {exc}", header_line) from None
-    ncol = len(names)
+        raise lines.err(f"bad column header {header!r}: {exc}", h + 1) from None
 
     # --- data rows
-    marked_partial = meta.get("incomplete", False)
-    declared = file_keys.get("rows")
+    labkit_written = meta.get("incomplete", False) or declared is not None
     rows: list[list[float]] = []
     row_lines: list[int] = []
-    truncated_line: int | None = None
-    for i in range(header_line, n_lines):
-        is_last_cut = unterminated and i == n_lines - 1
-        text = decode(i)
+    cut_line: int | None = None
+    for i in range(h + 1, lines.n):
+        text = lines.text(i)
         if text is None:
-            truncated_line = i + 1
+            cut_line = i + 1
             break
         if not text.strip():
             continue
-        cells = text.split(",")
-        problem = None
-        if len(cells) != ncol:
-            problem = f"has {len(cells)} cells, expected {ncol} ({','.join(names)})"
-        else:
-            try:
-                if "_" in text:
-                    raise ValueError
-                row = [float(c) for c in cells]
-            except ValueError:
-                for c, cell in zip(names, cells, strict=True):
-                    try:
-                        if "_" in cell:
-                            raise ValueError
-                        float(cell)
-                    except ValueError:
-                        problem = (
-                            f"column {c} is empty" if not cell.strip()
-                            else f"column {c}: {cell.strip()!r} is not a number"
-                        )
-                        break
-        if is_last_cut and (problem is not None or marked_partial or declared is not None):
-            truncated_line = i + 1
+        row, problem = _row_problem(text, names)
+        if lines.is_cut(i) and (problem is not None or labkit_written):
+            cut_line = i + 1
             break
         if problem is not None:
-            raise err(f"data row {problem}", i + 1)
+            raise lines.err(f"data row {problem}", i + 1)
         rows.append(row)
         row_lines.append(i + 1)
 
+    # --- truncation
     n = len(rows)
-    short = declared is not None and n < declared
     if declared is not None and n > declared:
-        raise err(
+        raise lines.err(
             f"the file declares rows: {declared} but has {n} data rows "
             f"(edited by hand? correct or delete the rows line, line {key_line['rows']})"
         )
-    if truncated_line is not None or short:
+    if cut_line is not None or (declared is not None and n < declared):
         if not allow_incomplete:
-            if truncated_line is not None:
+            if cut_line is not None:
                 what = "the file ends in the middle of this line (it is truncated"
-                what += ", and marked incomplete)" if marked_partial else ")"
-                line = truncated_line
+                what += ", and marked incomplete)" if meta.get("incomplete") else ")"
             else:
                 what = (
                     f"the file declares rows: {declared} but has only {n} data rows "
                     "(it is truncated)"
                 )
-                line = None
-            raise err(
+            raise lines.err(
                 f"{what}; load it with allow_incomplete=True to get the {n} complete rows",
-                line,
+                cut_line,
             )
         meta["incomplete"] = True
     if n < 2:
-        raise err(f"a recording needs at least 2 data rows, the file has {n}")
+        raise lines.err(f"a recording needs at least 2 data rows, the file has {n}")
 
+    # --- values
     array = np.array(rows, dtype=np.float64)
     bad = _first_bad_row(array, tuple(names))
     if bad is not None:
         row_index, message = bad.split("|", 1)
-        raise err(message, row_lines[int(row_index)])
+        raise lines.err(message, row_lines[int(row_index)])
     try:
         return Recording(pd.DataFrame(array, columns=names), meta)
     except RecordingError as exc:  # not expected after the checks above
-        raise err(str(exc)) from None
+        raise lines.err(str(exc)) from None
 
 
 def load_recording(path: str | os.PathLike, *, allow_incomplete: bool = False) -> Recording:
