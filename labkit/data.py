@@ -707,6 +707,10 @@ class _Lines:
         if not self.unterminated:
             self.raw.pop()
         self.n = len(self.raw)
+        try:  # fast path: the whole file is UTF-8 (0x0A never occurs inside a UTF-8 sequence)
+            self.decoded: list[str] | None = data.decode("utf-8").split("\n")[: self.n]
+        except UnicodeDecodeError:
+            self.decoded = None
 
     def err(self, message: str, line: int | None = None) -> RecordingError:
         """A RecordingError naming the file and (1-based) ``line``."""
@@ -718,6 +722,8 @@ class _Lines:
 
     def text(self, i: int) -> str | None:
         """Line ``i`` (0-based) as text; None if it is the cut-off last line and not UTF-8."""
+        if self.decoded is not None:
+            return self.decoded[i].removesuffix("\r")
         try:
             return self.raw[i].decode("utf-8").removesuffix("\r")
         except UnicodeDecodeError as exc:
