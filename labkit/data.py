@@ -45,11 +45,18 @@ Rules
    required. No other columns are allowed. Angles follow the handout (eq. (3)): ``theta2 = 0``
    hanging down, ``pi`` upright.
 3. Then one row per sample: decimal numbers (``1.5``, ``-2e-3``), all finite, ``t`` strictly
-   increasing; at least 2 rows. Every line ends with a line break (``\\n`` or ``\\r\\n``).
+   increasing; at least 2 rows. Blank lines are ignored. Lines end with ``\\n`` or
+   ``\\r\\n``; labkit ends every line with one, a hand-written file may omit the last.
 4. Two keys describe the file rather than the run and are not part of ``Recording.meta``:
    ``format`` (``labkit-recording 1``; optional, checked if present) and ``rows`` (optional;
    labkit writes it, and a file with fewer data rows than it declares is reported as
    truncated).
+5. Truncated files. A recording being written by :class:`RecordingWriter` carries
+   ``incomplete: true`` (and no ``rows``) until it is closed cleanly, so a crash leaves a
+   valid partial recording. If a file written by labkit is cut in the middle of a line, or
+   has fewer rows than ``rows`` says, :func:`load_recording` refuses it, naming the line,
+   and ``load_recording(path, allow_incomplete=True)`` returns the complete rows with
+   ``meta["incomplete"] = True``.
 
 The file opens in a spreadsheet (the metadata lands in column A) and in pandas:
 ``pandas.read_csv(path, comment="#")``.
