@@ -214,13 +214,14 @@ def _pencil_guess(x: np.ndarray, dt: float, omega_fft: float) -> tuple[float, fl
     """
     n = x.size
     period = 2 * math.pi / omega_fft / dt if omega_fft > 0 else n
-    stride = max(1, min(math.ceil(n / 300), int(period / 6)))
-    nb = min(n // stride, 300)
+    # small on purpose: the guess only has to be near, and LAPACK on a big matrix is slow
+    stride = max(1, min(math.ceil(n / 120), int(period / 6)))
+    nb = min(n // stride, 120)
     if nb < 12:
         return None
     xb = x[: nb * stride].reshape(nb, stride).mean(axis=1)
     L = nb // 3
-    H = sliding_window_view(xb, L + 1)
+    H = np.ascontiguousarray(sliding_window_view(xb, L + 1))
     try:
         _, _, vh = np.linalg.svd(H, full_matrices=False)
         V = vh[:3].T
