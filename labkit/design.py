@@ -751,7 +751,19 @@ def lqr(A, B, Q, R) -> LqrResult:
             f"positive weight, the arm angle is a pure integrator); python-control says: {exc}"
         ) from None
     K = np.asarray(K, dtype=float).reshape(m, n)
-    return LqrResult(K, _sort(np.linalg.eigvals(A - B @ K)), np.asarray(S, dtype=float))
+    poles = _sort(np.linalg.eigvals(A - B @ K))
+    # SciPy's solver can return a non-stabilizing solution when a mode on the imaginary axis is
+    # invisible to Q (for the pendulum: theta1 unweighted leaves the integrator pole at 0).
+    margin = 1e-9 * max(float(np.max(np.abs(poles))), 1.0)
+    if np.any(poles.real >= -margin):
+        raise ValueError(
+            "LQR found no stabilizing gain: closed-loop pole(s) "
+            f"{', '.join(f'{s:.3g}' for s in poles[poles.real >= -margin])} 1/s are not in the "
+            "open left half plane. Every unstable or marginally stable mode of A must be seen by "
+            "Q (detectability; e.g. give theta1 a positive weight, the arm angle is a pure "
+            "integrator) and be controllable through B."
+        )
+    return LqrResult(K, poles, np.asarray(S, dtype=float))
 
 
 # --------------------------------------------------------------------------------------------
@@ -844,6 +856,12 @@ def gain_vector(gains, Km) -> np.ndarray:
 # 5. controllers
 
 
+def _wrap_scalar(a: float) -> float:
+    """:func:`labkit.model.wrap_angle` for one Python float: the same arithmetic (Python's
+    float ``%`` and NumPy's ``mod`` agree bit for bit), four times faster than the array call."""
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class StateFeedback:
     """Full state feedback ``u = -K_u (x - x_eq)`` returning the computer output in volts.
@@ -859,6 +877,15 @@ class StateFeedback:
     about: Literal["up", "down"]
     """Equilibrium: ``"up"`` (theta2 = pi) or ``"down"`` (theta2 = 0)."""
 
+    def __post_init__(self) -> None:
+        K_u = np.array(self.K_u, dtype=float)  # a private, read-only copy
+        if K_u.shape != (4,) or not np.all(np.isfinite(K_u)):
+            raise ValueError(f"K_u must be 4 finite gains (V/rad, V s/rad), got {self.K_u!r}")
+        if self.about not in ("up", "down"):
+            raise ValueError(f"about must be 'up' or 'down', got {self.about!r}")
+        K_u.setflags(write=False)
+        object.__setattr__(self, "K_u", K_u)
+
     @property
     def theta2_eq(self) -> float:
         """theta2 at the equilibrium, rad."""
@@ -872,9 +899,12 @@ class StateFeedback:
                 f"rad and rad/s, got shape {x.shape}"
             )
         k = self.K_u
-        phi = wrap_angle(x[..., 1] - self.theta2_eq)
-        u = -(k[0] * x[..., 0] + k[1] * phi + k[2] * x[..., 2] + k[3] * x[..., 3])
-        return float(u) if x.ndim == 1 else u
+        if x.ndim == 1:  # fast path: called once per sample by simulate and the rig
+            th1, th2, th1d, th2d = x.tolist()
+            k1, k2, k3, k4 = k.tolist()
+            return -(k1 * th1 + k2 * _wrap_scalar(th2 - self.theta2_eq) + k3 * th1d + k4 * th2d)
+        phi = wrap_angle(x[:, 1] - self.theta2_eq)
+        return -(k[0] * x[:, 0] + k[1] * phi + k[2] * x[:, 2] + k[3] * x[:, 3])
 
     def __repr__(self) -> str:
         g = ", ".join(f"{v:.6g}" for v in self.K_u)
@@ -943,6 +973,4 @@ def state_feedback(
         raise ValueError(
             f"input must be 'torque' (K in N m/rad) or 'voltage' (K in V/rad), got {input!r}"
         )
-    K_u = scale * _gain(K, 4)[0]
-    K_u.setflags(write=False)
-    return StateFeedback(K_u, about)
+    return StateFeedback(scale * _gain(K, 4)[0], about)
