@@ -195,7 +195,7 @@ def _fft_peak(x: np.ndarray, dt: float) -> float:
     nfft = 1 << int(math.ceil(math.log2(4 * n)))
     spec = np.abs(np.fft.rfft((x - x.mean()) * np.hanning(n), nfft))
     freqs = np.fft.rfftfreq(nfft, dt)
-    lo = max(1, int(math.ceil(0.5 / (n * dt) / freqs[1])))  # below half a cycle per record
+    lo = max(1, int(math.ceil(1.0 / (n * dt) / freqs[1])))  # below one cycle per record
     if lo >= spec.size - 1:
         return 0.0
     k = lo + int(np.argmax(spec[lo:-1]))
@@ -459,7 +459,7 @@ def fit_damped_oscillation(
             f"best damped-cosine fit has damping ratio zeta = {zeta:.3g}; an overdamped or "
             f"aperiodic response (a step, a drift) has no frequency to fit"
         )
-    if sigma < 0 and not allow_growth and -sigma > 3.0 * se_sigma:
+    if sigma < 0 and not allow_growth and -sigma > 3.0 * se_sigma and -sigma * span > 0.01:
         raise FitError(
             f"not oscillating stably: the envelope grows (sigma = {sigma:.4g} +- {se_sigma:.2g}"
             f" 1/s, a factor {math.exp(-sigma * span):.3g} over the record): the loop is "
@@ -769,10 +769,13 @@ class FrictionSelection:
     fits : dict of str to FrictionFit
         ``"viscous"``, ``"coulomb"``, ``"combined"``.
     best : str
-        Model with the smallest AIC: the friction type the data supports.
+        The friction type the data supports: of ``viscous`` and ``coulomb`` the one with the
+        smaller AIC, unless the ``combined`` model is better by AIC *and* its F-test against
+        that one is significant at 1 % (AIC alone accepts a useless extra parameter by
+        chance 16 % of the time).
     delta_aic : dict of str to float
-        AIC of each model minus the best one (0 for the best; > 10 means essentially no
-        support for that model).
+        AIC of each model minus the smallest AIC (> 10 means essentially no support for that
+        model).
     p_values : dict of str to float
         F-test p-values of the combined model against each single one: ``p_values["viscous"]``
         small means adding Coulomb friction to the viscous model is justified, and so on.
@@ -798,9 +801,8 @@ def _aicc(rss: float, n: int, k: int) -> float:
     return n * math.log(rss / n) + 2.0 * k + corr
 
 
-def _select(fits: dict, basis: str) -> FrictionSelection:
+def _select(fits: dict, basis: str, alpha: float = 0.01) -> FrictionSelection:
     aic = {name: f.aic for name, f in fits.items()}
-    best = min(aic, key=aic.get)
     comb = fits["combined"]
     dof = comb.n - comb.n_params
     p_values = {}
@@ -812,10 +814,15 @@ def _select(fits: dict, basis: str) -> FrictionSelection:
             continue
         F = max(simple.rss - comb.rss, 0.0) / extra / (comb.rss / dof)
         p_values[name] = float(stats.f.sf(F, extra, dof))
+    # the better single model (same number of parameters: the smaller rss), unless adding the
+    # other friction is significant; AIC alone would take an extra parameter by chance 16 % of
+    # the time (chi2_1 > 2)
+    single = min(("viscous", "coulomb"), key=lambda k: aic[k])
+    best = "combined" if p_values[single] < alpha and aic["combined"] < aic[single] else single
     return FrictionSelection(
         fits=fits,
         best=best,
-        delta_aic={k: v - aic[best] for k, v in aic.items()},
+        delta_aic={k: v - min(aic.values()) for k, v in aic.items()},
         p_values=p_values,
         basis=basis,
     )
@@ -846,10 +853,10 @@ def fit_friction_models(
       cycle and stops inside a dead band (5 parameters);
     * ``combined``: both (6 parameters), via :func:`coulomb_viscous_response` (exact).
 
-    The models are compared by the small-sample AIC; F-tests of the combined model against
-    each single one are reported too. Both assume independent residuals: quantization,
-    loop delay or an unmodelled nonlinearity make them overconfident, so read a small
-    ``delta_aic`` (< ~10) as "not distinguishable".
+    The models are compared by the small-sample AIC and by F-tests of the combined model
+    against each single one (see :attr:`FrictionSelection.best` for the rule). Both assume
+    independent residuals: quantization, loop delay or an unmodelled nonlinearity make them
+    overconfident, so read a small ``delta_aic`` (< ~10) as "not distinguishable".
 
     Parameters
     ----------
@@ -1266,10 +1273,19 @@ def identify_arm_from_values(
 
 
 def _motion_start(y: np.ndarray) -> int:
-    """Index at which a record that starts held at rest begins to move (0 if it moves at once)."""
+    """Index at which a record that starts held at rest begins to move (0 if it moves at once).
+
+    The first sample 5 % of the range away from the starting value marks the motion; the
+    release is the last sample before it that was still within the noise band of the rest
+    value (the median of the samples before).
+    """
     band = _hysteresis_band(y)
-    moved = np.flatnonzero(np.abs(y - y[0]) > band)
-    return max(int(moved[0]) - 1, 0) if moved.size else 0
+    far = np.flatnonzero(np.abs(y - y[0]) > 0.05 * float(np.ptp(y)))
+    if far.size == 0 or far[0] < 3:
+        return 0
+    rest = float(np.median(y[: far[0]]))
+    near = np.flatnonzero(np.abs(y[: far[0]] - rest) <= band)
+    return int(near[-1]) if near.size else 0
 
 
 def identify_arm(
