@@ -1,0 +1,893 @@
+"""Fixed-step simulation of a plant under a sampled (digital) controller.
+
+One engine, :func:`simulate_plant`, integrates any plant given as a dynamics function with a
+controller that is evaluated at a fixed ``rate`` and held constant between samples
+(zero-order hold), as on the rig's computer. Between two samples the plant is integrated with
+``substeps`` classical Runge-Kutta (RK4) steps. :func:`simulate` (the handout's point-mass
+model) and the simulated rig (:mod:`labkit.rig.sim`, its own "true" plant) both run on it,
+and so can later plants such as the double pendulum.
+
+Conventions
+-----------
+- State ``x = [theta1, theta2, theta1_dot, theta2_dot]`` in rad and rad/s, ``theta2 = 0``
+  hanging and ``pi`` upright (handout eq. (3)); other plants name their own states.
+- The controller's output is the computer output ``u`` in volts; the point-mass plant turns
+  it into the motor torque ``tau = Km * u`` (handout section 2, eq. (17)).
+- A *callable* controller ``controller(t, x) -> u`` receives the raw state ``x`` (a copy;
+  ``theta2`` as integrated, not wrapped). A controller for the upright has to form the
+  deviation ``phi = theta2 - pi`` itself, wrapped to (-pi, pi] with
+  :func:`labkit.model.wrap_angle` - or use :class:`LinearFeedback`, which does exactly that.
+- ``u_max`` saturates the output: ``u`` is clipped to ``[-u_max, u_max]`` before it is
+  applied, and the output columns hold the applied (clipped) value.
+
+Speed
+-----
+A :class:`Plant` carries a numba-compiled right-hand side; the RK4 sub-steps then run as
+compiled code (about 1 microsecond per sample) and only a Python controller is called from
+Python. A :class:`LinearFeedback` controller runs the whole loop compiled, also for batches
+(:func:`simulate_batch`). A plain Python function ``f(x, u) -> x_dot`` is accepted as a plant
+too (NumPy RK4; slower, handy for experiments). Compiled code is cached on disk
+(``numba`` ``cache=True``), so only the first call in a fresh checkout pays for compilation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numba
+import numpy as np
+import pandas as pd
+
+from .params import PendulumParams
+
+__all__ = [
+    "DEFAULT_SUBSTEPS",
+    "STATE_NAMES",
+    "COLUMNS",
+    "Plant",
+    "RHS_SIGNATURE",
+    "plant_rhs",
+    "LinearFeedback",
+    "BatchResult",
+    "point_mass_plant",
+    "simulate_plant",
+    "simulate",
+    "simulate_batch",
+]
+
+#: Default number of RK4 sub-steps per controller sample. At 500 Hz (h = 0.67 ms) the large
+#: undamped swing from theta2 = 2.5 rad of ``example_params()`` stays within 1e-7 rad of a
+#: tight ``solve_ivp`` reference over 5 s (RK4's error falls as h^4: 2 sub-steps give 7e-7 rad,
+#: too close to the 1e-6 rad target; 4 give 2e-8 rad at a third more cost).
+DEFAULT_SUBSTEPS = 3
+
+#: State names of the rotary pendulum, in the order of ``x``.
+STATE_NAMES: tuple[str, ...] = ("theta1", "theta2", "theta1_dot", "theta2_dot")
+
+#: Columns of the DataFrame returned by :func:`simulate` (SI units, ``u`` in V).
+COLUMNS: tuple[str, ...] = ("t", *STATE_NAMES, "u")
+
+Controller = Callable[[float, np.ndarray], Any]
+
+
+# ------------------------------------------------------------------------------ plants
+
+
+#: numba signature of a plant's right-hand side ``rhs(x, u, params, out)``: state ``x``,
+#: held input ``u``, parameter vector ``params``; ``x_dot`` is written into ``out``.
+RHS_SIGNATURE = numba.types.void(
+    numba.types.float64[::1], numba.types.float64, numba.types.float64[::1],
+    numba.types.float64[::1],
+)
+
+#: Decorator that compiles a plant right-hand side for :class:`Plant` (a numba ``cfunc``
+#: with :data:`RHS_SIGNATURE`, cached on disk). The engine's compiled loops take it as a
+#: function pointer, so they are compiled (and cached) once for all plants.
+plant_rhs = numba.cfunc(RHS_SIGNATURE, cache=True)
+
+
+def _is_compiled(fn: Any) -> bool:
+    return isinstance(fn, numba.core.ccallback.CFunc) and fn._sig == RHS_SIGNATURE
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """A plant for :func:`simulate_plant`: a compiled right-hand side and its parameters.
+
+    Parameters
+    ----------
+    rhs : compiled function
+        ``rhs(x, u, params, out)`` writes ``x_dot`` into ``out`` (float64 arrays of the state
+        size) for the state ``x``, the held input ``u`` (float, the controller's output, V for
+        the rotary pendulum) and the parameter vector ``params``. Compile it with the
+        :data:`plant_rhs` decorator.
+    params : array_like, shape (k,)
+        Parameter vector passed to ``rhs`` (its meaning is the plant's business).
+    state_names : tuple of str
+        Names of the state components, used as DataFrame columns.
+    name : str, optional
+        What to call the plant in messages.
+
+    Raises
+    ------
+    TypeError
+        If ``rhs`` is not compiled with :data:`plant_rhs`.
+    ValueError
+        If ``params`` is not a finite 1-D vector, or ``state_names`` is empty or has duplicates.
+    """
+
+    rhs: Callable
+    params: np.ndarray
+    state_names: tuple[str, ...] = STATE_NAMES
+    name: str = "plant"
+
+    def __post_init__(self) -> None:
+        if not _is_compiled(self.rhs):
+            raise TypeError(
+                f"Plant {self.name!r}: rhs must be compiled with labkit.simulate.plant_rhs "
+                f"(a numba cfunc rhs(x, u, params, out)); got {self.rhs!r}. For a plain "
+                "Python dynamics function f(x, u) -> x_dot pass it to simulate_plant directly."
+            )
+        params = np.array(self.params, dtype=np.float64)
+        if params.ndim != 1 or not np.isfinite(params).all():
+            raise ValueError(
+                f"Plant {self.name!r}: params must be a finite 1-D vector, got {self.params!r}"
+            )
+        names = tuple(self.state_names)
+        if not names or len(set(names)) != len(names) or "t" in names or "u" in names:
+            raise ValueError(
+                f"Plant {self.name!r}: state_names must be distinct, non-empty and not 't' "
+                f"or 'u', got {names!r}"
+            )
+        object.__setattr__(self, "params", params)
+        object.__setattr__(self, "state_names", names)
+
+    @property
+    def n_states(self) -> int:
+        """Number of state components."""
+        return len(self.state_names)
+
+    def derivative(self, x, u: float = 0.0) -> np.ndarray:
+        """``x_dot`` at one state ``x`` (shape (s,)) and input ``u``: the right-hand side called
+        from Python (slow, about 10 us; for checks and plots, not for loops)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if x.shape != (self.n_states,):
+            raise ValueError(f"x must have shape ({self.n_states},), got {x.shape}")
+        out = np.empty_like(x)
+        _eval_rhs(self.rhs, x, float(u), self.params, out)
+        return out
+
+
+@plant_rhs
+def _point_mass_rhs(x, u, c, out):  # pragma: no cover - compiled
+    # Handout eq. (8)-(11) solved for the accelerations, exactly as model.dynamics (which is
+    # the reference; tests compare the two). c = [l1^2 (m1+m2), m2 l2^2, m2 l1 l2,
+    # m2 g l2, b1, b2, Km]; u in V, tau = Km u.
+    a0, jp, c12, gk, b1, b2, km = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
+    s = math.sin(x[1])
+    co = math.cos(x[1])  # LLVM merges the two calls into one sincos
+    th1d = x[2]
+    th2d = x[3]
+    a = a0 + jp * s * s
+    b = c12 * co
+    k = jp * co * s
+    r1 = km * u - (k * th2d * th1d + (k * th1d - c12 * th2d * s) * th2d) - b1 * th1d
+    r2 = k * th1d * th1d - b2 * th2d - gk * s
+    det = a * jp - b * b
+    out[0] = th1d
+    out[1] = th2d
+    out[2] = (jp * r1 - b * r2) / det
+    out[3] = (a * r2 - b * r1) / det
+
+
+def point_mass_plant(p: PendulumParams) -> Plant:
+    """The handout's point-mass model (eq. (8)-(11), :func:`labkit.model.dynamics`) as a
+    :class:`Plant` whose input is the computer output ``u`` in V (``tau = Km * u``).
+
+    Parameters
+    ----------
+    p : PendulumParams
+
+    Returns
+    -------
+    Plant
+    """
+    if not isinstance(p, PendulumParams):
+        raise TypeError(f"p must be a PendulumParams, got {type(p).__name__}")
+    c = [
+        p.l1**2 * (p.m1 + p.m2),
+        p.m2 * p.l2**2,
+        p.m2 * p.l1 * p.l2,
+        p.m2 * p.g * p.l2,
+        p.b1,
+        p.b2,
+        p.Km,
+    ]
+    return Plant(_point_mass_rhs, np.array(c), STATE_NAMES, "point-mass model")
+
+
+# -------------------------------------------------------------------------- controllers
+
+
+@dataclass(frozen=True, eq=False)
+class LinearFeedback:
+    """Linear state feedback ``u = -K (x - x_ref)`` with wrapped angle deviations, in volts.
+
+    This is handout eq. (26)-(27) with the computer output as the input: for the rig's PD
+    law (eq. (17)) ``K = [Kp1, Kp2, Kd1, Kd2]`` in V/rad and V s/rad. A torque gain
+    ``K_tau`` designed on ``linearize(p, input="torque")`` becomes ``K_tau / Km``; a gain
+    designed on ``linearize(p, input="voltage")`` is used as it is.
+
+    Calling it (``fb(t, x)``) gives the same ``u`` as the compiled fast path that
+    :func:`simulate`, :func:`simulate_plant` and :func:`simulate_batch` use for it.
+
+    Parameters
+    ----------
+    K : array_like, shape (n,) or (1, n)
+        Gains, V per state unit.
+    about : {"up", "down"} or array_like, shape (n,)
+        Reference state: ``"up"`` is ``[0, pi, 0, 0]`` (deviation ``phi = theta2 - pi``, as in
+        ``linearize(p, about="up")``), ``"down"`` is all zeros; or an explicit ``x_ref``.
+    wrap : sequence of int, optional
+        Indices of the components whose deviation is wrapped to (-pi, pi] (default ``(1,)``:
+        theta2, so a pendulum that turned over once counts as upright again). theta1 is not
+        wrapped: the arm's angle is continuous on the rig.
+
+    Attributes
+    ----------
+    K, x_ref : ndarray
+    wrap : tuple of int
+    """
+
+    K: np.ndarray
+    about: str | Sequence[float] = "up"
+    wrap: tuple[int, ...] = (1,)
+    x_ref: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        K = np.array(self.K, dtype=np.float64)
+        if K.ndim == 2 and K.shape[0] == 1:
+            K = K[0]
+        if K.ndim != 1 or K.size == 0 or not np.isfinite(K).all():
+            raise ValueError(
+                "LinearFeedback: K must be a finite gain vector of shape (n,) or (1, n) "
+                f"(V per state unit), got {self.K!r}"
+            )
+        n = K.size
+        if isinstance(self.about, str):
+            if self.about == "up" and n == 4:
+                x_ref = np.array([0.0, np.pi, 0.0, 0.0])
+            elif self.about == "down":
+                x_ref = np.zeros(n)
+            else:
+                raise ValueError(
+                    "LinearFeedback: about must be 'up' (theta2 = pi, 4 states), 'down' or a "
+                    f"reference state of shape ({n},), got {self.about!r}"
+                )
+        else:
+            x_ref = np.array(self.about, dtype=np.float64)
+            if x_ref.shape != (n,) or not np.isfinite(x_ref).all():
+                raise ValueError(
+                    f"LinearFeedback: the reference state must be finite with shape ({n},) "
+                    f"like K, got {self.about!r}"
+                )
+        wrap = tuple(int(i) for i in self.wrap)
+        if any(not 0 <= i < n for i in wrap):
+            raise ValueError(f"LinearFeedback: wrap indices must be in 0..{n - 1}, got {wrap}")
+        K.setflags(write=False)
+        x_ref.setflags(write=False)
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "x_ref", x_ref)
+        object.__setattr__(self, "wrap", wrap)
+
+    @classmethod
+    def from_pd_gains(
+        cls,
+        Kp1: float = 0.0,
+        Kp2: float = 0.0,
+        Kd1: float = 0.0,
+        Kd2: float = 0.0,
+        *,
+        reference: Literal["up", "down"] = "up",
+    ) -> LinearFeedback:
+        """The rig's PD law, handout eq. (17): ``u = -(Kp1 th1 + Kp2 th2 + Kd1 th1d + Kd2 th2d)``
+        with ``th2`` measured from ``reference`` (wrapped). Gains in V/rad and V s/rad."""
+        return cls([Kp1, Kp2, Kd1, Kd2], about=reference)
+
+    def deviation(self, x) -> np.ndarray:
+        """``x - x_ref`` with the ``wrap`` components wrapped to (-pi, pi]; shape of ``x``."""
+        d = np.asarray(x, dtype=np.float64) - self.x_ref
+        for i in self.wrap:
+            d[..., i] = np.pi - np.mod(np.pi - d[..., i], 2 * np.pi)
+        return d
+
+    def __call__(self, t: float, x) -> float | np.ndarray:
+        """``u = -K deviation(x)`` in V: a float for one state, shape (n,) for a batch."""
+        u = -(self.deviation(x) @ self.K)
+        return float(u) if np.ndim(u) == 0 else u
+
+    @property
+    def _wrap_mask(self) -> np.ndarray:
+        mask = np.zeros(self.K.size, dtype=np.bool_)
+        mask[list(self.wrap)] = True
+        return mask
+
+
+# ----------------------------------------------------------------------- compiled kernels
+
+
+@numba.njit(cache=True)
+def _wrap(a):  # pragma: no cover - compiled; same formula as model.wrap_angle
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+# The loops below take the plant's rhs as a function pointer (first argument ``f``), so each
+# is compiled once for every plant and cached on disk. A Python controller is called from the
+# compiled loop through numba's object mode and the trampoline below (about 1-2 us a call).
+_ACTIVE_CONTROLLERS: list[Callable] = []  # a stack, so a controller may itself simulate
+
+
+def _controller_trampoline(t, x):
+    u = _ACTIVE_CONTROLLERS[-1](t, x)
+    if type(u) is float or type(u) is np.float64:  # the fast path; finiteness is checked later
+        return u
+    return _scalar_u(u, t, x)
+
+
+def _batch_trampoline(t, X):
+    return _ACTIVE_CONTROLLERS[-1](t, X)
+
+
+@numba.njit(cache=True)
+def _eval_rhs(f, x, u, params, out):  # pragma: no cover - compiled
+    f(x, u, params, out)
+
+
+@numba.njit(cache=True)
+def _rk4(f, params, x, u, h, n, w):  # pragma: no cover - compiled
+    # n classical RK4 steps of size h from x, in place; w: (5, s) scratch
+    s = x.shape[0]
+    k1, k2, k3, k4, xt = w[0], w[1], w[2], w[3], w[4]
+    for _ in range(n):
+        f(x, u, params, k1)
+        for i in range(s):
+            xt[i] = x[i] + 0.5 * h * k1[i]
+        f(xt, u, params, k2)
+        for i in range(s):
+            xt[i] = x[i] + 0.5 * h * k2[i]
+        f(xt, u, params, k3)
+        for i in range(s):
+            xt[i] = x[i] + h * k3[i]
+        f(xt, u, params, k4)
+        for i in range(s):
+            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@numba.njit(cache=True)
+def _linear_u(x, K, x_ref, wrap, u_max):  # pragma: no cover - compiled
+    u = 0.0
+    for i in range(x.shape[0]):
+        d = x[i] - x_ref[i]
+        if wrap[i]:
+            d = _wrap(d)
+        u -= K[i] * d
+    return min(max(u, -u_max), u_max)
+
+
+@numba.njit(cache=True)
+def _run_linear(f, params, X, U, K, x_ref, wrap, u_max, h, n):  # pragma: no cover - compiled
+    # the whole run under u = -K (x - x_ref): X (N+1, s) with X[0] set, U (N+1,)
+    w = np.empty((5, X.shape[1]))
+    last = X.shape[0] - 1
+    for k in range(last + 1):
+        u = _linear_u(X[k], K, x_ref, wrap, u_max)
+        U[k] = u
+        if k < last:
+            X[k + 1, :] = X[k, :]
+            _rk4(f, params, X[k + 1], u, h, n, w)
+
+
+@numba.njit(cache=True)
+def _run_callable(f, params, X, U, u_max, h, n, rate):  # pragma: no cover - compiled
+    # the whole run under the Python controller on top of _ACTIVE_CONTROLLERS; returns the
+    # first sample whose u is not finite (the run stops there), or -1
+    w = np.empty((5, X.shape[1]))
+    last = X.shape[0] - 1
+    for k in range(last + 1):
+        xk = X[k].copy()
+        t = k / rate
+        with numba.objmode(u="float64"):
+            u = _controller_trampoline(t, xk)
+        if not math.isfinite(u):
+            return k
+        u = min(max(u, -u_max), u_max)
+        U[k] = u
+        if k < last:
+            X[k + 1, :] = X[k, :]
+            _rk4(f, params, X[k + 1], u, h, n, w)
+    return -1
+
+
+@numba.njit(cache=True, parallel=True)
+def _run_linear_batch(f, params, X0, K, x_ref, wrap, u_max, h, n, steps, Xout, Uout, every):
+    # pragma: no cover - compiled
+    # each initial state X0[i] run for `steps` samples, the runs spread over the CPU cores;
+    # sample k is stored in Xout[i, j] (j counting stored samples) when k % every == 0 or
+    # k == steps
+    m, s = X0.shape
+    for i in numba.prange(m):
+        w = np.empty((5, s))
+        x = X0[i].copy()
+        j = 0
+        for k in range(steps + 1):
+            u = _linear_u(x, K, x_ref, wrap, u_max)
+            if k % every == 0 or k == steps:
+                Xout[i, j, :] = x
+                Uout[i, j] = u
+                j += 1
+            if k < steps:
+                _rk4(f, params, x, u, h, n, w)
+
+
+@numba.njit(cache=True)
+def _run_callable_batch(f, params, X0, u_max, h, n, steps, Xout, Uout, every):
+    # pragma: no cover - compiled
+    # all runs together under the Python batch controller on top of _ACTIVE_CONTROLLERS
+    m, s = X0.shape
+    X = X0.copy()
+    w = np.empty((5, s))
+    j = 0
+    for k in range(steps + 1):
+        Xk = X.copy()
+        with numba.objmode(U="float64[::1]"):
+            U = _batch_trampoline(k, Xk)
+        for i in range(m):
+            U[i] = min(max(U[i], -u_max), u_max)
+        if k % every == 0 or k == steps:
+            Xout[:, j, :] = X
+            Uout[:, j] = U
+            j += 1
+        if k < steps:
+            for i in range(m):
+                _rk4(f, params, X[i], U[i], h, n, w)
+
+
+# ----------------------------------------------------------------------- input checking
+
+
+def _check_timing(t_final: float, rate: float, substeps: int) -> int:
+    for name, value, unit in (("t_final", t_final, "s"), ("rate", rate, "Hz")):
+        if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+            raise TypeError(f"{name} must be a number in {unit}, got {value!r}")
+        if not math.isfinite(value) or value <= 0:
+            raise ValueError(f"{name} must be finite and > 0 {unit}, got {value!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
+        raise ValueError(f"substeps must be an int >= 1 (RK4 steps per sample), got {substeps!r}")
+    steps = round(t_final * rate)
+    if steps < 1 or abs(steps - t_final * rate) > 1e-6 * max(1.0, steps):
+        raise ValueError(
+            f"t_final = {t_final!r} s is not a whole number of controller samples at "
+            f"rate = {rate!r} Hz (t_final * rate = {t_final * rate!r}); use a multiple of "
+            f"1/rate = {1 / rate!r} s"
+        )
+    return steps
+
+
+def _check_u_max(u_max: float | None) -> float:
+    if u_max is None:
+        return math.inf
+    if isinstance(u_max, bool) or not isinstance(u_max, int | float | np.floating | np.integer):
+        raise TypeError(f"u_max must be None or a number in V, got {u_max!r}")
+    if not u_max > 0:  # also catches NaN
+        raise ValueError(f"u_max must be > 0 V (or None for no saturation), got {u_max!r}")
+    return float(u_max)
+
+
+def _check_x0(x0, n_states: int, batch: bool) -> np.ndarray:
+    x = np.array(x0, dtype=np.float64)
+    want = f"(n, {n_states})" if batch else f"({n_states},)"
+    if (batch and (x.ndim != 2 or x.shape[1] != n_states or x.shape[0] == 0)) or (
+        not batch and x.shape != (n_states,)
+    ):
+        raise ValueError(f"initial state must have shape {want}, got shape {x.shape}")
+    if not np.isfinite(x).all():
+        raise ValueError(f"initial state must be finite, got {x0!r}")
+    return np.ascontiguousarray(x)
+
+
+def _scalar_u(u: Any, t: float, x: np.ndarray) -> float:
+    if not np.isfinite(x).all():
+        raise ValueError(
+            f"the state became non-finite at t = {t:.6g} s, x = {x!r}: the simulation "
+            "diverged (an unstable closed loop or a huge input; try u_max, or check gains "
+            "and units)"
+        )
+    if type(u) is not float:
+        a = np.asarray(u, dtype=np.float64)
+        if a.size != 1:
+            raise ValueError(
+                f"the controller must return one input u (V) at t = {t:.6g} s, got an array "
+                f"of shape {a.shape}"
+            )
+        u = float(a.reshape(()))
+    if not math.isfinite(u):
+        raise ValueError(f"the controller returned u = {u!r} V at t = {t:.6g} s (not finite)")
+    return u
+
+
+# -------------------------------------------------------------------------------- engine
+
+
+def _run(plant, x0, steps, controller, rate, u_max, substeps):
+    """(t, X, U) arrays of one run; X (steps+1, s), U (steps+1,)."""
+    h = 1.0 / (rate * substeps)
+    X = np.empty((steps + 1, x0.size))
+    U = np.empty(steps + 1)
+    X[0] = x0
+    t = np.arange(steps + 1) / rate
+    compiled = isinstance(plant, Plant)
+    if controller is None:  # u = 0
+        controller = (LinearFeedback(np.zeros(x0.size), about="down", wrap=()) if compiled
+                      else _zero_input)
+    if isinstance(controller, LinearFeedback):
+        if controller.K.size != x0.size:
+            raise ValueError(
+                f"LinearFeedback has {controller.K.size} gains but the plant has "
+                f"{x0.size} states"
+            )
+        if compiled:
+            _run_linear(plant.rhs, plant.params, X, U, controller.K, controller.x_ref,
+                        controller._wrap_mask, u_max, h, substeps)
+            _check_finite(t, X)
+            return t, X, U
+    if not callable(controller):
+        raise TypeError(
+            "controller must be None, a LinearFeedback or a callable (t, x) -> u (V), "
+            f"got {controller!r}"
+        )
+    if compiled:
+        _ACTIVE_CONTROLLERS.append(controller)
+        try:
+            bad = _run_callable(plant.rhs, plant.params, X, U, u_max, h, substeps, rate)
+        finally:
+            _ACTIVE_CONTROLLERS.pop()
+        if bad >= 0:
+            _scalar_u(math.nan, bad / rate, X[bad])  # raises: diverged, or a bad controller
+    else:
+        for k in range(steps + 1):
+            tk = k / rate
+            xk = X[k].copy()
+            u = min(max(_scalar_u(controller(tk, xk), tk, xk), -u_max), u_max)
+            U[k] = u
+            if k < steps:
+                X[k + 1] = _rk4_python(plant, X[k], u, h, substeps)
+    _check_finite(t, X)
+    return t, X, U
+
+
+def _zero_input(t: float, x: np.ndarray) -> float:
+    return 0.0
+
+
+def _check_finite(t, X):
+    bad = ~np.isfinite(X).all(axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(
+            f"the state became non-finite at t = {t[k]:.6g} s (last finite state "
+            f"{X[k - 1]!r} at t = {t[k - 1]:.6g} s): the simulation diverged (an unstable "
+            "closed loop or a huge input; try u_max, or check gains and units)"
+        )
+
+
+def _rk4_python(f, x, u, h, n):
+    x = np.array(x, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported after the run
+        return _rk4_python_steps(f, x, u, h, n)
+
+
+def _rk4_python_steps(f, x, u, h, n):
+    for _ in range(n):
+        k1 = np.asarray(f(x, u), dtype=np.float64)
+        if k1.shape != x.shape:
+            raise ValueError(
+                f"the plant function returned x_dot of shape {k1.shape} for a state of shape "
+                f"{x.shape}"
+            )
+        k2 = f(x + 0.5 * h * k1, u)
+        k3 = f(x + 0.5 * h * k2, u)
+        k4 = f(x + h * k3, u)
+        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+def _plant_and_names(plant, state_names, n_guess=None):
+    if isinstance(plant, Plant):
+        if state_names is not None and tuple(state_names) != plant.state_names:
+            raise ValueError(
+                f"state_names {state_names!r} differ from the plant's {plant.state_names!r}"
+            )
+        return plant, plant.state_names
+    if isinstance(plant, PendulumParams):
+        return point_mass_plant(plant), STATE_NAMES
+    if not callable(plant):
+        raise TypeError(
+            "plant must be a Plant, a PendulumParams or a callable f(x, u) -> x_dot, "
+            f"got {plant!r}"
+        )
+    if state_names is None:
+        state_names = STATE_NAMES if n_guess == 4 else tuple(f"x{i}" for i in range(n_guess))
+    return plant, tuple(state_names)
+
+
+def simulate_plant(
+    plant: Plant | Callable,
+    x0,
+    t_final: float,
+    controller: Controller | LinearFeedback | None = None,
+    *,
+    rate: float = 500.0,
+    u_max: float | None = None,
+    substeps: int = DEFAULT_SUBSTEPS,
+    state_names: Sequence[str] | None = None,
+) -> pd.DataFrame:
+    """Simulate one plant under a sampled controller with zero-order hold (the engine).
+
+    At each sample time ``t_k = k / rate`` (``k = 0 .. N``, ``N = t_final * rate``) the
+    controller gives ``u_k``, clipped to ``[-u_max, u_max]``; ``u_k`` is held while the plant
+    is integrated from ``t_k`` to ``t_{k+1}`` with ``substeps`` RK4 steps. The last row's
+    ``u`` is the controller's output at ``t_final`` (not applied inside the run).
+
+    Parameters
+    ----------
+    plant : Plant or callable
+        A :class:`Plant` (compiled, fast), or a Python function ``f(x, u) -> x_dot`` taking a
+        state of shape (s,) and the input in the plant's unit.
+    x0 : array_like, shape (s,)
+        Initial state (SI units).
+    t_final : float
+        Duration, s; a whole number of samples (``t_final * rate`` an integer).
+    controller : callable or LinearFeedback or None, optional
+        ``controller(t, x) -> u`` with ``t`` in s and the raw state ``x`` (a copy), returning
+        the input (V for the rotary pendulum); a :class:`LinearFeedback` (runs compiled);
+        ``None`` for ``u = 0``. A callable may keep state (the simulated rig's digital loop
+        does): it is called exactly once per sample, in time order.
+    rate : float, optional
+        Controller sample rate, Hz (default 500, the rig's loop rate).
+    u_max : float or None, optional
+        Saturation of the input, V; None (default) for none. The rig's amplifier: 10 V.
+    substeps : int, optional
+        RK4 steps per sample (default :data:`DEFAULT_SUBSTEPS`).
+    state_names : sequence of str, optional
+        Column names for a callable plant (default the rotary pendulum's for 4 states).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``t`` (s), the state names, ``u`` (the applied input); ``N + 1`` rows.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, non-finite values, ``t_final`` not a multiple of ``1/rate``, a controller
+        returning a non-finite or non-scalar ``u``, a diverging run (the message names the
+        time).
+    TypeError
+        A plant or controller of the wrong kind.
+    """
+    x0a = np.asarray(x0, dtype=np.float64)
+    plant, names = _plant_and_names(plant, state_names, x0a.size)
+    x0a = _check_x0(x0, len(names), batch=False)
+    steps = _check_timing(t_final, rate, substeps)
+    t, X, U = _run(plant, x0a, steps, controller, float(rate), _check_u_max(u_max), int(substeps))
+    data = {"t": t}
+    for i, name in enumerate(names):
+        data[name] = X[:, i]
+    data["u"] = U
+    return pd.DataFrame(data)
+
+
+def simulate(
+    p: PendulumParams,
+    x0,
+    t_final: float,
+    controller: Controller | LinearFeedback | None = None,
+    *,
+    rate: float = 500.0,
+    u_max: float | None = None,
+    substeps: int = DEFAULT_SUBSTEPS,
+) -> pd.DataFrame:
+    """Simulate the handout's point-mass model (eq. (8)-(11)) under a sampled controller.
+
+    The controller is evaluated at ``rate`` with zero-order hold, like the rig's digital
+    controller; the plant is integrated with fixed-step RK4 sub-steps in between (see
+    :func:`simulate_plant`). The input is the computer output ``u`` in V and the motor
+    torque is ``tau = Km * u``.
+
+    Parameters
+    ----------
+    p : PendulumParams
+    x0 : array_like, shape (4,)
+        ``[theta1, theta2, theta1_dot, theta2_dot]`` in rad, rad/s (``theta2 = pi`` upright).
+    t_final : float
+        Duration, s (a multiple of ``1/rate``).
+    controller : callable or LinearFeedback or None, optional
+        ``controller(t, x) -> u`` (V). It gets the **raw** state ``x``: for the upright form
+        ``phi = wrap_angle(x[1] - pi)`` yourself (:func:`labkit.model.wrap_angle`), or pass
+        ``LinearFeedback(K, about="up")``, which does so (and runs compiled). None: ``u = 0``.
+    rate : float, optional
+        Controller sample rate, Hz (default 500).
+    u_max : float or None, optional
+        Saturation, V (the rig: 10 V). Default None: no saturation.
+    substeps : int, optional
+        RK4 sub-steps per sample (default :data:`DEFAULT_SUBSTEPS` = 3: within 1e-7 rad of a
+        tight reference on a 5 s large swing).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``t, theta1, theta2, theta1_dot, theta2_dot, u`` (s, rad, rad/s, V), one row
+        per sample, ``t_final * rate + 1`` rows.
+
+    Examples
+    --------
+    >>> from labkit.params import example_params
+    >>> df = simulate(example_params(), [0.0, 0.2, 0.0, 0.0], 1.0)
+    >>> list(df.columns), len(df)
+    (['t', 'theta1', 'theta2', 'theta1_dot', 'theta2_dot', 'u'], 501)
+    """
+    if not isinstance(p, PendulumParams):
+        raise TypeError(f"p must be a PendulumParams, got {type(p).__name__}")
+    return simulate_plant(
+        point_mass_plant(p), x0, t_final, controller, rate=rate, u_max=u_max, substeps=substeps
+    )
+
+
+# --------------------------------------------------------------------------------- batch
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """Trajectories of :func:`simulate_batch`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (m,)
+        Stored sample times, s.
+    x : ndarray, shape (n, m, s)
+        States of the ``n`` runs at those times (NaN/inf where a run diverged).
+    u : ndarray, shape (n, m)
+        Applied inputs (V) at those times.
+    state_names : tuple of str
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    state_names: tuple[str, ...] = STATE_NAMES
+
+    @property
+    def final(self) -> np.ndarray:
+        """Final states, shape (n, s)."""
+        return self.x[:, -1, :]
+
+    def frame(self, i: int) -> pd.DataFrame:
+        """Run ``i`` as a DataFrame like :func:`simulate` returns."""
+        data = {"t": self.t}
+        for j, name in enumerate(self.state_names):
+            data[name] = self.x[i, :, j]
+        data["u"] = self.u[i]
+        return pd.DataFrame(data)
+
+
+def simulate_batch(
+    p: PendulumParams | Plant,
+    x0s,
+    t_final: float,
+    controller: Controller | LinearFeedback | np.ndarray | None = None,
+    *,
+    rate: float = 500.0,
+    u_max: float | None = None,
+    substeps: int = DEFAULT_SUBSTEPS,
+    every: int | None = 1,
+) -> BatchResult:
+    """Simulate many initial conditions at once (region-of-attraction maps, Monte Carlo).
+
+    Each run is what :func:`simulate` gives for its initial state (same sampling, hold,
+    saturation and RK4 sub-steps). With a :class:`LinearFeedback` (or a gain array) the runs
+    are compiled and spread over the CPU cores. A run that diverges is not an error here: its
+    states become inf/NaN (check ``np.isfinite(result.final)``).
+
+    Parameters
+    ----------
+    p : PendulumParams or Plant
+        The point-mass model (eq. (8)-(11)), or any compiled :class:`Plant`.
+    x0s : array_like, shape (n, s)
+        Initial states, one per row.
+    t_final : float
+        Duration, s (a multiple of ``1/rate``).
+    controller : LinearFeedback, array_like, callable or None
+        - :class:`LinearFeedback`: ``u = -K (x - x_ref)``, run fully compiled (fast path).
+        - an array ``K`` of shape (4,) or (1, 4): shorthand for
+          ``LinearFeedback(K, about="up")``, state feedback on the upright deviation
+          ``[theta1, wrap(theta2 - pi), theta1_dot, theta2_dot]``, V per state unit.
+        - a callable ``controller(t, X) -> U`` taking the raw states ``X`` of shape (n, s)
+          (a copy) and returning the inputs of shape (n,) in V.
+        - None: ``u = 0``.
+    rate, u_max, substeps
+        As for :func:`simulate`.
+    every : int or None, optional
+        Store every ``every``-th sample (default 1: all, plus always the last); None stores
+        only the initial and the final sample, for large maps (memory is ``n * m * s * 8``
+        bytes).
+
+    Returns
+    -------
+    BatchResult
+        ``t`` (m,), ``x`` (n, m, s), ``u`` (n, m).
+    """
+    if isinstance(p, PendulumParams):
+        plant = point_mass_plant(p)
+    elif isinstance(p, Plant):
+        plant = p
+    else:
+        raise TypeError(f"p must be a PendulumParams or a Plant, got {type(p).__name__}")
+    s = plant.n_states
+    X0 = _check_x0(x0s, s, batch=True)
+    steps = _check_timing(t_final, rate, substeps)
+    umax = _check_u_max(u_max)
+    rate = float(rate)
+    if every is None:
+        every = steps
+    if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
+        raise ValueError(f"every must be an int >= 1 or None, got {every!r}")
+    every = int(every)
+    stored = list(range(0, steps + 1, every))
+    if stored[-1] != steps:
+        stored.append(steps)
+    t = np.array(stored, dtype=np.float64) / rate
+    h = 1.0 / (rate * substeps)
+    n = X0.shape[0]
+    Xout = np.empty((n, len(stored), s))
+    Uout = np.empty((n, len(stored)))
+
+    if controller is None:
+        controller = LinearFeedback(np.zeros(s), about="down", wrap=())
+    elif not isinstance(controller, LinearFeedback) and not callable(controller):
+        controller = LinearFeedback(controller, about="up")
+    if isinstance(controller, LinearFeedback):
+        if controller.K.size != s:
+            raise ValueError(
+                f"LinearFeedback has {controller.K.size} gains but the plant has {s} states"
+            )
+        _run_linear_batch(plant.rhs, plant.params, X0, controller.K, controller.x_ref,
+                          controller._wrap_mask, umax, h, int(substeps), steps, Xout, Uout,
+                          every)
+        return BatchResult(t, Xout, Uout, plant.state_names)
+
+    def step(k: int, X: np.ndarray) -> np.ndarray:
+        tk = k / rate
+        U = np.array(controller(tk, X), dtype=np.float64)  # a new C-contiguous array
+        if U.shape != (n,):
+            raise ValueError(
+                f"a batch controller must return U of shape ({n},) in V for X of shape "
+                f"({n}, {s}); got shape {U.shape} at t = {tk:.6g} s"
+            )
+        bad_u = ~np.isfinite(U) & np.isfinite(X).all(axis=1)  # diverged runs may be NaN
+        if bad_u.any():
+            bad = int(np.flatnonzero(bad_u)[0])
+            raise ValueError(
+                f"the controller returned u = {U[bad]!r} V for run {bad} at t = {tk:.6g} s"
+            )
+        return U
+
+    _ACTIVE_CONTROLLERS.append(step)
+    try:
+        _run_callable_batch(plant.rhs, plant.params, X0, umax, h, int(substeps), steps, Xout,
+                            Uout, every)
+    finally:
+        _ACTIVE_CONTROLLERS.pop()
+    return BatchResult(t, Xout, Uout, plant.state_names)
