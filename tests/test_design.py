@@ -231,6 +231,16 @@ def test_verify_placement_multiplicity_aware_tolerances(AB):
     np.testing.assert_allclose(check.pole_tolerances, rho(check) * rtol**0.25)
 
 
+def test_verify_placement_coefficients_are_stricter_than_cluster_tolerance(AB):
+    # a spread cluster around -5 passes the loose 4-fold pole tolerance (0.16) but not the
+    # coefficient check: the two checks are both needed
+    A, B = AB
+    K = design.place(A, B, [-5.1, -5.05, -4.95, -4.9])
+    with pytest.raises(PlacementError, match="coefficient error"):
+        design.verify_placement(A, B, K, [-5.0] * 4)
+    design.verify_placement(A, B, K, [-5.0] * 4, rtol=1e-3)
+
+
 def test_verify_placement_catches_wrong_sign(AB):
     A, B = AB
     poles = [-5, -6, -7, -8]
@@ -277,6 +287,8 @@ def test_poles_from_specs_and_back():
     over = design.poles_from_specs(2.0, 3.0)
     assert np.all(over.imag == 0)
     np.testing.assert_allclose([np.prod(over).real, np.sum(over).real], [9.0, -12.0])
+    # strongly overdamped: the slow root -omega_n / (2 zeta) without cancellation
+    np.testing.assert_allclose(np.prod(design.poles_from_specs(1e8, 1.0)).real, 1.0, rtol=1e-12)
     zeta, wn = np.array([0.3, 0.7, 0.95]), np.array([2.0, 6.0, 15.0])
     four = design.poles_from_specs(zeta, wn)
     assert four.shape == (6,)
