@@ -1,0 +1,1211 @@
+"""The rig's wire protocol: binary frames between the host (labkit) and the rig's firmware.
+
+This module is the executable form of ``labkit/rig/PROTOCOL.md``, the contract a lab's own
+firmware implements. It holds pure functions only (no serial port, no clock, no threads):
+the host driver (:mod:`labkit.rig.serial`) and the firmware emulator share it, so both ends
+encode and decode the same bytes.
+
+Frame format (every message, both directions)::
+
+    body  = version:u8  type:u8  payload (fixed size per type)  crc:u16
+    wire  = COBS(body)  0x00
+
+* All multi-byte fields are little-endian (``struct`` format ``<``).
+* ``crc`` is CRC-16/CCITT-FALSE (called CRC-16/IBM-3740 in Greg Cook's catalogue of
+  parametrised CRC algorithms: width 16, poly 0x1021, init 0xFFFF, not reflected,
+  xorout 0x0000, check value 0x29B1 for the ASCII bytes ``123456789``) over ``version``,
+  ``type`` and ``payload``; it is sent little-endian like every other field.
+* COBS is Consistent Overhead Byte Stuffing (S. Cheshire and M. Baker, "Consistent Overhead
+  Byte Stuffing", IEEE/ACM Transactions on Networking 7(2):159-172, 1999): the encoded body
+  holds no 0x00 byte, so 0x00 delimits frames and a receiver resynchronizes at the next 0x00
+  after any garbage. For bodies up to 254 bytes (all of ours) the overhead is exactly 1 byte.
+
+Messages are frozen dataclasses (:class:`Hello`, :class:`Sample`, ...) whose fields are in SI
+units (V, rad, rad/s, s) except encoder counts, sequence numbers and the microsecond time
+stamp; :func:`encode` quantizes them to the wire encoding and raises :class:`ProtocolError`
+naming the field when a value does not fit. :func:`decode` parses one frame;
+:class:`FrameDecoder` parses a byte stream fed in arbitrary chunks and counts what it drops.
+:meth:`FrameDecoder.feed_arrays` is the batched path for the 1 kHz sample stream (samples as
+one NumPy structured array).
+"""
+
+from __future__ import annotations
+
+import binascii
+import enum
+import math
+import struct
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar
+
+import numpy as np
+
+__all__ = [
+    "DEFAULT_VOLTAGE_CLAMP",
+    "DEFAULT_WATCHDOG_TIMEOUT",
+    "KEEPALIVE_INTERVAL",
+    "LATCHING_FAULTS",
+    "MAX_BODY_LEN",
+    "MAX_WIRE_LEN",
+    "MESSAGE_TYPES",
+    "PROTOCOL_VERSION",
+    "SAMPLE_DTYPE",
+    "Ack",
+    "CrcError",
+    "Fault",
+    "FrameDecoder",
+    "FrameError",
+    "Hello",
+    "HelloReply",
+    "MalformedFrameError",
+    "Message",
+    "MsgType",
+    "Nak",
+    "NakReason",
+    "Ping",
+    "ProtocolError",
+    "ResetFault",
+    "Sample",
+    "SetController",
+    "SetGains",
+    "SetLimits",
+    "SetVoltage",
+    "StartStream",
+    "StopStream",
+    "VersionError",
+    "ZeroEncoders",
+    "cobs_decode",
+    "cobs_encode",
+    "crc16",
+    "crc16_reference",
+    "decode",
+    "decode_body",
+    "encode",
+    "encode_body",
+    "samples_to_array",
+]
+
+#: Protocol version carried in byte 0 of every frame body.
+PROTOCOL_VERSION = 1
+
+#: Voltage clamp a device applies after power-up and after every :class:`Hello`, in V (+-).
+DEFAULT_VOLTAGE_CLAMP = 5.0
+#: Watchdog timeout a device applies after power-up and after every :class:`Hello`, in s.
+DEFAULT_WATCHDOG_TIMEOUT = 0.2
+#: Recommended interval between host keepalives (:class:`Ping`), in s (a quarter of the
+#: default watchdog timeout, so three lost pings in a row are survived).
+KEEPALIVE_INTERVAL = 0.05
+
+
+# --------------------------------------------------------------------------------------
+# Errors
+# --------------------------------------------------------------------------------------
+
+
+class ProtocolError(ValueError):
+    """A value that cannot be encoded, or bytes that are not a valid frame."""
+
+
+class FrameError(ProtocolError):
+    """Bytes that are not a valid frame (base class of the decoding errors)."""
+
+
+class CrcError(FrameError):
+    """The CRC-16 of a frame body does not match its contents."""
+
+
+class VersionError(FrameError):
+    """A frame of a protocol version this module does not speak."""
+
+
+class MalformedFrameError(FrameError):
+    """Invalid COBS, a frame too short or too long, an unknown type or a bad field value."""
+
+
+# --------------------------------------------------------------------------------------
+# CRC-16/CCITT-FALSE and COBS
+# --------------------------------------------------------------------------------------
+
+
+def _crc_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
+        table.append(crc & 0xFFFF)
+    return tuple(table)
+
+
+_CRC_TABLE = _crc_table()
+
+
+def crc16_reference(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE of ``data``, table-driven, one byte at a time.
+
+    The reference implementation for firmware authors (it is the usual 256-entry table
+    algorithm, a few lines of C). Parameters: poly 0x1021, init 0xFFFF, no reflection,
+    xorout 0; ``crc16_reference(b"123456789") == 0x29B1``.
+
+    Parameters
+    ----------
+    data : bytes
+        The bytes to checksum.
+    crc : int, optional
+        Running CRC to continue from (``0xFFFF`` starts a new one).
+
+    Returns
+    -------
+    int
+        The CRC, 0 to 0xFFFF.
+    """
+    table = _CRC_TABLE
+    for byte in data:
+        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ byte]
+    return crc
+
+
+def crc16(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE of ``data`` (fast path, same result as :func:`crc16_reference`).
+
+    Uses :func:`binascii.crc_hqx` (poly 0x1021, not reflected, no final xor) started at
+    0xFFFF, which is exactly CRC-16/CCITT-FALSE; a test checks both implementations against
+    each other and against the published check value 0x29B1.
+
+    Parameters
+    ----------
+    data : bytes
+        The bytes to checksum.
+    crc : int, optional
+        Running CRC to continue from (``0xFFFF`` starts a new one).
+
+    Returns
+    -------
+    int
+        The CRC, 0 to 0xFFFF.
+    """
+    return binascii.crc_hqx(data, crc)
+
+
+def cobs_encode(data: bytes) -> bytes:
+    """COBS-encode ``data`` (Cheshire and Baker 1999); the result holds no 0x00 byte.
+
+    Each run of up to 254 non-zero bytes is preceded by a code byte ``len(run) + 1``; a code
+    below 0xFF stands for the run followed by one zero, 0xFF for 254 bytes without a zero.
+    The frame delimiter 0x00 is *not* appended here.
+
+    Parameters
+    ----------
+    data : bytes
+        Any bytes (may be empty).
+
+    Returns
+    -------
+    bytes
+        The encoded bytes, ``len(data) + 1`` long for inputs of up to 254 bytes.
+    """
+    out = bytearray()
+    for run in bytes(data).split(b"\x00"):
+        while len(run) >= 254:
+            out.append(0xFF)
+            out += run[:254]
+            run = run[254:]
+        out.append(len(run) + 1)
+        out += run
+    # the last run is not followed by a zero; a trailing 0xFF block stands alone
+    return bytes(out)
+
+
+def cobs_decode(data: bytes) -> bytes:
+    """Decode COBS-encoded ``data`` (without the 0x00 delimiter).
+
+    Parameters
+    ----------
+    data : bytes
+        Encoded bytes as produced by :func:`cobs_encode`.
+
+    Returns
+    -------
+    bytes
+        The original bytes.
+
+    Raises
+    ------
+    MalformedFrameError
+        If ``data`` is empty, holds a 0x00 byte, or a code byte points past its end.
+    """
+    n = len(data)
+    if n == 0:
+        raise MalformedFrameError("COBS: empty input")
+    out = bytearray()
+    i = 0
+    while i < n:
+        code = data[i]
+        if code == 0:
+            raise MalformedFrameError(f"COBS: 0x00 byte at offset {i}")
+        end = i + code
+        if end > n:
+            raise MalformedFrameError(
+                f"COBS: code byte {code} at offset {i} points past the end ({n} bytes)"
+            )
+        block = data[i + 1 : end]
+        if 0 in block:
+            raise MalformedFrameError(f"COBS: 0x00 byte in block at offset {i}")
+        out += block
+        if code != 0xFF and end < n:
+            out.append(0)
+        i = end
+    return bytes(out)
+
+
+# --------------------------------------------------------------------------------------
+# Enumerations
+# --------------------------------------------------------------------------------------
+
+
+class MsgType(enum.IntEnum):
+    """Type byte of a frame. Bit 7 set: device to host; clear: host to device."""
+
+    HELLO = 0x01
+    PING = 0x02
+    SET_GAINS = 0x03
+    SET_CONTROLLER = 0x04
+    SET_VOLTAGE = 0x05
+    SET_LIMITS = 0x06
+    START_STREAM = 0x07
+    STOP_STREAM = 0x08
+    ZERO_ENCODERS = 0x09
+    RESET_FAULT = 0x0A
+    HELLO_REPLY = 0x81
+    ACK = 0x82
+    NAK = 0x83
+    SAMPLE = 0x84
+
+
+class NakReason(enum.IntEnum):
+    """Why a device refused a command (:class:`Nak`); ``detail`` says more."""
+
+    UNKNOWN_TYPE = 1  #: type byte unknown to the firmware; detail = the type byte
+    BAD_LENGTH = 2  #: payload size wrong for the type; detail = the received payload size
+    BAD_VALUE = 3  #: a field out of the device's range; detail = field index (0 = seq)
+    FAULT_ACTIVE = 4  #: refused while a latched fault is set; detail = the fault flags
+    BAD_STATE = 5  #: not allowed now (e.g. zeroing encoders with the controller on)
+    VERSION = 6  #: frame version differs from the device's; detail = device version
+
+
+class Fault(enum.IntFlag):
+    """Fault and status flags of a :class:`Sample` (u16 bitfield).
+
+    Bits 0-6 *latch*: once set they stay set, with the motor at 0 V and the controller off,
+    until a :class:`ResetFault` succeeds. Bits 8-9 are status of the current loop only.
+    Bits 7 and 10-15 are reserved (sent as 0, ignored by the host).
+    """
+
+    WATCHDOG = 1 << 0  #: no valid frame for the watchdog timeout while the output was enabled
+    ARM_ANGLE = 1 << 1  #: |arm angle| exceeded the arm angle limit
+    ARM_SPEED = 1 << 2  #: |arm velocity| exceeded the arm speed limit
+    PENDULUM_SPEED = 1 << 3  #: |pendulum velocity| exceeded the pendulum speed limit
+    ENCODER = 1 << 4  #: encoder error (quadrature error or an impossible jump)
+    DRIVER = 1 << 5  #: motor driver fault (over-current, over-temperature, supply)
+    ESTOP = 1 << 6  #: hardware emergency stop pressed
+    CLAMPED = 1 << 8  #: status: the requested voltage exceeded the clamp and was limited
+    OVERRUN = 1 << 9  #: status: the control loop missed its deadline in this sample period
+
+
+#: The latching fault bits (0-6).
+LATCHING_FAULTS = Fault(0x7F)
+
+
+# --------------------------------------------------------------------------------------
+# Field codecs
+# --------------------------------------------------------------------------------------
+
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+class _Field:
+    """How one dataclass field maps to a struct code (name, unit, scale, allowed range)."""
+
+    __slots__ = ("name", "code", "kind", "unit", "scale", "lo", "hi", "lo_open")
+
+    def __init__(self, name, code, kind, unit="", scale=1, lo=None, hi=None, lo_open=False):
+        self.name = name
+        self.lo_open = lo_open  # f32 only: lower bound exclusive (x > lo) or inclusive
+        self.code = code
+        self.kind = kind  # "int", "fixed", "f32", "bool", "ref", "enum_type", "enum_reason"
+        self.unit = unit
+        self.scale = scale
+        if kind in ("int", "fixed"):
+            size = struct.calcsize("<" + code)
+            signed = code.islower()
+            ilo = -(1 << (8 * size - 1)) if signed else 0
+            ihi = (1 << (8 * size - 1)) - 1 if signed else (1 << (8 * size)) - 1
+            self.lo = ilo if lo is None else lo
+            self.hi = ihi if hi is None else hi
+        else:
+            self.lo, self.hi = lo, hi
+
+
+def _int_type_name(code: str) -> str:
+    bits = struct.calcsize("<" + code) * 8
+    return f"int{bits}" if code.islower() else f"uint{bits}"
+
+
+def _wire_range_text(f: _Field) -> str:
+    if f.kind == "fixed":
+        wire_unit = {"V": "mV", "s": "ms"}[f.unit]
+        return (
+            f"{f.lo / f.scale:g} to {f.hi / f.scale:g} {f.unit} "
+            f"(sent as {_int_type_name(f.code)} {wire_unit})"
+        )
+    return f"an integer from {f.lo} to {f.hi} ({_int_type_name(f.code)})"
+
+
+def _to_wire(cls_name: str, f: _Field, value: Any) -> Any:
+    where = f"{cls_name}.{f.name}"
+    kind = f.kind
+    if kind in ("int", "fixed"):
+        if kind == "int":
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ProtocolError(f"{where} must be an integer, got {value!r}")
+            raw = int(value)
+        else:
+            try:
+                x = float(value)
+            except (TypeError, ValueError):
+                raise ProtocolError(
+                    f"{where} must be a number in {f.unit}, got {value!r}"
+                ) from None
+            if isinstance(value, bool) or not math.isfinite(x):
+                raise ProtocolError(f"{where} must be a finite number in {f.unit}, got {value!r}")
+            raw = round(x * f.scale)
+        if not f.lo <= raw <= f.hi:
+            shown = f"{value!r} {f.unit}".rstrip()
+            raise ProtocolError(
+                f"{where} = {shown} does not fit the wire encoding: must be "
+                f"{_wire_range_text(f)}"
+            )
+        return raw
+    if kind == "f32":
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise ProtocolError(f"{where} must be a number in {f.unit}, got {value!r}") from None
+        if isinstance(value, bool) or not math.isfinite(x) or abs(x) > _F32_MAX:
+            raise ProtocolError(
+                f"{where} = {value!r} does not fit the wire encoding: must be a finite "
+                f"float32 (|x| <= {_F32_MAX:.4g}) in {f.unit}"
+            )
+        if f.lo is not None and not (x > f.lo if f.lo_open else x >= f.lo):
+            op = ">" if f.lo_open else ">="
+            raise ProtocolError(f"{where} = {value!r} {f.unit} must be {op} {f.lo:g} {f.unit}")
+        return x
+    if kind == "bool":
+        if not isinstance(value, (bool, np.bool_)):
+            raise ProtocolError(f"{where} must be True or False, got {value!r}")
+        return int(bool(value))
+    if kind == "ref":
+        if value not in _REFS:
+            raise ProtocolError(f"{where} must be 'down' or 'up', got {value!r}")
+        return _REFS[value]
+    if kind == "enum_type":
+        try:
+            return int(MsgType(value))
+        except ValueError:
+            raise ProtocolError(f"{where} must be a MsgType, got {value!r}") from None
+    if kind == "enum_reason":
+        try:
+            return int(NakReason(value))
+        except ValueError:
+            raise ProtocolError(f"{where} must be a NakReason, got {value!r}") from None
+    if kind == "faults":
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ProtocolError(f"{where} must be Fault flags (an integer), got {value!r}")
+        if not 0 <= int(value) <= 0xFFFF:
+            raise ProtocolError(f"{where} = {value!r} does not fit 16 bits")
+        return int(value)
+    raise AssertionError(kind)  # pragma: no cover
+
+
+_REFS = {"down": 0, "up": 1}
+_REF_NAMES = {0: "down", 1: "up"}
+
+
+def _from_wire(f: _Field, raw: Any) -> Any:
+    kind = f.kind
+    if kind == "int" or kind == "f32":
+        return raw
+    if kind == "fixed":
+        return raw / f.scale
+    if kind == "bool":
+        if raw > 1:
+            raise MalformedFrameError(f"field {f.name}: boolean byte {raw} is not 0 or 1")
+        return bool(raw)
+    if kind == "ref":
+        if raw not in _REF_NAMES:
+            raise MalformedFrameError(f"field {f.name}: reference byte {raw} is not 0 or 1")
+        return _REF_NAMES[raw]
+    if kind == "enum_type":
+        try:
+            return MsgType(raw)
+        except ValueError:
+            raise MalformedFrameError(f"field {f.name}: unknown message type {raw:#04x}") from None
+    if kind == "enum_reason":
+        try:
+            return NakReason(raw)
+        except ValueError:
+            raise MalformedFrameError(f"field {f.name}: unknown NAK reason {raw}") from None
+    if kind == "faults":
+        return Fault(raw)
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def _seq16() -> _Field:
+    return _Field("seq", "H", "int")
+
+
+# --------------------------------------------------------------------------------------
+# Messages
+# --------------------------------------------------------------------------------------
+
+
+class Message:
+    """Base class of all messages. ``TYPE`` is the type byte, ``FIELDS`` the payload layout."""
+
+    TYPE: ClassVar[MsgType]
+    FIELDS: ClassVar[tuple[_Field, ...]]
+    #: Hello and HelloReply keep their layout in every protocol version (see PROTOCOL.md).
+    FROZEN_LAYOUT: ClassVar[bool] = False
+    __slots__ = ()
+
+
+_REGISTRY: dict[int, type[Message]] = {}
+
+
+def _message(type_code: MsgType, *layout: _Field, frozen_layout: bool = False):
+    """Class decorator: make a frozen dataclass message with the given payload layout."""
+
+    def wrap(cls):
+        cls = dataclass(frozen=True, slots=True)(cls)
+        names = [f.name for f in fields(cls) if f.name != "protocol_version"]
+        assert names == [f.name for f in layout], (cls.__name__, names)
+        cls.TYPE = type_code
+        cls.FIELDS = tuple(layout)
+        cls.FROZEN_LAYOUT = frozen_layout
+        cls._STRUCT = struct.Struct("<BB" + "".join(f.code for f in layout))
+        cls._PAYLOAD_SIZE = cls._STRUCT.size - 2
+        _REGISTRY[int(type_code)] = cls
+        return cls
+
+    return wrap
+
+
+@_message(MsgType.HELLO, _seq16(), frozen_layout=True)
+class Hello(Message):
+    """Host -> device: start a session (handshake). The device answers :class:`HelloReply`.
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16), echoed in the reply.
+    protocol_version : int
+        Protocol version of the sender, carried in the header byte (u8).
+    """
+
+    seq: int
+    protocol_version: int = PROTOCOL_VERSION
+
+
+@_message(
+    MsgType.HELLO_REPLY,
+    _seq16(),
+    _Field("firmware_version", "H", "int"),
+    _Field("device_id", "I", "int"),
+    _Field("loop_rate", "H", "int", "Hz", lo=1),
+    _Field("arm_counts_per_rev", "I", "int", "counts", lo=1),
+    _Field("pendulum_counts_per_rev", "I", "int", "counts", lo=1),
+    _Field("max_voltage", "H", "fixed", "V", scale=1000),
+    _Field("velocity_cutoff", "f", "f32", "rad/s", lo=0.0),
+    frozen_layout=True,
+)
+class HelloReply(Message):
+    """Device -> host: answer to :class:`Hello`, describing the rig.
+
+    Attributes
+    ----------
+    seq : int
+        The ``seq`` of the :class:`Hello` answered (u16).
+    firmware_version : int
+        Firmware build number (u16, opaque to the protocol).
+    device_id : int
+        Identifier of this rig (u32, e.g. a serial number).
+    loop_rate : int
+        Control loop rate in Hz (u16); samples are taken at this rate.
+    arm_counts_per_rev, pendulum_counts_per_rev : int
+        Encoder counts per revolution of the arm and of the pendulum (u32, >= 1);
+        angle in rad = ``2 pi counts / counts_per_rev``.
+    max_voltage : float
+        The rig's hardware voltage limit in V (u16 mV); the clamp may be raised up to it.
+    velocity_cutoff : float
+        Cut-off of the firmware's velocity filter in rad/s (f32; 0 = plain difference).
+    protocol_version : int
+        Protocol version of the device, carried in the header byte (u8).
+    """
+
+    seq: int
+    firmware_version: int
+    device_id: int
+    loop_rate: int
+    arm_counts_per_rev: int
+    pendulum_counts_per_rev: int
+    max_voltage: float
+    velocity_cutoff: float
+    protocol_version: int = PROTOCOL_VERSION
+
+
+@_message(MsgType.PING, _seq16())
+class Ping(Message):
+    """Host -> device: keepalive; resets the watchdog and is acknowledged (:class:`Ack`).
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    """
+
+    seq: int
+
+
+@_message(
+    MsgType.SET_GAINS,
+    _seq16(),
+    _Field("kp1", "f", "f32", "V/rad"),
+    _Field("kp2", "f", "f32", "V/rad"),
+    _Field("kd1", "f", "f32", "V s/rad"),
+    _Field("kd2", "f", "f32", "V s/rad"),
+    _Field("theta2_reference", "B", "ref"),
+)
+class SetGains(Message):
+    """Host -> device: gains of the rig PD law, handout eq. (17).
+
+    ``u_pd = -(kp1 theta1 + kp2 phi + kd1 theta1_dot + kd2 theta2_dot)`` in V, where
+    ``phi = theta2`` (``theta2_reference="down"``) or ``phi = wrap(theta2 - pi)``
+    (``"up"``), wrapped to (-pi, pi].
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    kp1, kp2 : float
+        Proportional gains in V/rad (f32).
+    kd1, kd2 : float
+        Derivative gains in V s/rad (f32).
+    theta2_reference : str
+        ``"down"`` or ``"up"`` (u8 0 or 1): equilibrium the pendulum angle is measured from.
+    """
+
+    seq: int
+    kp1: float
+    kp2: float
+    kd1: float
+    kd2: float
+    theta2_reference: str = "down"
+
+
+@_message(MsgType.SET_CONTROLLER, _seq16(), _Field("enabled", "B", "bool"))
+class SetController(Message):
+    """Host -> device: switch the PD law on or off.
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    enabled : bool
+        True: ``u = u_ff + u_pd``; False: ``u = u_ff`` (u8 0 or 1).
+    """
+
+    seq: int
+    enabled: bool
+
+
+@_message(MsgType.SET_VOLTAGE, _seq16(), _Field("voltage", "h", "fixed", "V", scale=1000))
+class SetVoltage(Message):
+    """Host -> device: the feed-forward (open-loop) voltage ``u_ff``.
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    voltage : float
+        ``u_ff`` in V, sent as i16 millivolts (-32.768 V to 32.767 V); the device clamps
+        the total output to the voltage clamp.
+    """
+
+    seq: int
+    voltage: float
+
+
+@_message(
+    MsgType.SET_LIMITS,
+    _seq16(),
+    _Field("voltage_clamp", "H", "fixed", "V", scale=1000, lo=1),
+    _Field("arm_angle_limit", "f", "f32", "rad", lo=0.0, lo_open=True),
+    _Field("arm_speed_limit", "f", "f32", "rad/s", lo=0.0, lo_open=True),
+    _Field("pendulum_speed_limit", "f", "f32", "rad/s", lo=0.0, lo_open=True),
+    _Field("watchdog_timeout", "H", "fixed", "s", scale=1000, lo=1),
+)
+class SetLimits(Message):
+    """Host -> device: safety limits (all of them at once).
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    voltage_clamp : float
+        Output clamp ``|u| <= voltage_clamp`` in V (u16 mV, > 0); the device refuses more
+        than its ``max_voltage``.
+    arm_angle_limit : float
+        Arm angle trip ``|theta1| > limit`` in rad (f32, > 0).
+    arm_speed_limit, pendulum_speed_limit : float
+        Speed trips ``|theta_dot| > limit`` in rad/s (f32, > 0).
+    watchdog_timeout : float
+        Watchdog timeout in s (u16 ms, >= 1 ms; devices accept at least 0.01 s to 1 s).
+    """
+
+    seq: int
+    voltage_clamp: float
+    arm_angle_limit: float
+    arm_speed_limit: float
+    pendulum_speed_limit: float
+    watchdog_timeout: float
+
+
+@_message(MsgType.START_STREAM, _seq16(), _Field("decimation", "H", "int", lo=1))
+class StartStream(Message):
+    """Host -> device: start the sample stream (sample ``seq`` restarts at 0).
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    decimation : int
+        Send every ``decimation``-th loop sample (u16, >= 1; 1 = every loop).
+    """
+
+    seq: int
+    decimation: int = 1
+
+
+@_message(MsgType.STOP_STREAM, _seq16())
+class StopStream(Message):
+    """Host -> device: stop the sample stream.
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    """
+
+    seq: int
+
+
+@_message(
+    MsgType.ZERO_ENCODERS,
+    _seq16(),
+    _Field("arm", "B", "bool"),
+    _Field("pendulum", "B", "bool"),
+)
+class ZeroEncoders(Message):
+    """Host -> device: make the present encoder positions count 0 (refused, BAD_STATE, while
+    the controller is on).
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    arm, pendulum : bool
+        Which encoders to zero (u8 0 or 1 each). The pendulum must hang at rest.
+    """
+
+    seq: int
+    arm: bool = True
+    pendulum: bool = True
+
+
+@_message(MsgType.RESET_FAULT, _seq16())
+class ResetFault(Message):
+    """Host -> device: clear latched faults whose cause is gone.
+
+    Acknowledged if no latched fault remains, else refused with ``FAULT_ACTIVE``.
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    """
+
+    seq: int
+
+
+@_message(MsgType.ACK, _seq16(), _Field("command", "B", "enum_type"))
+class Ack(Message):
+    """Device -> host: a command was accepted and carried out.
+
+    Attributes
+    ----------
+    seq : int
+        The command's ``seq`` (u16).
+    command : MsgType
+        The command's type byte (u8).
+    """
+
+    seq: int
+    command: MsgType
+
+
+@_message(
+    MsgType.NAK,
+    _seq16(),
+    _Field("command", "B", "enum_type"),
+    _Field("reason", "B", "enum_reason"),
+    _Field("detail", "I", "int"),
+)
+class Nak(Message):
+    """Device -> host: a command was refused and had no effect.
+
+    Attributes
+    ----------
+    seq : int
+        The command's ``seq`` (u16; the first two payload bytes of the refused frame).
+    command : MsgType
+        The command's type byte (u8).
+    reason : NakReason
+        Why (u8).
+    detail : int
+        Reason-specific detail (u32), see :class:`NakReason`.
+    """
+
+    seq: int
+    command: MsgType
+    reason: NakReason
+    detail: int = 0
+
+
+@_message(
+    MsgType.SAMPLE,
+    _Field("seq", "I", "int"),
+    _Field("t_us", "I", "int", "us"),
+    _Field("arm_counts", "i", "int", "counts"),
+    _Field("pendulum_counts", "i", "int", "counts"),
+    _Field("arm_velocity", "f", "f32", "rad/s"),
+    _Field("pendulum_velocity", "f", "f32", "rad/s"),
+    _Field("voltage", "h", "fixed", "V", scale=1000),
+    _Field("faults", "H", "faults"),
+)
+class Sample(Message):
+    """Device -> host: one control-loop sample of the stream.
+
+    Attributes
+    ----------
+    seq : int
+        Sample number since :class:`StartStream` (u32, +1 per sample sent): a jump is a loss.
+    t_us : int
+        Device time of the encoder read in microseconds (u32, wraps after 2**32 us).
+    arm_counts, pendulum_counts : int
+        Encoder positions in counts since the last zeroing (i32).
+    arm_velocity, pendulum_velocity : float
+        Filtered velocity estimates in rad/s (f32).
+    voltage : float
+        Voltage applied in this loop after clamping and fault handling, in V (i16 mV).
+    faults : Fault
+        Fault and status flags (u16), see :class:`Fault`.
+    """
+
+    seq: int
+    t_us: int
+    arm_counts: int
+    pendulum_counts: int
+    arm_velocity: float
+    pendulum_velocity: float
+    voltage: float
+    faults: Fault = Fault(0)
+
+
+#: Message class of every type byte.
+MESSAGE_TYPES: dict[MsgType, type[Message]] = {MsgType(k): v for k, v in _REGISTRY.items()}
+
+#: Longest frame body (version, type, payload, CRC) of any message, in bytes.
+MAX_BODY_LEN = max(cls._STRUCT.size for cls in _REGISTRY.values()) + 2
+#: Longest valid wire frame without its 0x00 delimiter (COBS adds 1 byte), in bytes.
+MAX_WIRE_LEN = MAX_BODY_LEN + 1
+
+_SAMPLE_STRUCT = Sample._STRUCT
+_SAMPLE_HEAD = bytes([PROTOCOL_VERSION, MsgType.SAMPLE])
+_SAMPLE_BODY_LEN = _SAMPLE_STRUCT.size + 2
+
+#: NumPy dtype of the sample array of :meth:`FrameDecoder.feed_arrays` (SI units as in
+#: :class:`Sample`; ``voltage`` already in V).
+SAMPLE_DTYPE = np.dtype(
+    [
+        ("seq", "<u4"),
+        ("t_us", "<u4"),
+        ("arm_counts", "<i4"),
+        ("pendulum_counts", "<i4"),
+        ("arm_velocity", "<f4"),
+        ("pendulum_velocity", "<f4"),
+        ("voltage", "<f8"),
+        ("faults", "<u2"),
+    ]
+)
+# the packed wire layout of a sample body after the 2 header bytes (CRC follows)
+_SAMPLE_WIRE_DTYPE = np.dtype(
+    [
+        ("seq", "<u4"),
+        ("t_us", "<u4"),
+        ("arm_counts", "<i4"),
+        ("pendulum_counts", "<i4"),
+        ("arm_velocity", "<f4"),
+        ("pendulum_velocity", "<f4"),
+        ("voltage_mv", "<i2"),
+        ("faults", "<u2"),
+    ]
+)
+assert _SAMPLE_WIRE_DTYPE.itemsize == _SAMPLE_STRUCT.size - 2
+
+
+# --------------------------------------------------------------------------------------
+# Encoding and decoding
+# --------------------------------------------------------------------------------------
+
+
+def encode_body(msg: Message) -> bytes:
+    """The frame body of ``msg``: version, type, payload and CRC-16 (before COBS).
+
+    Parameters
+    ----------
+    msg : Message
+        Any message instance.
+
+    Returns
+    -------
+    bytes
+        ``version:u8 type:u8 payload crc:u16``, little-endian.
+
+    Raises
+    ------
+    ProtocolError
+        If a field value does not fit its wire encoding (the message names the field, the
+        value and the allowed range).
+    """
+    cls = type(msg)
+    if not isinstance(msg, Message) or cls not in _REGISTRY.values():
+        raise ProtocolError(f"not a protocol message: {msg!r}")
+    version = msg.protocol_version if cls.FROZEN_LAYOUT else PROTOCOL_VERSION
+    if isinstance(version, bool) or not isinstance(version, int) or not 0 <= version <= 255:
+        raise ProtocolError(f"{cls.__name__}.protocol_version must be 0 to 255, got {version!r}")
+    name = cls.__name__
+    raw = [_to_wire(name, f, getattr(msg, f.name)) for f in cls.FIELDS]
+    body = cls._STRUCT.pack(version, int(cls.TYPE), *raw)
+    return body + crc16(body).to_bytes(2, "little")
+
+
+def encode(msg: Message) -> bytes:
+    """The wire frame of ``msg``: ``COBS(body)`` followed by the 0x00 delimiter.
+
+    Parameters
+    ----------
+    msg : Message
+        Any message instance.
+
+    Returns
+    -------
+    bytes
+        Bytes to write to the serial port.
+
+    Raises
+    ------
+    ProtocolError
+        If a field value does not fit its wire encoding.
+    """
+    return cobs_encode(encode_body(msg)) + b"\x00"
+
+
+def decode_body(body: bytes) -> Message:
+    """Parse a frame body (COBS already removed): check the CRC, version, type and size.
+
+    Parameters
+    ----------
+    body : bytes
+        ``version:u8 type:u8 payload crc:u16``.
+
+    Returns
+    -------
+    Message
+        The decoded message (fields in SI units as documented on each class).
+
+    Raises
+    ------
+    CrcError
+        If the CRC does not match (checked first, so garbage mostly lands here).
+    VersionError
+        If the version is not :data:`PROTOCOL_VERSION` (Hello and HelloReply excepted).
+    MalformedFrameError
+        If the body is too short, the type unknown, the payload size wrong for the type,
+        or a boolean or enumerated field holds an undefined value.
+    """
+    n = len(body)
+    if n < 4:
+        raise MalformedFrameError(f"frame body of {n} bytes is shorter than 4 (header + CRC)")
+    if crc16(body[:-2]) != body[-2] | (body[-1] << 8):
+        raise CrcError(
+            f"CRC mismatch: frame says {body[-2] | (body[-1] << 8):#06x}, "
+            f"contents give {crc16(body[:-2]):#06x}"
+        )
+    version, type_code = body[0], body[1]
+    cls = _REGISTRY.get(type_code)
+    if cls is None:
+        raise MalformedFrameError(f"unknown message type {type_code:#04x}")
+    if version != PROTOCOL_VERSION and not cls.FROZEN_LAYOUT:
+        raise VersionError(
+            f"{cls.__name__} frame of protocol version {version}; this host speaks "
+            f"version {PROTOCOL_VERSION}"
+        )
+    if n - 2 != cls._STRUCT.size:
+        raise MalformedFrameError(
+            f"{cls.__name__} payload is {n - 4} bytes, expected {cls._PAYLOAD_SIZE}"
+        )
+    values = cls._STRUCT.unpack_from(body)
+    if cls is Sample:  # hot path: 1 kHz
+        v = values
+        return Sample(v[2], v[3], v[4], v[5], v[6], v[7], v[8] / 1000, Fault(v[9]))
+    kwargs = {f.name: _from_wire(f, raw) for f, raw in zip(cls.FIELDS, values[2:], strict=True)}
+    if cls.FROZEN_LAYOUT:
+        kwargs["protocol_version"] = version
+    return cls(**kwargs)
+
+
+def decode(frame: bytes) -> Message:
+    """Parse one wire frame (COBS-encoded body, with or without the trailing 0x00).
+
+    Parameters
+    ----------
+    frame : bytes
+        One frame as produced by :func:`encode`.
+
+    Returns
+    -------
+    Message
+        The decoded message.
+
+    Raises
+    ------
+    FrameError
+        :class:`CrcError`, :class:`VersionError` or :class:`MalformedFrameError` (which also
+        covers invalid COBS and a 0x00 byte inside the frame).
+    """
+    frame = bytes(frame)
+    if frame.endswith(b"\x00"):
+        frame = frame[:-1]
+    return decode_body(cobs_decode(frame))
+
+
+class FrameDecoder:
+    """Streaming decoder: feed bytes as they arrive, get complete messages back.
+
+    Frames end at 0x00. Any piece of bytes between two delimiters that is not a valid frame
+    is dropped and counted (never raised); the next 0x00 resynchronizes. Empty pieces
+    (repeated 0x00) are ignored silently, so a sender may emit a 0x00 before a frame to
+    flush a partial frame at the receiver. The buffer of a partial frame never exceeds
+    ``max_frame`` bytes: a longer piece is dropped and counted as oversized, and its rest
+    is discarded up to the next 0x00.
+
+    Parameters
+    ----------
+    max_frame : int, optional
+        Longest accepted frame (COBS bytes, without delimiter); default
+        :data:`MAX_WIRE_LEN`, the longest valid frame.
+
+    Attributes
+    ----------
+    frames : int
+        Valid frames decoded.
+    bad_crc : int
+        Frames dropped for a CRC mismatch.
+    malformed : int
+        Frames dropped for invalid COBS, a wrong size, an unknown type or a bad field.
+    bad_version : int
+        Frames dropped for a protocol version other than :data:`PROTOCOL_VERSION`.
+    oversized : int
+        Pieces longer than ``max_frame`` dropped.
+    """
+
+    def __init__(self, max_frame: int = MAX_WIRE_LEN) -> None:
+        if isinstance(max_frame, bool) or not isinstance(max_frame, int) or max_frame < 1:
+            raise ValueError(f"FrameDecoder: max_frame must be an integer >= 1, got {max_frame!r}")
+        self.max_frame = max_frame
+        self.frames = 0
+        self.bad_crc = 0
+        self.malformed = 0
+        self.bad_version = 0
+        self.oversized = 0
+        self._buf = b""
+        self._discarding = False
+
+    @property
+    def errors(self) -> int:
+        """Total frames dropped (bad CRC + malformed + bad version + oversized)."""
+        return self.bad_crc + self.malformed + self.bad_version + self.oversized
+
+    def stats(self) -> dict[str, int]:
+        """The counters as a dict (``frames``, ``bad_crc``, ``malformed``, ``bad_version``,
+        ``oversized``, ``buffered`` bytes of a partial frame)."""
+        return {
+            "frames": self.frames,
+            "bad_crc": self.bad_crc,
+            "malformed": self.malformed,
+            "bad_version": self.bad_version,
+            "oversized": self.oversized,
+            "buffered": len(self._buf),
+        }
+
+    def reset(self) -> None:
+        """Drop any partial frame (e.g. after reopening the port); counters are kept."""
+        self._buf = b""
+        self._discarding = False
+
+    def _pieces(self, data: bytes) -> list[bytes]:
+        """Split off the complete pieces, keep the partial tail (bounded)."""
+        parts = bytes(data).split(b"\x00")
+        tail = parts.pop()
+        if parts:
+            if self._discarding:  # rest of an oversized frame, already counted
+                parts[0] = b""
+                self._discarding = False
+            elif self._buf:
+                parts[0] = self._buf + parts[0]
+            self._buf = tail
+        elif not self._discarding:
+            self._buf += tail
+        if len(self._buf) > self.max_frame:
+            self.oversized += 1
+            self._buf = b""
+            self._discarding = True
+        return parts
+
+    def _decode_piece(self, piece: bytes) -> Message | None:
+        if len(piece) > self.max_frame:
+            self.oversized += 1
+            return None
+        try:
+            msg = decode_body(cobs_decode(piece))
+        except CrcError:
+            self.bad_crc += 1
+            return None
+        except VersionError:
+            self.bad_version += 1
+            return None
+        except MalformedFrameError:
+            self.malformed += 1
+            return None
+        self.frames += 1
+        return msg
+
+    def feed(self, data: bytes) -> list[Message]:
+        """Add received bytes; return the messages completed by them, in order.
+
+        Parameters
+        ----------
+        data : bytes
+            Any bytes (any chunking of the stream gives the same messages and counters).
+
+        Returns
+        -------
+        list of Message
+            Decoded messages; invalid frames are counted in the attributes, never raised.
+        """
+        out = []
+        for piece in self._pieces(data):
+            if piece:
+                msg = self._decode_piece(piece)
+                if msg is not None:
+                    out.append(msg)
+        return out
+
+    def feed_arrays(self, data: bytes) -> tuple[np.ndarray, list[Message]]:
+        """Like :meth:`feed`, with the sample frames returned as one array (batched path).
+
+        Sample frames are recognised by their fixed encoded length, COBS-decoded and
+        CRC-checked row by row in C-speed primitives and converted with one
+        :func:`numpy.frombuffer`; every other frame goes through :meth:`feed`'s path.
+        Counters are updated exactly as by :meth:`feed`.
+
+        Parameters
+        ----------
+        data : bytes
+            Any bytes.
+
+        Returns
+        -------
+        samples : numpy.ndarray
+            Structured array of dtype :data:`SAMPLE_DTYPE`, in arrival order.
+        others : list of Message
+            All other messages, in arrival order (their order relative to the samples is
+            not kept; use ``Sample.seq``/``t_us`` to line them up).
+        """
+        bodies = []
+        others = []
+        enc_len = _SAMPLE_BODY_LEN + 1
+        head = _SAMPLE_HEAD
+        for piece in self._pieces(data):
+            if not piece:
+                continue
+            if len(piece) == enc_len:
+                try:
+                    body = cobs_decode(piece)
+                except MalformedFrameError:
+                    self.malformed += 1
+                    continue
+                if len(body) == _SAMPLE_BODY_LEN and body[:2] == head:
+                    if crc16(body[:-2]) != body[-2] | (body[-1] << 8):
+                        self.bad_crc += 1
+                        continue
+                    self.frames += 1
+                    bodies.append(body[2:-2])
+                    continue
+            msg = self._decode_piece(piece)
+            if msg is None:
+                continue
+            if isinstance(msg, Sample):  # cannot happen (samples have one length); kept safe
+                bodies.append(encode_body(msg)[2:-2])
+            else:
+                others.append(msg)
+        return _bodies_to_array(bodies), others
+
+
+def _bodies_to_array(payloads: list[bytes]) -> np.ndarray:
+    wire = np.frombuffer(b"".join(payloads), dtype=_SAMPLE_WIRE_DTYPE)
+    out = np.empty(len(wire), dtype=SAMPLE_DTYPE)
+    for name in SAMPLE_DTYPE.names:
+        if name != "voltage":
+            out[name] = wire[name]
+    out["voltage"] = wire["voltage_mv"] / 1000.0
+    return out
+
+
+def samples_to_array(samples: list[Sample]) -> np.ndarray:
+    """Stack :class:`Sample` messages into one structured array of :data:`SAMPLE_DTYPE`.
+
+    Parameters
+    ----------
+    samples : list of Sample
+        Decoded samples (e.g. from :meth:`FrameDecoder.feed`).
+
+    Returns
+    -------
+    numpy.ndarray
+        One row per sample, fields as in :class:`Sample` (``voltage`` in V).
+    """
+    out = np.empty(len(samples), dtype=SAMPLE_DTYPE)
+    for name in SAMPLE_DTYPE.names:
+        out[name] = [getattr(s, name) for s in samples]
+    return out
