@@ -17,7 +17,9 @@ gains and controllers; no simulation, no plotting, no I/O):
    :func:`verify_placement`, :func:`coefficient_matching`, :func:`closed_loop_poles`;
 3. LQR: :func:`lqr` (python-control);
 4. rig gains: :func:`rig_gains`, :func:`gain_vector`;
-5. controllers for ``labkit.simulate`` and the rig: :func:`state_feedback`.
+5. controllers for ``labkit.simulate`` and the rig: :func:`state_feedback` (it builds the
+   simulation engine's :class:`~labkit.simulate.LinearFeedback`, one controller type for the
+   whole package, run compiled by ``simulate``).
 
 Closed-loop evaluation on the nonlinear model (``evaluate``, ``region_of_attraction``,
 ``robustness``) will follow as a sixth section: those functions take a controller from section 5
@@ -61,23 +63,20 @@ relative tolerance ``rtol`` (default ``1e-6``):
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Literal, NamedTuple
 
-import control
 import numpy as np
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
-from .model import wrap_angle
+from .simulate import LinearFeedback
 
 __all__ = [
     "PlacementError",
     "Controllability",
     "PlacementCheck",
     "LqrResult",
-    "StateFeedback",
     "GAIN_NAMES",
     "characteristic_polynomial",
     "poles_from_polynomial",
@@ -738,6 +737,8 @@ def lqr(A, B, Q, R) -> LqrResult:
         no stabilizing solution (an unstable or marginal mode that Q does not see, or that B
         cannot move).
     """
+    import control  # here, not at the top: importing python-control costs over a second
+
     A, B = _system(A, B)
     n, m = B.shape
     Q = _weight("Q", Q, n, definite=False)
@@ -856,77 +857,26 @@ def gain_vector(gains, Km) -> np.ndarray:
 # 5. controllers
 
 
-def _wrap_scalar(a: float) -> float:
-    """:func:`labkit.model.wrap_angle` for one Python float: the same arithmetic (Python's
-    float ``%`` and NumPy's ``mod`` agree bit for bit), four times faster than the array call."""
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class StateFeedback:
-    """Full state feedback ``u = -K_u (x - x_eq)`` returning the computer output in volts.
-
-    Build it with :func:`state_feedback`. Call it as ``controller(t, x)``: ``x`` of shape (4,)
-    gives a float, a batch of shape (n, 4) gives shape (n,). The theta2 deviation is wrapped to
-    (-pi, pi] with :func:`labkit.model.wrap_angle`; theta1 is not wrapped (the arm's revolutions
-    count). ``t`` (s) is accepted for the ``simulate``/rig interface and ignored.
-    """
-
-    K_u: np.ndarray
-    """Gain for voltage input, shape (4,): V/rad (angles), V s/rad (rates)."""
-    about: Literal["up", "down"]
-    """Equilibrium: ``"up"`` (theta2 = pi) or ``"down"`` (theta2 = 0)."""
-
-    def __post_init__(self) -> None:
-        K_u = np.array(self.K_u, dtype=float)  # a private, read-only copy
-        if K_u.shape != (4,) or not np.all(np.isfinite(K_u)):
-            raise ValueError(f"K_u must be 4 finite gains (V/rad, V s/rad), got {self.K_u!r}")
-        if self.about not in ("up", "down"):
-            raise ValueError(f"about must be 'up' or 'down', got {self.about!r}")
-        K_u.setflags(write=False)
-        object.__setattr__(self, "K_u", K_u)
-
-    @property
-    def theta2_eq(self) -> float:
-        """theta2 at the equilibrium, rad."""
-        return math.pi if self.about == "up" else 0.0
-
-    def __call__(self, t, x):
-        x = np.asarray(x, dtype=float)
-        if x.shape[-1:] != (4,) or x.ndim > 2:
-            raise ValueError(
-                "x must have shape (4,) or (n, 4): [theta1, theta2, theta1_dot, theta2_dot] in "
-                f"rad and rad/s, got shape {x.shape}"
-            )
-        k = self.K_u
-        if x.ndim == 1:  # fast path: called once per sample by simulate and the rig
-            th1, th2, th1d, th2d = x.tolist()
-            k1, k2, k3, k4 = k.tolist()
-            return -(k1 * th1 + k2 * _wrap_scalar(th2 - self.theta2_eq) + k3 * th1d + k4 * th2d)
-        phi = wrap_angle(x[:, 1] - self.theta2_eq)
-        return -(k[0] * x[:, 0] + k[1] * phi + k[2] * x[:, 2] + k[3] * x[:, 3])
-
-    def __repr__(self) -> str:
-        g = ", ".join(f"{v:.6g}" for v in self.K_u)
-        return f"StateFeedback(K_u=[{g}] V per rad, rad/s; about={self.about!r})"
-
-
 def state_feedback(
     K,
     *,
     input: Literal["torque", "voltage"],
     Km: float | None = None,
     about: Literal["up", "down"] = "up",
-) -> StateFeedback:
+) -> LinearFeedback:
     """Controller ``(t, x) -> u`` in volts for ``labkit.simulate`` and the rig (eq. (17), (26)).
 
     ``u = -K_u [theta1, wrap(theta2 - theta2_eq), theta1_dot, theta2_dot]`` with
     ``theta2_eq = pi`` upright, 0 hanging; the raw state has theta2 = pi upright and the
-    deviation is wrapped to (-pi, pi], so theta2 = pi + 2 pi gives the same u as theta2 = pi.
+    deviation is wrapped to (-pi, pi] (the formula of :func:`labkit.model.wrap_angle`), so
+    theta2 = pi + 2 pi gives the same u as theta2 = pi. theta1 is not wrapped (the arm's
+    revolutions count).
 
     The controller always returns volts (the computer output; the plant sees ``tau = Km u``).
     To make the units impossible to confuse, ``input`` has no default: say which input K was
-    designed for.
+    designed for. The result is a :class:`labkit.simulate.LinearFeedback`, so ``simulate``
+    and ``simulate_batch`` run it compiled; called directly, ``x`` of shape (4,) gives a float
+    and a batch of shape (n, 4) gives shape (n,).
 
     Parameters
     ----------
@@ -944,8 +894,9 @@ def state_feedback(
 
     Returns
     -------
-    StateFeedback
-        Immutable callable; ``controller.K_u`` holds the voltage gains.
+    LinearFeedback
+        Immutable callable; its ``K`` holds the voltage gains ``K_u`` (V/rad, V s/rad) and
+        ``x_ref`` the equilibrium ``[0, pi, 0, 0]`` or ``[0, 0, 0, 0]``.
 
     Examples
     --------
@@ -973,4 +924,4 @@ def state_feedback(
         raise ValueError(
             f"input must be 'torque' (K in N m/rad) or 'voltage' (K in V/rad), got {input!r}"
         )
-    return StateFeedback(scale * _gain(K, 4)[0], about)
+    return LinearFeedback(scale * _gain(K, 4)[0], about=about, wrap=(1,))
