@@ -1,0 +1,635 @@
+"""The simulated rig: a benchtop rotary pendulum with hidden "true" parameters.
+
+This module stands for reality. Its plant is *not* the handout's point-mass model
+(:mod:`labkit.model`): the arm and the pendulum are rigid bodies with distributed inertia,
+both joints have Coulomb friction on top of viscous damping, the motor is voltage-driven with
+back-EMF, the amplifier saturates at +-10 V, the encoders quantize the angles (2048 counts per
+revolution by default) with a little seeded jitter, the velocities are filtered derivatives
+``50 s / (s + 50)`` of the quantized angles, and the PD law of handout eq. (17) runs at the loop
+rate (500 Hz) with one sample of delay. The point-mass model is an approximation of it, with
+*equivalent* parameters (:func:`equivalent_params`) that a good identification should find.
+
+Every student id gets its own rig: :func:`rig_truth` derives the hidden parameters from the
+id with SHA-256 (never Python's ``hash()``, which changes between runs), each within +-15 %
+of the nominal value, so the same id always gives the same rig. TAs call
+:func:`hidden_truth` to see a student's truth and its equivalent point-mass parameters.
+
+Nominal parameters and where they come from (GUIDE.md section 5):
+
+- Quanser QUBE-Servo 2 catalogue: motor armature resistance ``Rm = 8.4 ohm``, torque and
+  back-EMF constants ``kt = km = 0.042`` (N m/A, V s/rad), rotary arm 0.085 m and 0.095 kg,
+  pendulum rod 0.129 m and 0.024 kg, 2048 encoder counts per revolution, +-10 V recommended
+  input, 500 Hz control loop; its user manual lists a rotor inertia of about 4.0e-6 kg m^2
+  and a module hub of about 0.6e-6 kg m^2.
+- Geometry: the arm is modelled as a uniform rod turning about one end
+  (``m L^2 / 3 = 2.29e-4 kg m^2``), the pendulum as a uniform thin rod hinged at one end
+  (``J_p = m L^2 / 3``, centre of mass at ``L / 2``). The equivalent point mass is then
+  ``m2 = (m l_cm)^2 / J_p = 0.018 kg`` at ``l2 = J_p / (m l_cm) = 0.086 m`` and the effective
+  arm mass ``m1 = J_arm / l1^2 = 0.032 kg`` (within GUIDE's 0.014-0.038 kg).
+- Friction: Quanser's published equivalent viscous values are ``Dr = 2.7e-4`` and
+  ``Dp = 5e-5`` N m s/rad (a value that lumps Coulomb and viscous friction); here they are
+  split into a viscous part and a Coulomb part of similar effect at typical amplitudes. Back-EMF
+  adds ``kt ke / Rm = 2.1e-4`` N m s/rad to the arm's damping (GUIDE section 5).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..params import PendulumParams
+from ..simulate import Plant, plant_rhs, simulate_plant
+from . import Rig  # defined in the package before it imports this module
+
+__all__ = [
+    "NOMINAL",
+    "SPREAD",
+    "RigTruth",
+    "rig_truth",
+    "equivalent_params",
+    "hidden_truth",
+    "true_plant",
+    "SIM_OPTIONS",
+    "SimRig",
+    "open_sim_rig",
+]
+
+#: Relative spread of the per-student parameters: each is nominal * (1 + u), |u| <= SPREAD.
+SPREAD = 0.15
+
+
+@dataclass(frozen=True)
+class RigTruth:
+    """Hidden physical parameters of one simulated rig (SI units).
+
+    Parameters
+    ----------
+    J_arm : float
+        Inertia of arm, hub and motor rotor about the motor axis, kg m^2 (pendulum excluded).
+    l1 : float
+        Motor axis to pendulum joint, m.
+    m_p : float
+        Pendulum rod mass, kg.
+    L_p : float
+        Pendulum rod length (uniform thin rod hinged at one end), m.
+    b1 : float
+        Viscous friction of the arm joint (bearings, brushes), N m s/rad; back-EMF excluded.
+    b2 : float
+        Viscous friction of the pendulum joint, N m s/rad.
+    fc1, fc2 : float
+        Coulomb friction torques of the arm and pendulum joints, N m.
+    kt : float
+        Motor torque constant, N m/A (the back-EMF constant is the same number in V s/rad).
+    Rm : float
+        Motor armature resistance, ohm.
+    g : float
+        Gravitational acceleration, m/s^2.
+    """
+
+    J_arm: float
+    l1: float
+    m_p: float
+    L_p: float
+    b1: float
+    b2: float
+    fc1: float
+    fc2: float
+    kt: float
+    Rm: float
+    g: float = 9.81
+
+    @property
+    def l_cm(self) -> float:
+        """Pendulum joint to the rod's centre of mass, m."""
+        return self.L_p / 2
+
+    @property
+    def J_p(self) -> float:
+        """Pendulum inertia about its joint, kg m^2 (thin rod: ``m L^2 / 3``)."""
+        return self.m_p * self.L_p**2 / 3
+
+    @property
+    def Km(self) -> float:
+        """Torque per volt of the voltage-driven motor, ``kt / Rm``, N m/V."""
+        return self.kt / self.Rm
+
+    @property
+    def b_emf(self) -> float:
+        """Damping that back-EMF adds to the arm, ``kt ke / Rm``, N m s/rad."""
+        return self.kt * self.kt / self.Rm
+
+
+#: The nominal rig (sources in the module docstring).
+NOMINAL = RigTruth(
+    J_arm=0.095 * 0.085**2 / 3 + 4.0e-6 + 0.6e-6,  # arm rod about its end + rotor + hub
+    l1=0.085,
+    m_p=0.024,
+    L_p=0.129,
+    b1=1.5e-4,
+    b2=1.0e-5,
+    fc1=2.0e-4,  # about 0.04 V of motor torque: a small dead band around the PD set point
+    fc2=1.5e-5,  # about 4e-3 rad of amplitude lost per swing of the pendulum
+    kt=0.042,
+    Rm=8.4,
+)
+
+_VARIED = ("J_arm", "l1", "m_p", "L_p", "b1", "b2", "fc1", "fc2", "kt", "Rm")
+
+
+def _student_key(student: str) -> int:
+    digest = hashlib.sha256(("labkit sim rig v1\0" + student).encode("utf-8")).digest()
+    return int.from_bytes(digest[:8], "little")
+
+
+def _check_student(student: Any) -> str | None:
+    if student is None:
+        return None
+    if not isinstance(student, str) or not student.strip() or "\n" in student:
+        raise ValueError(
+            f"student must be a non-empty one-line id such as 'jdoe' (or None for the "
+            f"nominal rig), got {student!r}"
+        )
+    return student.strip()
+
+
+def rig_truth(student: str | None = None) -> RigTruth:
+    """The hidden parameters of a student's simulated rig.
+
+    Parameters
+    ----------
+    student : str or None
+        Student id (any non-empty text; surrounding spaces are ignored). None gives the
+        nominal rig :data:`NOMINAL`.
+
+    Returns
+    -------
+    RigTruth
+        Each of ``J_arm, l1, m_p, L_p, b1, b2, fc1, fc2, kt, Rm`` is its nominal value times
+        ``1 + u`` with ``u`` uniform in ``[-SPREAD, SPREAD]`` (+-15 %), drawn from a generator
+        seeded with the SHA-256 of the id: the same id gives the same rig on every machine.
+    """
+    student = _check_student(student)
+    if student is None:
+        return NOMINAL
+    rng = np.random.default_rng(_student_key(student))
+    factors = 1.0 + SPREAD * rng.uniform(-1.0, 1.0, len(_VARIED))
+    varied = zip(_VARIED, factors, strict=True)
+    return replace(NOMINAL, **{name: float(getattr(NOMINAL, name) * f) for name, f in varied})
+
+
+def equivalent_params(truth: RigTruth) -> PendulumParams:
+    """The point-mass model's parameters (handout Figure 1) that best stand for a rig.
+
+    - ``m1 = J_arm / l1^2`` (arm, hub and rotor inertia as a point mass at the arm tip),
+    - ``m2 = (m_p l_cm)^2 / J_p`` at ``l2 = J_p / (m_p l_cm)``: the point mass with the rod's
+      inertia about its joint and its gravity torque (GUIDE section 2),
+    - ``b1 = b1_viscous + kt ke / Rm`` (back-EMF acts as damping under voltage drive),
+      ``b2 = b2_viscous``, and ``Km = kt / Rm``.
+
+    What the point-mass model cannot represent: the Coulomb friction, and that the rod's
+    whole mass (not just ``m2``) sits at the arm tip, so it underestimates the arm-side inertia
+    with the pendulum attached by ``(m_p - m2) l1^2`` (about a fifth of ``J_arm``).
+
+    Parameters
+    ----------
+    truth : RigTruth
+
+    Returns
+    -------
+    PendulumParams
+    """
+    m_lcm = truth.m_p * truth.l_cm
+    return PendulumParams(
+        m1=truth.J_arm / truth.l1**2,
+        m2=m_lcm**2 / truth.J_p,
+        l1=truth.l1,
+        l2=truth.J_p / m_lcm,
+        b1=truth.b1 + truth.b_emf,
+        b2=truth.b2,
+        Km=truth.Km,
+        g=truth.g,
+    )
+
+
+def hidden_truth(student: str | None = None) -> tuple[RigTruth, PendulumParams]:
+    """For TAs: a student's hidden rig parameters and their point-mass equivalent.
+
+    Parameters
+    ----------
+    student : str or None
+        Student id as given to ``open_rig("sim://?student=...")``; None for the nominal rig.
+
+    Returns
+    -------
+    (RigTruth, PendulumParams)
+        ``rig_truth(student)`` and ``equivalent_params`` of it.
+    """
+    truth = rig_truth(student)
+    return truth, equivalent_params(truth)
+
+
+# ------------------------------------------------------------------------ the true plant
+
+_MODE_FULL, _MODE_NO_PENDULUM, _MODE_ARM_HELD = 0.0, 1.0, 2.0
+
+#: Velocity scale of the smoothed Coulomb friction ``fc tanh(v / V_EPS)``, rad/s: far below
+#: what the encoders resolve (one count per sample is about 1.5 rad/s), and smooth enough for
+#: fixed-step RK4 at 2 kHz. The price is a slow creep (about 1e-3 rad/s) where a real joint
+#: would stick.
+V_EPS = 1e-3
+_SUBSTEPS = 4  # RK4 steps per 2 ms sample (0.5 ms): resolves the friction smoothing
+
+
+@plant_rhs
+def _true_rhs(x, u, c, out):  # pragma: no cover - compiled
+    # c = [a0, J_p, c12, gk, b1, b2, fc1, fc2, v_eps, Km, mode]; u in V (already saturated)
+    # Lagrange's equations of arm (inertia a0 with the rod's mass at the tip) and a thin-rod
+    # pendulum: like handout eq. (8)-(11) with m2 l2^2 -> J_p, m2 l1 l2 -> m_p l_cm l1 and
+    # m2 g l2 -> m_p g l_cm, plus Coulomb friction and the motor's back-EMF (inside b1).
+    a0, jp, c12, gk, b1, b2, fc1, fc2, veps, km, mode = (
+        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10])
+    th1d = x[2]
+    th2d = x[3]
+    f1 = b1 * th1d + fc1 * math.tanh(th1d / veps)
+    f2 = b2 * th2d + fc2 * math.tanh(th2d / veps)
+    tau = km * u
+    if mode == 1.0:  # pendulum removed: the arm alone (handout eq. (18) plus friction)
+        out[0] = th1d
+        out[1] = 0.0
+        out[2] = (tau - f1) / a0
+        out[3] = 0.0
+        return
+    s = math.sin(x[1])
+    co = math.cos(x[1])
+    if mode == 2.0:  # arm held still by hand: the pendulum alone
+        out[0] = 0.0
+        out[1] = th2d
+        out[2] = 0.0
+        out[3] = (-f2 - gk * s) / jp
+        return
+    a = a0 + jp * s * s
+    b = c12 * co
+    k = jp * co * s
+    r1 = tau - (k * th2d * th1d + (k * th1d - c12 * th2d * s) * th2d) - f1
+    r2 = k * th1d * th1d - f2 - gk * s
+    det = a * jp - b * b
+    out[0] = th1d
+    out[1] = th2d
+    out[2] = (jp * r1 - b * r2) / det
+    out[3] = (a * r2 - b * r1) / det
+
+
+def true_plant(
+    truth: RigTruth, *, pendulum: bool = True, m0: float = 0.0, r0: float = 0.0,
+    arm_held: bool = False,
+) -> Plant:
+    """The rig's true plant as a :class:`labkit.simulate.Plant` (input: amplifier output, V).
+
+    Parameters
+    ----------
+    truth : RigTruth
+    pendulum : bool
+        Pendulum attached (False: the arm alone; theta2 stays constant).
+    m0, r0 : float
+        Added point mass (kg) at radius r0 (m) on the arm: adds ``m0 r0^2`` to its inertia.
+    arm_held : bool
+        The arm held still by hand: only the pendulum moves.
+    """
+    a0 = truth.J_arm + m0 * r0**2
+    if pendulum:
+        a0 += truth.m_p * truth.l1**2
+    mode = _MODE_ARM_HELD if arm_held else (_MODE_FULL if pendulum else _MODE_NO_PENDULUM)
+    c = [a0, truth.J_p, truth.m_p * truth.l_cm * truth.l1, truth.m_p * truth.g * truth.l_cm,
+         truth.b1 + truth.b_emf, truth.b2, truth.fc1, truth.fc2, V_EPS, truth.Km, mode]
+    return Plant(_true_rhs, np.array(c), name="simulated rig (true plant)")
+
+
+# ----------------------------------------------------------------------------- options
+
+
+def _to_bool(value: Any, name: str) -> bool:
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, str) and value.strip().lower() in ("1", "true", "yes", "on"):
+        return True
+    if isinstance(value, str) and value.strip().lower() in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(f"option {name} must be true or false, got {value!r}")
+
+
+def _to_number(kind: type, low: float | None, strict: bool, unit: str):
+    def convert(value: Any, name: str):
+        text = value
+        if isinstance(value, str):
+            try:
+                value = kind(value.strip())
+            except ValueError:
+                raise ValueError(
+                    f"option {name} must be {'an integer' if kind is int else 'a number'}"
+                    f"{' in ' + unit if unit else ''}, got {text!r}"
+                ) from None
+        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+            raise ValueError(f"option {name} must be a number{' in ' + unit if unit else ''}, "
+                             f"got {text!r}")
+        if kind is int and float(value) != int(value):
+            raise ValueError(f"option {name} must be an integer, got {text!r}")
+        value = kind(value)
+        if not math.isfinite(value) or (low is not None and (value <= low if strict
+                                                               else value < low)):
+            bound = f"{'>' if strict else '>='} {low:g}" if low is not None else "finite"
+            raise ValueError(f"option {name} must be {bound}{' ' + unit if unit else ''}, "
+                             f"got {text!r}")
+        return value
+    return convert
+
+
+def _to_student(value: Any, name: str) -> str | None:
+    return _check_student(value)
+
+
+def _to_reference(value: Any, name: str) -> str:
+    if value not in ("down", "up"):
+        raise ValueError(
+            f"option {name} must be 'down' (theta2 measured from hanging) or 'up' (from "
+            f"upright) for the PD law, got {value!r}"
+        )
+    return value
+
+
+def _to_optional_length(value: Any, name: str) -> float | None:
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "none")):
+        return None
+    return _to_number(float, 0.0, False, "m")(value, name)
+
+
+#: Options of the simulated rig: name -> (converter, default, description).
+SIM_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
+    "student": (_to_student, None, "student id: your own rig (default: the nominal rig)"),
+    "seed": (_to_number(int, 0, False, ""), 0, "seed of the sensor noise (int >= 0)"),
+    "rate": (_to_number(float, 0, True, "Hz"), 500.0, "control loop and sample rate, Hz"),
+    "counts_per_rev": (_to_number(int, 4, False, ""), 2048, "encoder counts per revolution"),
+    "noise": (_to_number(float, 0, False, "counts"), 0.25,
+              "encoder jitter before quantization, standard deviation in counts"),
+    "velocity_filter": (_to_number(float, 0, True, "rad/s"), 50.0,
+                        "cut-off wc of the velocity estimate wc s/(s + wc), rad/s"),
+    "delay": (_to_number(int, 0, False, "samples"), 1, "loop delay, samples"),
+    "u_max": (_to_number(float, 0, True, "V"), 10.0, "amplifier saturation, V"),
+    "pendulum": (_to_bool, True, "pendulum attached"),
+    "m0": (_to_number(float, 0, False, "kg"), 0.0, "added mass on the arm, kg"),
+    "r0": (_to_optional_length, None, "radius of the added mass, m (default: the arm tip)"),
+    "theta2_reference": (_to_reference, "down", "'down' or 'up': zero of theta2 in the PD law"),
+    "arm_held": (_to_bool, False, "the arm is held still by hand (pendulum free swing)"),
+}
+
+
+def parse_options(options: Mapping[str, Any]) -> dict[str, Any]:
+    """Validated simulated-rig options with defaults filled in (see :data:`SIM_OPTIONS`).
+
+    Raises
+    ------
+    ValueError
+        An unknown option (the message lists the valid ones) or a bad value (names it).
+    """
+    unknown = sorted(set(options) - set(SIM_OPTIONS))
+    if unknown:
+        listing = "; ".join(f"{k} ({d})" for k, (_, _, d) in SIM_OPTIONS.items())
+        raise ValueError(f"unknown option(s) {', '.join(unknown)} for sim://; valid: {listing}")
+    out = {}
+    for name, (convert, default, _) in SIM_OPTIONS.items():
+        out[name] = convert(options[name], name) if name in options else default
+    return out
+
+
+# ------------------------------------------------------------------------ the digital loop
+
+
+def _make_loop(*, steps, rate, step_angle, noise, wc, delay, u_max, gains, on, reference,
+               pendulum, voltage, pending, filt, first):
+    """The rig computer's loop as a stateful controller ``(t, x) -> u`` for simulate_plant.
+
+    Each call is one sample: read the encoders (jitter, then quantization), update the
+    velocity filters, compute the output (PD law of eq. (17), or the open-loop voltage),
+    saturate it and put it into the delay line; return the output the amplifier applies now.
+    The measured values are stored in ``rec`` (one row per sample).
+    """
+    rec = np.empty((steps + 1, 5))  # theta1, theta2, theta1_dot, theta2_dot, u
+    kp1, kp2, kd1, kd2 = gains
+    ref = math.pi if reference == "up" else 0.0
+    a = (2.0 - wc / rate) / (2.0 + wc / rate)  # Tustin discretization of wc s / (s + wc)
+    bgain = 2.0 * wc / (2.0 + wc / rate)
+    two_pi = 2.0 * math.pi
+    line = list(pending)  # outputs computed but not yet applied (length = delay)
+    y1p, y2p, v1, v2 = filt
+    k = 0
+
+    def loop(t: float, x: np.ndarray) -> float:
+        nonlocal k, y1p, y2p, v1, v2
+        if k == 0 and first is not None:  # continuing: this sample was the last one before
+            rec[0] = first
+            k = 1
+            return float(first[4])
+        y1 = step_angle * math.floor((x[0] + noise[k, 0]) / step_angle + 0.5)
+        v1 = a * v1 + bgain * (y1 - y1p)
+        y1p = y1
+        if pendulum:
+            y2 = step_angle * math.floor((x[1] + noise[k, 1]) / step_angle + 0.5)
+            v2 = a * v2 + bgain * (y2 - y2p)
+            y2p = y2
+        else:
+            y2 = 0.0
+        if on:
+            e2 = math.pi - (math.pi - (y2 - ref)) % two_pi  # wrapped to (-pi, pi]
+            cmd = -(kp1 * y1 + kp2 * e2 + kd1 * v1 + kd2 * v2)  # handout eq. (17), in V
+        else:
+            cmd = voltage(t) if callable(voltage) else voltage
+        cmd = min(max(cmd, -u_max), u_max)
+        line.append(cmd)
+        u = line.pop(0)
+        rec[k] = (y1, y2, v1, v2, u)
+        k += 1
+        return u
+
+    def state():
+        return {"pending": tuple(line), "filt": (y1p, y2p, v1, v2), "first": rec[-1].copy()}
+
+    return loop, rec, state
+
+
+# ---------------------------------------------------------------------------- the sim rig
+
+
+class SimRig(Rig):
+    """The simulated rig behind ``open_rig("sim://...")``; see :class:`labkit.rig.Rig`.
+
+    Create it with :func:`labkit.rig.open_rig`. The rig's time stands still between
+    captures: a capture continues from where the previous one ended unless it is given a
+    ``start`` (the student holding the arm and the pendulum there and letting go at t = 0).
+    """
+
+    kind = "sim"
+
+    def __init__(self, **options: Any) -> None:
+        opts = parse_options(options)
+        self._student = opts["student"]
+        self._seed = opts["seed"]
+        self._truth = rig_truth(self._student)
+        self._counts = opts["counts_per_rev"]
+        self._noise = opts["noise"]
+        self._wc = opts["velocity_filter"]
+        self._delay = opts["delay"]
+        self._u_max = opts["u_max"]
+        r0 = opts["r0"] if opts["r0"] is not None else self.measurements()["l1"]
+        super().__init__(
+            rate=opts["rate"], pendulum=opts["pendulum"], m0=opts["m0"], r0=r0,
+            theta2_reference=opts["theta2_reference"], arm_held=opts["arm_held"],
+        )
+        self._x = np.zeros(4)  # true state: at rest, hanging
+        self._loop_state = None  # filters and delay line of the last capture
+
+    @property
+    def name(self) -> str:
+        """``"sim:<student>"`` or ``"sim:nominal"``."""
+        return f"sim:{self._student if self._student is not None else 'nominal'}"
+
+    @property
+    def seed(self) -> int:
+        """Seed of the sensor noise (int)."""
+        return self._seed
+
+    def measurements(self) -> dict[str, float]:
+        """What a ruler (1 mm) and a scale (0.1 g) tell about this rig, SI units.
+
+        Returns
+        -------
+        dict
+            ``l1`` (motor axis to pendulum joint, m), ``pendulum_length`` (m),
+            ``pendulum_mass`` (kg), ``pendulum_cm`` (joint to the balance point, m). For a
+            uniform rod the equivalent point mass is 3/4 of its mass at 2/3 of its length.
+        """
+        t = self._truth
+        return {
+            "l1": round(float(t.l1), 3),
+            "pendulum_length": round(float(t.L_p), 3),
+            "pendulum_mass": round(float(t.m_p), 4),
+            "pendulum_cm": round(float(t.l_cm), 3),
+        }
+
+    def _output_zero(self) -> None:
+        # the simulated amplifier has no hardware to switch off: 0 V is the rig's state
+        if self._loop_state is not None:
+            self._loop_state["pending"] = (0.0,) * self._delay
+            first = self._loop_state["first"]
+            first[4] = 0.0
+
+    def _start_state(self, start: Any) -> np.ndarray:
+        cfg = self.config
+        if np.ndim(start) == 0:
+            start = [start]
+        try:
+            s = np.array(start, dtype=np.float64).ravel()
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"start must be theta1, (theta1, theta2) or a full state (4 values) in rad "
+                f"and rad/s, got {start!r}"
+            ) from None
+        if s.size not in (1, 2, 4) or not np.isfinite(s).all():
+            raise ValueError(
+                f"start must be theta1, (theta1, theta2) or [theta1, theta2, theta1_dot, "
+                f"theta2_dot] (finite, rad and rad/s), got {start!r}"
+            )
+        x = np.zeros(4)
+        if s.size == 4:
+            x[:] = s
+        else:
+            x[: s.size] = s
+        if not cfg["pendulum"] and (x[1] != 0.0 or x[3] != 0.0):
+            raise ValueError(
+                "the pendulum is removed (pendulum=False): start can only set theta1 and "
+                f"theta1_dot, got {start!r}"
+            )
+        if cfg["arm_held"] and x[2] != 0.0:
+            raise ValueError(f"the arm is held still (arm_held=True): theta1_dot must be 0, "
+                             f"got {start!r}")
+        return x
+
+    def _run_capture(self, duration: float, start: Any, trial: int) -> pd.DataFrame:
+        cfg = self.config
+        rate = self.rate
+        steps = round(duration * rate)
+        step_angle = 2.0 * math.pi / self._counts
+        key = _student_key(self._student) if self._student is not None else 0
+        rng = np.random.default_rng([key, self._seed, trial])
+        noise = rng.normal(0.0, self._noise, (steps + 1, 2)) * step_angle
+        gains = tuple(self.gains[k] for k in ("Kp1", "Kp2", "Kd1", "Kd2"))
+        on = self.controller_enabled
+        voltage = self._voltage_source
+
+        if start is not None or self._loop_state is None:
+            x0 = self._start_state(start) if start is not None else self._x.copy()
+            if not cfg["pendulum"]:
+                x0[1] = x0[3] = 0.0
+            # held there before release: filters settled, the delay line holds the output
+            # the computer computed from that (noise-free) reading
+            y1 = step_angle * math.floor(x0[0] / step_angle + 0.5)
+            y2 = step_angle * math.floor(x0[1] / step_angle + 0.5) if cfg["pendulum"] else 0.0
+            if on:
+                ref = math.pi if cfg["theta2_reference"] == "up" else 0.0
+                e2 = math.pi - (math.pi - (y2 - ref)) % (2 * math.pi)
+                cmd = -(gains[0] * y1 + gains[1] * e2)
+            else:
+                cmd = voltage(0.0) if callable(voltage) else voltage
+            cmd = min(max(cmd, -self._u_max), self._u_max)
+            pending, filt, first = (cmd,) * self._delay, (y1, y2, 0.0, 0.0), None
+        else:
+            x0 = self._x.copy()
+            st = self._loop_state
+            pending, filt, first = st["pending"], st["filt"], st["first"]
+        loop, rec, state = _make_loop(
+            steps=steps, rate=rate, step_angle=step_angle, noise=noise, wc=self._wc,
+            delay=self._delay, u_max=self._u_max, gains=gains, on=on,
+            reference=cfg["theta2_reference"], pendulum=cfg["pendulum"], voltage=voltage,
+            pending=pending, filt=filt, first=first,
+        )
+        plant = true_plant(self._truth, pendulum=cfg["pendulum"], m0=cfg["m0"], r0=cfg["r0"],
+                           arm_held=cfg["arm_held"])
+        true = simulate_plant(plant, x0, duration, loop, rate=rate, substeps=_SUBSTEPS)
+        self._x = true.iloc[-1][["theta1", "theta2", "theta1_dot", "theta2_dot"]].to_numpy()
+        self._loop_state = state()
+        t = np.arange(steps + 1) / rate
+        if cfg["pendulum"]:
+            frame = pd.DataFrame({"t": t, "theta1": rec[:, 0], "theta2": rec[:, 1],
+                                  "theta1_dot": rec[:, 2], "theta2_dot": rec[:, 3],
+                                  "u": rec[:, 4]})
+        else:
+            frame = pd.DataFrame({"t": t, "theta1": rec[:, 0], "theta1_dot": rec[:, 2],
+                                  "u": rec[:, 4]})
+        return frame
+
+    def _source(self) -> str:
+        return (f"labkit simulated rig ({self._counts} counts/rev, noise {self._noise:g} "
+                f"counts, velocity filter {self._wc:g} rad/s, delay {self._delay} sample(s), "
+                f"+-{self._u_max:g} V)")
+
+
+def open_sim_rig(resource: str = "", **options: Any) -> SimRig:
+    """Open a simulated rig (the back end of ``open_rig("sim://...")``).
+
+    Parameters
+    ----------
+    resource : str
+        The part of the URL after ``sim://`` before the query; must be empty.
+    **options
+        See :data:`SIM_OPTIONS` (``student``, ``seed``, ``rate``, ``counts_per_rev``, ...).
+    """
+    if resource.strip("/"):
+        raise ValueError(
+            f"sim:// takes no path (got {resource!r}); give options as a query, e.g. "
+            "sim://?student=jdoe&seed=3"
+        )
+    return SimRig(**options)
