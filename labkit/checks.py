@@ -7,8 +7,9 @@ Each check takes the student's answer and returns a :class:`CheckResult`:
   runs every cell;
 - a correct answer gives a truthy result that says so;
 - a wrong answer raises :class:`AnswerError` (an ``AssertionError``) whose message says what
-  is wrong without giving the answer away (which entry, the value it should evaluate to at
-  sample parameter values, a sign slip, the wrong equilibrium).
+  is wrong without giving the answer away: which entry, the value it should have at random
+  test values of the parameters, a sign slip, dropped damping, a rounded coefficient, the
+  wrong equilibrium. In a notebook only the message is shown, not a traceback.
 
 Symbolic answers are compared by evaluating both sides at several random parameter sets
 (seeded, so the messages are reproducible), with symbols matched by name: a student's own
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 from sympy.core.function import AppliedUndef
+from sympy.logic.boolalg import Boolean
 
 from . import derivation
 
@@ -34,12 +36,20 @@ __all__ = [
 ]
 
 _UNANSWERED = (None, Ellipsis)
-# Names students may use for the same quantity.
-_ALIASES = {"Km": "K_m", "Kp": "K_p", "omega0": "omega_n", "zeta": "sigma"}
+# Other spellings students use for the same symbol.
+_ALIASES = {"Km": "K_m", "Kp": "K_p"}
+_STATE = ("theta1", "theta2", "theta1_dot", "theta2_dot")
+_RATES = ("theta1_dot", "theta2_dot", "theta1_ddot", "theta2_ddot")
 
 
 class AnswerError(AssertionError):
     """A submitted answer is wrong; the message says how."""
+
+    def _render_traceback_(self) -> list[str]:  # IPython shows this instead of a traceback
+        return [
+            f"\x1b[31mAnswerError\x1b[0m: {self}",
+            "(fix the answer above and run both cells again)",
+        ]
 
 
 @dataclass(frozen=True)
@@ -66,10 +76,75 @@ def _unanswered(value) -> bool:
     return False
 
 
-def _samples(names: list[str], n: int = 3, seed: int = 20261213) -> list[dict[str, float]]:
-    """Random positive values for the named symbols (order-free, reproducible)."""
+def _samples(names, n: int = 3, seed: int = 20261213) -> list[dict[str, float]]:
+    """Random positive test values for the named symbols (reproducible)."""
     rng = np.random.default_rng(seed)
     return [{name: float(rng.uniform(0.3, 3.0)) for name in sorted(names)} for _ in range(n)]
+
+
+def _fmt_sample(sample: dict[str, float]) -> str:
+    return ", ".join(f"{k}={v:.3g}" for k, v in sample.items())
+
+
+def _fmt_value(z: complex) -> str:
+    return f"{z.real:.6g}" if abs(z.imag) <= 1e-12 * max(1.0, abs(z)) else f"{z:.6g}"
+
+
+def _expression(value, what: str, allowed: set[str], hints: dict[str, str]) -> sp.Expr:
+    """The answer as a SymPy expression in the allowed symbols, or an AnswerError saying why not."""
+    if isinstance(value, list | tuple | np.ndarray | sp.MatrixBase):
+        raise AnswerError(
+            f"{what} must be one expression, got a {type(value).__name__}"
+            + (
+                " (sp.solve returns a list: take its element [0])"
+                if isinstance(value, list)
+                else ""
+            )
+        )
+    if isinstance(value, bool | Boolean) or isinstance(value, sp.Rel):
+        raise AnswerError(
+            f"{what} is an equation or a True/False, not an expression: give only the right-hand "
+            "side (for example sp.solve(equation, unknown)[0])"
+        )
+    try:
+        expr = sp.sympify(value)
+    except (sp.SympifyError, TypeError) as exc:
+        raise AnswerError(f"{what} is not a SymPy expression: {exc}") from None
+    if isinstance(expr, Boolean | sp.Rel):
+        raise AnswerError(f"{what} is an equation or a True/False, not an expression")
+    functions = expr.atoms(AppliedUndef, sp.Derivative)
+    if functions:
+        kind = (
+            "functions of time"
+            if any(f.has(derivation.symbols().t) for f in functions)
+            else ("undefined functions")
+        )
+        shown = ", ".join(sorted(str(f) for f in functions))
+        raise AnswerError(
+            f"{what} still contains {kind} ({shown}); write it in the parameters only"
+        )
+    unknown = sorted(
+        {str(s) for s in expr.free_symbols if _ALIASES.get(str(s), str(s)) not in allowed}
+    )
+    if unknown:
+        special = [hints[name] for name in unknown if name in hints]
+        if special:
+            raise AnswerError(f"{what}: " + "; ".join(dict.fromkeys(special)))
+        raise AnswerError(
+            f"{what} uses {', '.join(unknown)}, which {'is' if len(unknown) == 1 else 'are'} not "
+            f"among the symbols of this exercise ({', '.join(sorted(allowed))}); names must "
+            "match exactly (m1, not m_1): use the variables defined in the notebook"
+        )
+    return expr
+
+
+def _value(expr: sp.Expr, sample: dict[str, float]) -> complex:
+    sub = {s: sample[_ALIASES.get(str(s), str(s))] for s in expr.free_symbols}
+    return complex(expr.subs(sub).evalf())
+
+
+def _close(a: complex, b: complex, rtol: float = 1e-9) -> bool:
+    return abs(a - b) <= rtol * max(1.0, abs(b))
 
 
 def _as_matrix(value, shape: tuple[int, int], what: str) -> sp.Matrix:
@@ -88,71 +163,58 @@ def _as_matrix(value, shape: tuple[int, int], what: str) -> sp.Matrix:
     return m
 
 
-def _symbol_values(expr, allowed: set[str], what: str, sample: dict[str, float]) -> dict:
-    subs = {}
-    for sym in sp.sympify(expr).free_symbols:
-        name = _ALIASES.get(str(sym), str(sym))
-        if name not in allowed:
-            raise AnswerError(
-                f"{what} uses the symbol {sym}, which is not one of "
-                f"{', '.join(sorted(allowed))}; build it from labkit.derivation.symbols()"
-            )
-        subs[sym] = sample[name]
-    return subs
+def _entry_name(what: str, idx: tuple[int, int], rows, cols) -> str:
+    where = f"row {rows[idx[0]]}" + (f", column {cols[idx[1]]}" if cols else "")
+    return f"{what}[{idx[0]}, {idx[1]}] ({where})"
 
 
-def _evaluate(expr, allowed: set[str], what: str, sample: dict[str, float]) -> complex:
-    expr = sp.sympify(expr)
-    if expr.atoms(sp.Derivative, AppliedUndef):
-        raise AnswerError(
-            f"{what} still contains functions of time ({expr}); linearize and write it in the "
-            "parameters only"
-        )
-    return complex(expr.subs(_symbol_values(expr, allowed, what, sample)).evalf())
-
-
-def _close(a: complex, b: complex) -> bool:
-    return abs(a - b) <= 1e-9 * max(1.0, abs(b))
-
-
-def _compare_matrix(student, truth, allowed, what, samples, other=None) -> None:
-    """Raise AnswerError describing the first wrong entries of a matrix answer."""
+def _matrix_errors(student, truth, what, allowed, hints, samples, rows, cols) -> list[str]:
+    """Descriptions of the wrong entries of a matrix answer (empty if all are right)."""
     wrong = []
     for idx in np.ndindex(*truth.shape):
+        expr = _expression(student[idx], f"{what}[{idx[0]}, {idx[1]}]", allowed, hints)
         for sample in samples:
-            got = _evaluate(student[idx], allowed, f"{what}[{idx[0]}, {idx[1]}]", sample)
-            want = complex(truth[idx].subs(_symbol_values(truth[idx], allowed, what, sample)))
-            if not _close(got, want):
-                hint = (
-                    "has the wrong sign"
-                    if _close(got, -want) and want != 0
-                    else (f"should be {want.real:.6g} at {_fmt(sample)}, yours is {got.real:.6g}")
+            got, want = _value(expr, sample), _value(truth[idx], sample)
+            if _close(got, want):
+                continue
+            name = _entry_name(what, idx, rows, cols)
+            if want != 0 and _close(got, -want):
+                wrong.append(f"{name} has the wrong sign")
+            elif want != 0 and _close(got, want, rtol=1e-3):
+                wrong.append(f"{name} is close but not exact (a rounded coefficient?)")
+            else:
+                lacks = {str(x) for x in truth[idx].free_symbols} - {
+                    _ALIASES.get(str(x), str(x)) for x in expr.free_symbols
+                }
+                note = f" (it lacks {', '.join(sorted(lacks))})" if lacks else ""
+                wrong.append(
+                    f"{name} should be {_fmt_value(want)}, yours is {_fmt_value(got)}{note}"
                 )
-                wrong.append(f"{what}[{idx[0]}, {idx[1]}] {hint}")
-                break
-    if not wrong:
-        return
-    if other is not None and all(
-        _close(
-            _evaluate(student[idx], allowed, what, s),
-            complex(other[idx].subs(_symbol_values(other[idx], allowed, what, s))),
-        )
-        for idx in np.ndindex(*truth.shape)
-        for s in samples
-    ):
-        raise AnswerError(
-            f"{what} is the UPRIGHT linearization (eq. (16)); about hanging, theta2 is near 0, "
-            "so cos(theta2) = +1 and sin(theta2) = theta2"
-        )
-    shown = "; ".join(wrong[:4]) + (f"; and {len(wrong) - 4} more" if len(wrong) > 4 else "")
-    raise AnswerError(f"{len(wrong)} wrong entr{'y' if len(wrong) == 1 else 'ies'}: {shown}")
+            break
+    return wrong
 
 
-def _fmt(sample: dict[str, float]) -> str:
-    return ", ".join(f"{k}={v:.3g}" for k, v in sample.items())
+def _matches(student, truth, samples) -> bool:
+    try:
+        return all(
+            _close(_value(sp.sympify(student[idx]), s), _value(truth[idx], s))
+            for idx in np.ndindex(*truth.shape)
+            for s in samples
+        )
+    except (TypeError, KeyError, AttributeError):
+        return False
 
 
 _MODEL_SYMBOLS = {"m1", "m2", "l1", "l2", "b1", "b2", "g"}
+_LINEAR_HINTS = {
+    "K_m": "it contains K_m, but B_down is for the torque input tau (errata item 4): leave K_m out",
+    "Km": "it contains K_m, but B_down is for the torque input tau (errata item 4): leave K_m out",
+    "tau": "it contains tau: A and B hold the coefficients only (x_dot = A x + B tau)",
+    **{
+        name: "it contains a state symbol: A and B hold the coefficients only (x_dot = A x + B tau)"
+        for name in ("x1", "x2", "x3", "x4", "phi")
+    },
+}
 
 
 def down_linearization(A, B) -> CheckResult:
@@ -167,31 +229,65 @@ def down_linearization(A, B) -> CheckResult:
     name = "pendulum-down linearization"
     if _unanswered(A) or _unanswered(B):
         return CheckResult(name, "unanswered", "not answered yet: fill in A_down and B_down above")
+    A = _as_matrix(A, (4, 4), "A_down")
+    B = _as_matrix(B, (4, 1), "B_down")
     A_true, B_true = derivation.linearize("down")
     A_up, B_up = derivation.linearize("up")
-    samples = _samples(sorted(_MODEL_SYMBOLS))
-    _compare_matrix(
-        _as_matrix(A, (4, 4), "A_down"), A_true, _MODEL_SYMBOLS, "A_down", samples, A_up
-    )
-    _compare_matrix(
-        _as_matrix(B, (4, 1), "B_down"), B_true, _MODEL_SYMBOLS, "B_down", samples, B_up
-    )
-    return CheckResult(name, "correct", "A_down and B_down are correct")
+    samples = _samples(_MODEL_SYMBOLS)
+    entries = list(A) + list(B)
+    if not any(sp.sympify(e).free_symbols for e in entries):
+        raise AnswerError(
+            "your matrices contain no symbols: write them in m1, m2, l1, l2, b1, b2, g, not in "
+            "numbers"
+        )
+    args = (_MODEL_SYMBOLS, _LINEAR_HINTS, samples)
+    wrong = _matrix_errors(A, A_true, "A_down", *args, _RATES, _STATE)
+    wrong += _matrix_errors(B, B_true, "B_down", *args, _RATES, None)
+    if not wrong:
+        return CheckResult(name, "correct", "A_down and B_down are correct")
+    if _matches(A, A_up, samples) and _matches(B, B_up, samples):
+        raise AnswerError(
+            "this is the UPRIGHT linearization (eq. (16)); about hanging theta2 is near 0, so "
+            "cos(theta2) = +1 and sin(theta2) = theta2"
+        )
+    undamped = [s | {"b1": 0.0, "b2": 0.0} for s in samples]
+    if _matches(A, A_true, undamped) and _matches(B, B_true, undamped):
+        raise AnswerError(
+            "right without damping, but the damping terms are missing or wrong: keep b1 and b2 "
+            "(eq. (11))"
+        )
+    raise AnswerError(_summary(wrong, samples[0]))
 
 
-def _check_scalar(value, truth, allowed, what, samples) -> None:
-    if isinstance(value, sp.MatrixBase | list | tuple | np.ndarray):
-        raise AnswerError(f"{what} must be one expression, got {type(value).__name__}")
+def _summary(wrong: list[str], sample: dict[str, float]) -> str:
+    shown = "; ".join(wrong[:4]) + (f"; and {len(wrong) - 4} more" if len(wrong) > 4 else "")
+    return (
+        f"{len(wrong)} wrong entr{'y' if len(wrong) == 1 else 'ies'}: {shown}. "
+        f"(Values at the random test values {_fmt_sample(sample)}; indices count from 0.)"
+    )
+
+
+def _check_scalar(value, truth, what, allowed, hints, samples, variants=()) -> None:
+    """Compare one expression with the truth; ``variants`` are (condition, message) pairs:
+    if the answer is right only under the condition (a dict of substitutions applied to the
+    samples), the message explains the mistake."""
+    expr = _expression(value, what, allowed, hints)
     for sample in samples:
-        got = _evaluate(value, allowed, what, sample)
-        want = complex(truth.subs(_symbol_values(truth, allowed, what, sample)))
-        if not _close(got, want):
-            if _close(got, -want):
-                raise AnswerError(f"{what} has the wrong sign")
-            raise AnswerError(
-                f"{what} should evaluate to {want.real:.6g} at {_fmt(sample)}, yours gives "
-                f"{got.real:.6g}"
-            )
+        got, want = _value(expr, sample), _value(truth, sample)
+        if _close(got, want):
+            continue
+        for condition, message in variants:
+            special = [s | condition(s) for s in samples]
+            if all(_close(_value(expr, s), _value(truth, s)) for s in special):
+                raise AnswerError(f"{what}: {message}")
+        if _close(got, -want):
+            raise AnswerError(f"{what} has the wrong sign")
+        if _close(got, want, rtol=1e-3):
+            raise AnswerError(f"{what} is close but not exact (a rounded coefficient?)")
+        raise AnswerError(
+            f"{what} should evaluate to {_fmt_value(want)} at the random test values "
+            f"{_fmt_sample(sample)}; yours gives {_fmt_value(got)}"
+        )
 
 
 _ID_SYMBOLS = {"omega_a", "omega_b", "sigma_a", "sigma_b", "K_p", "m0", "r0", "l1"}
@@ -203,9 +299,9 @@ def arm_identification(m1, Km, b1) -> CheckResult:
     Parameters
     ----------
     m1, Km, b1 : SymPy expressions
-        In ``omega_a, omega_b`` (natural frequencies without and with the added mass, rad/s),
-        ``sigma_a, sigma_b`` (decay rates, 1/s), ``K_p`` (V/rad), ``m0`` (kg), ``r0`` (m) and
-        ``l1`` (m). ``b1`` may use either decay rate.
+        In ``omega_a, omega_b`` (undamped natural frequencies without and with the added mass,
+        rad/s), ``sigma_a, sigma_b`` (decay rates, 1/s), ``K_p`` (V/rad), ``m0`` (kg), ``r0``
+        (m) and ``l1`` (m). ``b1`` may use either decay rate.
     """
     name = "m1, Km, b1 from two oscillation experiments"
     if _unanswered(m1) or _unanswered(Km) or _unanswered(b1):
@@ -213,15 +309,29 @@ def arm_identification(m1, Km, b1) -> CheckResult:
             name, "unanswered", "not answered yet: fill in m1_expr, Km_expr, b1_expr"
         )
     sol = derivation.identification_solution()
-    samples = _samples(sorted(_ID_SYMBOLS))
-    # the "b" run must be slower (added mass): make omega_b < omega_a in every sample
+    rng = np.random.default_rng(96)
+    samples = _samples(_ID_SYMBOLS)
     for s in samples:
-        s["omega_b"] = 0.5 * s["omega_a"]
-        # the two decay rates are consistent when they come from one b1: sigma_b = sigma_a J_a/J_b
+        # run b carries the added mass, so it is slower; its decay rate follows from the same
+        # b1: sigma_b / sigma_a = J_a / J_b = omega_b^2 / omega_a^2
+        s["omega_b"] = s["omega_a"] * float(rng.uniform(0.2, 0.9))
         s["sigma_b"] = s["sigma_a"] * s["omega_b"] ** 2 / s["omega_a"] ** 2
-    _check_scalar(m1, sol["m1"], _ID_SYMBOLS, "m1_expr", samples)
-    _check_scalar(Km, sol["Km"], _ID_SYMBOLS, "Km_expr", samples)
-    _check_scalar(b1, sol["b1"], _ID_SYMBOLS, "b1_expr", samples)
+    unknowns = {
+        "m1": "it still contains the unknown m1: substitute your m1_expr",
+        "K_m": "it still contains the unknown K_m: substitute your Km_expr",
+        "Km": "it still contains the unknown K_m: substitute your Km_expr",
+        "b1": "it still contains the unknown b1",
+        "omega_d": "write it in the natural frequencies omega_a, omega_b (omega_n^2 = omega_d^2 + "
+        "sigma^2)",
+    }
+    at_tip = (
+        lambda s: {"r0": s["l1"]},
+        "r0 is a symbol of its own (the handout puts m0 at r0 = l1)",
+    )
+    args = (_ID_SYMBOLS, unknowns, samples, [at_tip])
+    _check_scalar(m1, sol["m1"], "m1_expr", *args)
+    _check_scalar(Km, sol["Km"], "Km_expr", *args)
+    _check_scalar(b1, sol["b1"], "b1_expr", *args)
     return CheckResult(name, "correct", "m1, Km and b1 are correct")
 
 
@@ -233,5 +343,11 @@ def pendulum_damping(b2) -> CheckResult:
         return CheckResult(name, "unanswered", "not answered yet: fill in b2_expr")
     truth = derivation.free_swing_relations()["b2"]
     allowed = {"sigma", "m2", "l2", "g"}
-    _check_scalar(b2, truth, allowed, "b2_expr", _samples(sorted(allowed)))
+    hints = {
+        "zeta": "the handout's zeta is a decay rate (errata item 5): call it sigma here; if you "
+        "meant the damping ratio, rewrite with sigma = zeta * omega_n",
+        "b2": "it contains b2 itself: solve for b2",
+        "omega_n": "no omega_n needed: b2 follows from the decay rate sigma alone",
+    }
+    _check_scalar(b2, truth, "b2_expr", allowed, hints, _samples(allowed))
     return CheckResult(name, "correct", "b2 is correct")
