@@ -127,6 +127,11 @@ def test_linear_feedback_fast_path_matches_python_controller_and_stabilizes():
     end = fast.iloc[-200:]
     assert np.abs(end["theta2"] - math.pi).max() < 1e-3
     assert np.abs(end["theta1"]).max() < 1e-2
+    # saturation on the compiled path is the same as on the Python path
+    fast2 = simulate(P, x0, 1.0, fb, u_max=2.0)
+    slow2 = simulate(P, x0, 1.0, py_controller, u_max=2.0)
+    np.testing.assert_allclose(fast2.to_numpy(), slow2.to_numpy(), atol=1e-9)
+    assert np.abs(fast2["u"]).max() == 2.0
     # without feedback the pendulum falls
     fall = simulate(P, x0, 2.0)
     assert np.abs(fall["theta2"] - math.pi).max() > 1.0
