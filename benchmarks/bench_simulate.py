@@ -5,8 +5,9 @@
 - Speed: 10 s of the upright closed loop at 500 Hz (pole-placement gains) with
   :func:`labkit.simulate.simulate`, against ``control.input_output_response`` of the same loop
   as an ``nlsys`` with continuous state feedback, its solver tolerance chosen as the loosest
-  that still meets the same 1e-6 rad accuracy. Targets: labkit at least 20x faster, and under
-  20 ms (with the compiled LinearFeedback; the Python-callable controller is reported too).
+  that still meets the same 1e-6 rad accuracy. Targets: labkit (compiled LinearFeedback) at
+  least 20x faster, and under 20 ms; a Python-callable controller also under 20 ms (its
+  speed-up is reported without a target).
 - Batch: a 50 x 50 grid of initial (phi, phi_dot) run for 3 s: target under 2 s.
 """
 
@@ -83,8 +84,11 @@ def main() -> bool:
         t_lab = best_time(lambda ctrl=ctrl: simulate(p, x0, 10.0, ctrl), repeat=7)
         ok &= report(f"simulate 10 s @ 500 Hz, {name} (ms)", t_lab * 1e3, "< 20",
                      t_lab < 0.020)
-        ok &= report(f"speed-up vs control, {name} (x)", t_ctl / t_lab, ">= 20",
-                     t_ctl / t_lab >= 20)
+        if ctrl is fb:
+            ok &= report("speed-up vs control.input_output_response (x)", t_ctl / t_lab,
+                         ">= 20", t_ctl / t_lab >= 20)
+        else:  # 5001 calls of a Python function cost what they cost: reported, no target
+            print(f"      speed-up vs control with the Python controller: {t_ctl / t_lab:.1f}x")
 
     phis = np.linspace(-0.6, 0.6, 50)
     rates = np.linspace(-4.0, 4.0, 50)
