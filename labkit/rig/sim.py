@@ -588,6 +588,8 @@ class SimRig(Rig):
             pending, filt, first = (cmd,) * self._delay, (y1, y2, 0.0, 0.0), None
         else:
             x0 = self._x.copy()
+            if cfg["arm_held"]:
+                x0[2] = 0.0  # a hand that grabs the arm stops it
             st = self._loop_state
             pending, filt, first = st["pending"], st["filt"], st["first"]
         loop, rec, state = _make_loop(
