@@ -377,3 +377,19 @@ def test_options_documented_and_recording_meta():
     assert m["l1"] == rig.measurements()["l1"] and m["notes"] == "first try"
     with open_rig("sim://") as rig:
         assert rig.name == "sim:nominal"
+
+
+def test_rig_state_carries_over_between_captures_and_reconfiguration():
+    with open_rig("sim://?student=jdoe") as rig:
+        swing = rig.capture(1.0, start=(0.0, 0.5))
+        rig.configure(arm_held=True)
+        held = rig.capture(1.0)  # grabbing the arm: the pendulum swings on
+        assert held.frame.theta2.iloc[0] == swing.frame.theta2.iloc[-1]
+        assert np.abs(held.frame.theta2).max() > 0.3
+        assert np.ptp(held.frame.theta1) <= 2 * COUNT + 1e-12
+        rig.configure(arm_held=False, pendulum=False)
+        arm = rig.capture(0.5)
+        assert "theta2" not in arm.frame.columns
+        rig.configure(pendulum=True)  # put back on: hanging at rest
+        again = rig.capture(0.5)
+        assert np.abs(again.frame.theta2).max() <= 2 * COUNT + 1e-12

@@ -492,6 +492,15 @@ class SimRig(Rig):
         self._x = np.zeros(4)  # true state: at rest, hanging
         self._loop_state = None  # filters and delay line of the last capture
 
+    def configure(self, **changes: Any) -> None:
+        """As :meth:`labkit.rig.Rig.configure`; taking the pendulum off or putting it on
+        leaves it hanging at rest (and restarts the velocity filters)."""
+        before = self.config["pendulum"]
+        super().configure(**changes)
+        if hasattr(self, "_x") and self.config["pendulum"] != before:
+            self._x[1] = self._x[3] = 0.0
+            self._loop_state = None
+
     @property
     def name(self) -> str:
         """``"sim:<student>"`` or ``"sim:nominal"``."""
@@ -601,7 +610,8 @@ class SimRig(Rig):
         plant = true_plant(self._truth, pendulum=cfg["pendulum"], m0=cfg["m0"], r0=cfg["r0"],
                            arm_held=cfg["arm_held"])
         true = simulate_plant(plant, x0, duration, loop, rate=rate, substeps=_SUBSTEPS)
-        self._x = true.iloc[-1][["theta1", "theta2", "theta1_dot", "theta2_dot"]].to_numpy()
+        self._x = np.array(true.iloc[-1][["theta1", "theta2", "theta1_dot", "theta2_dot"]],
+                           dtype=np.float64)
         self._loop_state = state()
         t = np.arange(steps + 1) / rate
         if cfg["pendulum"]:
