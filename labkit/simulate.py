@@ -22,12 +22,15 @@ Conventions
 
 Speed
 -----
-A :class:`Plant` carries a numba-compiled right-hand side; the RK4 sub-steps then run as
-compiled code (about 1 microsecond per sample) and only a Python controller is called from
-Python. A :class:`LinearFeedback` controller runs the whole loop compiled, also for batches
+A :class:`Plant` carries a compiled right-hand side (decorate it with :data:`plant_rhs`, a
+numba ``cfunc``); the whole sample loop then runs compiled and takes the right-hand side as a
+function pointer, so the loops are compiled once for all plants and cached on disk
+(``cache=True``): only the first call in a fresh checkout pays for compilation (a few
+seconds). A Python controller is called from the compiled loop once per sample (about 2 us of
+overhead a call: 10 s at 500 Hz in about 15 ms); a :class:`LinearFeedback` runs fully
+compiled (about 3 ms), and batches of it are spread over the CPU cores
 (:func:`simulate_batch`). A plain Python function ``f(x, u) -> x_dot`` is accepted as a plant
-too (NumPy RK4; slower, handy for experiments). Compiled code is cached on disk
-(``numba`` ``cache=True``), so only the first call in a fresh checkout pays for compilation.
+too (NumPy RK4; slower, handy for experiments).
 """
 
 from __future__ import annotations
