@@ -56,3 +56,7 @@ clean:
 
 solutions: $(STAMP)
 	cd solutions && ../$(VENV)/bin/jupyter nbconvert --to notebook --execute --inplace *.ipynb
+
+.PHONY: data
+data: $(STAMP)
+	$(PY) -m labkit.datasets

@@ -99,8 +99,9 @@ Functions
 ---------
 :func:`load_recording`, :func:`save_recording`, :func:`parse_recording`,
 :func:`format_recording`, :func:`list_recordings`, :func:`make_meta` and the
-:class:`RecordingWriter` that appends samples as they arrive (used by the serial rig). This
-module does I/O and validation only, no numerics.
+:class:`RecordingWriter` that appends samples as they arrive (used by the serial rig), and
+:func:`import_free_swing_txt`, the importer of a real free-swing text file (one angle per
+line). This module does I/O and validation only, no numerics.
 """
 
 from __future__ import annotations
@@ -126,6 +127,7 @@ __all__ = [
     "COLUMNS",
     "EXPERIMENTS",
     "FORMAT_ID",
+    "FREE_SWING_TXT_HEADER",
     "META_UNITS",
     "REQUIRED_META",
     "Recording",
@@ -133,6 +135,7 @@ __all__ = [
     "RecordingWriter",
     "columns_for",
     "format_recording",
+    "import_free_swing_txt",
     "list_recordings",
     "load_recording",
     "make_meta",
@@ -1286,3 +1289,191 @@ def list_recordings(
     table["trial"] = table["trial"].astype("Int64")
     table["rows"] = table["rows"].astype("Int64")
     return table
+
+
+# ------------------------------------------------------------------ importers for other layouts
+
+#: Header of the free-swing text layout read by :func:`import_free_swing_txt`.
+FREE_SWING_TXT_HEADER: tuple[str, ...] = ("trigger_start_deg", "sample_rate", "duration_sec")
+_PLAIN_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
+
+
+def _txt_number(text: str, what: str, path: str, line: int) -> float:
+    cell = text.strip()
+    if not _PLAIN_NUMBER.match(cell):
+        raise RecordingError(f"{what} must be a decimal number, got {cell!r}", path=path,
+                             line=line)
+    value = float(cell)
+    if not math.isfinite(value):
+        raise RecordingError(f"{what} must be finite, got {cell!r}", path=path, line=line)
+    return value
+
+
+def import_free_swing_txt(
+    path: str | os.PathLike,
+    *,
+    source: str,
+    zero_deg: float = 0.0,
+    sign: int = 1,
+    rig: str = "real:unknown",
+    allow_incomplete: bool = False,
+    **meta: Any,
+) -> Recording:
+    """Read a pendulum free-swing text file (one encoder angle per line) as a Recording.
+
+    The layout (that of the real free swing shipped in ``data/``, from a home-built rotary
+    pendulum with an AS5600 encoder)::
+
+        trigger_start_deg, sample_rate, duration_sec
+        90, 1000, 5
+        -90.36
+        -90.64
+        ...
+
+    Line 1 is that header, line 2 its three values (trigger angle in deg, sample rate in Hz,
+    duration in s), then exactly ``sample_rate * duration_sec`` lines with one pendulum
+    angle each, in degrees; blank lines may only follow the last angle.
+
+    The file holds the pendulum angle only. Nothing is invented silently; the metadata say
+    what is what:
+
+    - measured: ``theta2 = sign * (angle - zero_deg)`` converted to rad, and ``t = k /
+      sample_rate`` (s) from the line number, starting at 0 when the trigger fired;
+    - assumed: ``theta1 = 0`` and ``theta1_dot = 0`` (the arm held still) and ``u = 0`` V
+      (no controller): those columns are constant zeros;
+    - derived: ``theta2_dot = numpy.gradient(theta2, t)`` (second-order central differences
+      of the quantized angle, first-order at the two ends), not measured.
+
+    With the defaults the encoder's own zero and sign are kept (``encoder_zero: 0 deg``,
+    ``encoder_sign: +1`` in the metadata): theta2 is then the encoder angle, not necessarily
+    zero when hanging as the recording format's convention says; fit the rest angle as an
+    offset (as :func:`labkit.fitting.pendulum_damping` does) or pass the hanging reading as
+    ``zero_deg``. This function does I/O only; it does not estimate anything from the data.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The text file.
+    source : str
+        Where the data come from (repository, file, commit, licence): ``meta["source"]``.
+    zero_deg : float, optional
+        Encoder reading (deg) taken as theta2 = 0. Default 0: the encoder's zero.
+    sign : {1, -1}, optional
+        +1 keeps the encoder's sense of rotation, -1 reverses it.
+    rig : str, optional
+        ``meta["rig"]``, ``"kind:id"`` (default ``"real:unknown"``).
+    allow_incomplete : bool, optional
+        Accept fewer angles than ``sample_rate * duration_sec`` (a truncated file) and mark
+        the recording ``incomplete``. Default False: that is an error.
+    **meta
+        Further metadata (e.g. ``licence``, ``notes``, ``trial``), validated as usual.
+
+    Returns
+    -------
+    Recording
+        ``experiment: free_swing``, pendulum attached, controller off, all six columns (SI).
+
+    Raises
+    ------
+    RecordingError
+        A wrong header, a bad value on line 2, an angle that is not a finite decimal number
+        (in degrees), a blank line before the last angle, too many or (unless
+        ``allow_incomplete``) too few angles. The message names the file and the line.
+    FileNotFoundError
+        The file does not exist.
+    """
+    path = Path(path)
+    name = str(path)
+    if sign not in (1, -1) or isinstance(sign, bool):
+        raise ValueError(f"sign must be +1 or -1, got {sign!r}")
+    if isinstance(zero_deg, bool) or not isinstance(zero_deg, Real) or not math.isfinite(
+        zero_deg
+    ):
+        raise ValueError(f"zero_deg must be a finite number of degrees, got {zero_deg!r}")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"not a UTF-8 text file ({exc})", path=name) from None
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    lines = [ln[:-1] if ln.endswith("\r") else ln for ln in lines]
+    if not lines:
+        raise RecordingError("the file is empty", path=name)
+    header = tuple(c.strip() for c in lines[0].split(","))
+    if header != FREE_SWING_TXT_HEADER:
+        raise RecordingError(
+            f"expected the header '{', '.join(FREE_SWING_TXT_HEADER)}', got {lines[0]!r}",
+            path=name, line=1,
+        )
+    if len(lines) < 2:
+        raise RecordingError(
+            "the file ends after its header: line 2 must hold the trigger angle, sample rate "
+            "and duration", path=name,
+        )
+    cells = lines[1].split(",")
+    if len(cells) != 3:
+        raise RecordingError(
+            f"line 2 must hold 3 comma-separated values ({', '.join(FREE_SWING_TXT_HEADER)}), "
+            f"got {lines[1]!r}", path=name, line=2,
+        )
+    trigger, rate, duration = (
+        _txt_number(c, w, name, 2) for c, w in zip(cells, FREE_SWING_TXT_HEADER, strict=True)
+    )
+    if rate <= 0 or duration <= 0:
+        raise RecordingError(
+            f"sample_rate and duration_sec must be > 0, got {rate!r} Hz and {duration!r} s",
+            path=name, line=2,
+        )
+    expected = round(rate * duration)
+    body = lines[2:]
+    while body and not body[-1].strip():  # blank lines after the last angle
+        body.pop()
+    angles = np.empty(len(body))
+    for i, cell in enumerate(body):
+        line_no = i + 3
+        if not cell.strip():
+            raise RecordingError(
+                "blank line among the angles (a lost sample?); each line after line 2 must "
+                "hold one angle in degrees", path=name, line=line_no,
+            )
+        if i >= expected:
+            raise RecordingError(
+                f"more angles than sample_rate x duration_sec = {rate:g} Hz x {duration:g} s "
+                f"= {expected} announce on line 2", path=name, line=line_no,
+            )
+        angles[i] = _txt_number(cell, "the pendulum angle (deg)", name, line_no)
+    n = angles.size
+    if n < expected and not allow_incomplete:
+        raise RecordingError(
+            f"line 2 announces {expected} angles ({rate:g} Hz x {duration:g} s) but the file "
+            f"has {n}: it is truncated; pass allow_incomplete=True to import the {n} angles",
+            path=name, line=len(lines) + 1,
+        )
+    if n < 2:
+        raise RecordingError(f"a recording needs at least 2 angles, the file has {n}", path=name)
+    t = np.arange(n) / rate
+    theta2 = sign * np.deg2rad(angles - float(zero_deg))
+    zeros = np.zeros(n)
+    frame = pd.DataFrame({
+        "t": t, "theta1": zeros, "theta2": theta2, "theta1_dot": zeros,
+        "theta2_dot": np.gradient(theta2, t), "u": zeros,
+    })
+    info = {
+        "controller": False,
+        "rig": rig,
+        "measured": "theta2 (encoder angle; deg in the file) and t (line number / sample_rate, "
+        "0 when the trigger fired)",
+        "assumed": "theta1 = 0 and theta1_dot = 0 (arm held still); u = 0 V (no controller)",
+        "derived": "theta2_dot = numpy.gradient(theta2, t): central differences of the "
+        "quantized angle, not measured",
+        "encoder_zero": f"{float(zero_deg)!r} deg (theta2 = encoder_sign * (reading - "
+        "encoder_zero); 0 keeps the encoder's zero, which need not be hanging)",
+        "encoder_sign": "+1" if sign == 1 else "-1",
+        "trigger_start": f"{trigger!r} deg (recording starts when the angle passes it)",
+        "imported_from": f"{path.name} ({FREE_SWING_TXT_HEADER[0]} layout, {n} angles)",
+    }
+    if n < expected:
+        info["incomplete"] = True
+    return Recording(frame, {"experiment": "free_swing", "rate": rate, "pendulum": True,
+                             "source": source, **info, **meta})
