@@ -36,6 +36,7 @@ import enum
 import math
 import struct
 from dataclasses import dataclass, fields
+from numbers import Real
 from typing import Any, ClassVar
 
 import numpy as np
@@ -43,13 +44,17 @@ import numpy as np
 __all__ = [
     "DEFAULT_VOLTAGE_CLAMP",
     "DEFAULT_WATCHDOG_TIMEOUT",
+    "HELLO_RETRY_INTERVAL",
+    "HELLO_TIMEOUT",
     "KEEPALIVE_INTERVAL",
     "LATCHING_FAULTS",
     "MAX_BODY_LEN",
     "MAX_WIRE_LEN",
     "MESSAGE_TYPES",
     "PROTOCOL_VERSION",
+    "REPLY_TIMEOUT",
     "SAMPLE_DTYPE",
+    "WATCHDOG_RANGE",
     "Ack",
     "CrcError",
     "Fault",
@@ -80,6 +85,7 @@ __all__ = [
     "crc16_reference",
     "decode",
     "decode_body",
+    "describe_frame",
     "encode",
     "encode_body",
     "samples_to_array",
@@ -92,9 +98,16 @@ PROTOCOL_VERSION = 1
 DEFAULT_VOLTAGE_CLAMP = 5.0
 #: Watchdog timeout a device applies after power-up and after every :class:`Hello`, in s.
 DEFAULT_WATCHDOG_TIMEOUT = 0.2
+#: Watchdog timeouts every device must accept, in s (inclusive range).
+WATCHDOG_RANGE = (0.01, 1.0)
 #: Recommended interval between host keepalives (:class:`Ping`), in s (a quarter of the
 #: default watchdog timeout, so three lost pings in a row are survived).
 KEEPALIVE_INTERVAL = 0.05
+#: Time within which a device answers a command, in s; labkit's host waits this long.
+REPLY_TIMEOUT = 0.1
+#: The host resends HELLO this often (s) until a reply or ``HELLO_TIMEOUT`` (s) has passed.
+HELLO_RETRY_INTERVAL = 0.25
+HELLO_TIMEOUT = 3.0
 
 
 # --------------------------------------------------------------------------------------
@@ -205,14 +218,19 @@ def cobs_encode(data: bytes) -> bytes:
         The encoded bytes, ``len(data) + 1`` long for inputs of up to 254 bytes.
     """
     out = bytearray()
-    for run in bytes(data).split(b"\x00"):
+    runs = bytes(data).split(b"\x00")
+    last = len(runs) - 1
+    for k, run in enumerate(runs):
+        blocks = False
         while len(run) >= 254:
             out.append(0xFF)
             out += run[:254]
             run = run[254:]
+            blocks = True
+        if k == last and blocks and not run:
+            break  # data ends with a full 254-byte block: no trailing code (canonical form)
         out.append(len(run) + 1)
         out += run
-    # the last run is not followed by a zero; a trailing 0xFF block stands alone
     return bytes(out)
 
 
@@ -370,28 +388,23 @@ def _to_wire(cls_name: str, f: _Field, value: Any) -> Any:
                 raise ProtocolError(f"{where} must be an integer, got {value!r}")
             raw = int(value)
         else:
-            try:
-                x = float(value)
-            except (TypeError, ValueError):
-                raise ProtocolError(
-                    f"{where} must be a number in {f.unit}, got {value!r}"
-                ) from None
-            if isinstance(value, bool) or not math.isfinite(x):
+            if isinstance(value, bool) or not isinstance(value, Real):
+                raise ProtocolError(f"{where} must be a number in {f.unit}, got {value!r}")
+            x = float(value)
+            if not math.isfinite(x):
                 raise ProtocolError(f"{where} must be a finite number in {f.unit}, got {value!r}")
             raw = round(x * f.scale)
         if not f.lo <= raw <= f.hi:
             shown = f"{value!r} {f.unit}".rstrip()
             raise ProtocolError(
-                f"{where} = {shown} does not fit the wire encoding: must be "
-                f"{_wire_range_text(f)}"
+                f"{where} = {shown} does not fit the wire encoding: must be {_wire_range_text(f)}"
             )
         return raw
     if kind == "f32":
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            raise ProtocolError(f"{where} must be a number in {f.unit}, got {value!r}") from None
-        if isinstance(value, bool) or not math.isfinite(x) or abs(x) > _F32_MAX:
+        if isinstance(value, bool) or not isinstance(value, Real):
+            raise ProtocolError(f"{where} must be a number in {f.unit}, got {value!r}")
+        x = float(value)
+        if not math.isfinite(x) or abs(x) > _F32_MAX:
             raise ProtocolError(
                 f"{where} = {value!r} does not fit the wire encoding: must be a finite "
                 f"float32 (|x| <= {_F32_MAX:.4g}) in {f.unit}"
@@ -1209,3 +1222,86 @@ def samples_to_array(samples: list[Sample]) -> np.ndarray:
     for name in SAMPLE_DTYPE.names:
         out[name] = [getattr(s, name) for s in samples]
     return out
+
+
+# --------------------------------------------------------------------------------------
+# Human-readable frame dumps (used for PROTOCOL.md's worked examples and for debugging)
+# --------------------------------------------------------------------------------------
+
+
+def _value_text(f: _Field, value: Any) -> str:
+    if f.kind == "enum_type":
+        return f"MsgType.{MsgType(value).name}"
+    if f.kind == "enum_reason":
+        return f"NakReason.{NakReason(value).name}"
+    if f.kind == "faults":
+        flag = Fault(value)
+        if int(flag) and flag.name is not None and "|" not in flag.name:
+            return f"Fault.{flag.name}"
+        return f"{int(flag):#06x}"
+    if f.kind == "f32":
+        return repr(float(np.float32(value)))
+    if f.kind == "int":
+        return repr(int(value))
+    return repr(value)
+
+
+def _raw_text(f: _Field, raw: Any) -> str:
+    if f.kind == "fixed":
+        wire_unit = {"V": "mV", "s": "ms"}[f.unit]
+        return f"{raw} {wire_unit} = {raw / f.scale:g} {f.unit}"
+    if f.kind == "f32":
+        return f"{raw!r} {f.unit} (float32)".replace("  ", " ")
+    if f.kind == "enum_type":
+        return f"{raw:#04x} {MsgType(raw).name}"
+    if f.kind == "enum_reason":
+        return f"{raw} {NakReason(raw).name}"
+    if f.kind == "faults":
+        names = [m.name for m in Fault if raw & m]
+        return f"{raw:#06x}" + (f" {'|'.join(names)}" if names else "")
+    if f.kind == "ref":
+        return f"{raw} ({_REF_NAMES.get(raw, '?')})"
+    if f.kind == "bool":
+        return f"{raw} ({bool(raw)})"
+    return f"{raw} {f.unit}".rstrip()
+
+
+def describe_frame(msg: Message) -> str:
+    """Annotated hex dump of the frame of ``msg``: each field's bytes, the CRC, the wire bytes.
+
+    The worked examples in PROTOCOL.md are this function's output (a test regenerates them),
+    and it is handy when debugging firmware against a capture.
+
+    Parameters
+    ----------
+    msg : Message
+        Any message that :func:`encode` accepts.
+
+    Returns
+    -------
+    str
+        Several lines: the message as a constructor call, one line per body field
+        (hex bytes, name, wire value, SI value), and the wire bytes.
+    """
+    cls = type(msg)
+    body = encode_body(msg)
+    args = ", ".join(f"{f.name}={_value_text(f, getattr(msg, f.name))}" for f in cls.FIELDS)
+    if cls.FROZEN_LAYOUT and msg.protocol_version != PROTOCOL_VERSION:
+        args += f", protocol_version={msg.protocol_version}"
+    lines = [f"{cls.__name__}({args})"]
+    raw = cls._STRUCT.unpack_from(body)
+
+    def row(chunk: bytes, text: str) -> None:
+        lines.append(f"  {chunk.hex(' '):<12s} {text}")
+
+    row(body[0:1], f"version = {body[0]}")
+    row(body[1:2], f"type = {body[1]:#04x} {cls.TYPE.name}")
+    offset = 2
+    for f, value in zip(cls.FIELDS, raw[2:], strict=True):
+        size = struct.calcsize("<" + f.code)
+        row(body[offset : offset + size], f"{f.name} = {_raw_text(f, value)}")
+        offset += size
+    crc = int.from_bytes(body[-2:], "little")
+    row(body[-2:], f"crc = {crc:#06x} (CRC-16/CCITT-FALSE of the {len(body) - 2} bytes above)")
+    lines.append(f"  wire (COBS + 0x00): {encode(msg).hex(' ')}")
+    return "\n".join(lines)
