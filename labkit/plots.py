@@ -14,3 +14,327 @@ Units on every axis label: rad, rad/s, s, V, 1/s.
 from __future__ import annotations
 
 __all__: list[str] = []
+
+
+# ============================================================================ design figures
+# (labkit.design results; the slider explorer of labkit.widgets updates these artists in place)
+
+__all__ += [
+    "pole_map",
+    "response_axes",
+    "closed_loop_response",
+    "evaluation_response",
+    "region_of_attraction",
+    "robustness_poles",
+]
+
+#: Colours of the response traces (arm, pendulum, voltage) and of the saturation band.
+DESIGN_COLORS = {"arm": "C0", "pendulum": "C3", "voltage": "C2", "saturation": "0.85"}
+
+
+def pole_map(ax, poles, *, open_loop=None, bandwidth=None, label="closed loop"):
+    """Closed-loop poles (x) and, optionally, open-loop poles (o) in the complex plane.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    poles : array_like of complex
+        Closed-loop poles, 1/s (e.g. :attr:`labkit.design.Evaluation.poles`).
+    open_loop : array_like of complex, optional
+        Open-loop poles, 1/s (handout eq. (24)-(25), :func:`labkit.model.open_loop_poles`).
+    bandwidth : float, optional
+        Draw the half circle ``|s| = bandwidth`` (rad/s) in the left half plane: poles outside
+        it are faster than the rig can follow (:data:`labkit.design.RIG_BANDWIDTH`).
+    label : str, optional
+        Legend label of the closed-loop poles.
+
+    Returns
+    -------
+    dict
+        ``closed`` (Line2D of markers), ``open`` (Line2D or None), ``bandwidth`` (Line2D or None).
+    """
+    import numpy as np
+
+    poles = np.asarray(poles, dtype=complex)
+    out = {"open": None, "bandwidth": None}
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.axvline(0.0, color="0.6", lw=0.8)
+    if bandwidth is not None:
+        th = np.linspace(np.pi / 2, 3 * np.pi / 2, 91)
+        (out["bandwidth"],) = ax.plot(bandwidth * np.cos(th), bandwidth * np.sin(th), ls=":",
+                                      color="0.4", lw=1.0, label=f"|s| = {bandwidth:g} rad/s")
+    if open_loop is not None:
+        ol = np.asarray(open_loop, dtype=complex)
+        (out["open"],) = ax.plot(ol.real, ol.imag, "o", mfc="none", mec="k", ms=7,
+                                 label="open loop")
+    (out["closed"],) = ax.plot(poles.real, poles.imag, "x", color="C1", ms=9, mew=2, label=label)
+    ax.set_xlabel("Re s (1/s)")
+    ax.set_ylabel("Im s (1/s)")
+    ax.set_title("poles")
+    return out
+
+
+def response_axes(fig, *, left=None):
+    """Three stacked axes sharing time for :func:`closed_loop_response` (arm, pendulum, voltage).
+
+    Parameters
+    ----------
+    fig : matplotlib Figure
+    left : matplotlib SubplotSpec, optional
+        Where to put them (default: the whole figure).
+
+    Returns
+    -------
+    list of Axes
+    """
+    spec = left if left is not None else fig.add_gridspec(1, 1)[0]
+    gs = spec.subgridspec(3, 1, hspace=0.08)
+    axes = [fig.add_subplot(gs[0])]
+    axes += [fig.add_subplot(gs[i], sharex=axes[0]) for i in (1, 2)]
+    for ax in axes[:2]:
+        ax.tick_params(labelbottom=False)
+    return axes
+
+
+def closed_loop_response(axes, t, theta1, phi, u, *, u_max=None, label=None, **line_kw):
+    """Arm angle, pendulum tilt and voltage of one balancing run on three axes.
+
+    Parameters
+    ----------
+    axes : sequence of 3 Axes
+        From :func:`response_axes`.
+    t : array_like
+        Time, s.
+    theta1, phi : array_like
+        Arm angle and pendulum tilt from upright ``theta2 - pi`` (wrapped), rad.
+    u : array_like
+        Voltage, V (applied or demanded).
+    u_max : float, optional
+        Shade the band ``|u| <= u_max`` (the amplifier's range, V) and label the axes; give it
+        on the first call for a set of axes only.
+    label : str, optional
+        Legend label of the three lines.
+    **line_kw
+        Passed to ``Axes.plot`` (e.g. ``ls="--"`` for measured data).
+
+    Returns
+    -------
+    dict
+        ``arm``, ``pendulum``, ``voltage``: the Line2D objects (update them with ``set_data``).
+    """
+    ax1, ax2, ax3 = axes
+    kw = {"lw": 1.4} | line_kw
+    color = kw.pop("color", None)
+    (arm,) = ax1.plot(t, theta1, color=color or DESIGN_COLORS["arm"], label=label, **kw)
+    (pend,) = ax2.plot(t, phi, color=color or DESIGN_COLORS["pendulum"], label=label, **kw)
+    (volt,) = ax3.plot(t, u, color=color or DESIGN_COLORS["voltage"], label=label, **kw)
+    if u_max is not None:
+        ax3.axhspan(-u_max, u_max, color=DESIGN_COLORS["saturation"], zorder=0,
+                    label=f"+-{u_max:g} V")
+        for ax, name in ((ax1, "arm theta1 (rad)"), (ax2, "pendulum phi (rad)"),
+                         (ax3, "voltage u (V)")):
+            ax.set_ylabel(name)
+            ax.axhline(0.0, color="0.6", lw=0.8)
+        ax3.set_xlabel("t (s)")
+    return {"arm": arm, "pendulum": pend, "voltage": volt}
+
+
+def evaluation_response(axes, evaluation, *, demand=False):
+    """Every run of a :class:`labkit.design.Evaluation` (one per initial tilt).
+
+    Parameters
+    ----------
+    axes : sequence of 3 Axes
+    evaluation : labkit.design.Evaluation
+    demand : bool, optional
+        Plot the voltage the controller asks for (saturation ignored) instead of the applied
+        one (default False).
+
+    Returns
+    -------
+    list of dict
+        The lines of :func:`closed_loop_response`, one dict per tilt.
+    """
+    import numpy as np
+
+    res = evaluation.response
+    out = []
+    for i, tilt in enumerate(evaluation.runs.index):
+        phi = np.pi - np.mod(np.pi - (res.x[i, :, 1] - np.pi), 2 * np.pi)
+        u = evaluation.u_demand[i] if demand else res.u[i]
+        out.append(closed_loop_response(
+            axes, res.t, res.x[i, :, 0], phi, u, u_max=evaluation.u_max if i == 0 else None,
+            label=f"phi0 = {tilt:.3g} rad", color=f"C{i}",
+        ))
+    axes[0].legend(loc="upper right", fontsize="small")
+    return out
+
+
+def region_of_attraction(ax, roa, *, theta1_index=0):
+    """The recovered initial states ``(phi, phi_dot)`` of a region-of-attraction map.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    roa : labkit.design.RegionOfAttraction
+    theta1_index : int, optional
+        Which initial arm angle of the map to show (default the first).
+
+    Returns
+    -------
+    dict
+        ``mesh`` (the QuadMesh), ``max_tilt`` (the two vertical lines at +-max_tilt).
+    """
+    from matplotlib.colors import ListedColormap
+
+    rec = roa.recovered[theta1_index]
+    mesh = ax.pcolormesh(roa.phi, roa.phi_dot, rec.astype(float), shading="nearest",
+                         cmap=ListedColormap(["#f2c6c2", "#b9dfb3"]), vmin=0, vmax=1)
+    lines = [ax.axvline(s * roa.max_tilt, color="k", ls="--", lw=1.0) for s in (-1, 1)]
+    lines[0].set_label(f"largest recovered tilt from rest: {roa.max_tilt:.3f} rad")
+    ax.set_xlabel("initial tilt phi0 (rad)")
+    ax.set_ylabel("initial rate phi_dot0 (rad/s)")
+    ax.set_title(f"recovered (green), theta1(0) = {roa.theta1[theta1_index]:.3g} rad")
+    ax.legend(loc="lower left", fontsize="small")
+    return {"mesh": mesh, "max_tilt": lines}
+
+
+def robustness_poles(ax, rob, *, max_points=2000):
+    """Closed-loop poles of a Monte Carlo run (:func:`labkit.design.robustness`) as a cloud.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    rob : labkit.design.Robustness
+    max_points : int, optional
+        At most this many draws are drawn (the first ones).
+
+    Returns
+    -------
+    dict
+        ``draws`` (Line2D of dots), ``nominal`` (Line2D of crosses).
+    """
+    poles = rob.poles[:max_points].ravel()
+    (dots,) = ax.plot(poles.real, poles.imag, ".", color="C0", alpha=0.15, ms=3,
+                      label=f"{len(rob.poles)} draws")
+    (nom,) = ax.plot(rob.nominal_poles.real, rob.nominal_poles.imag, "x", color="C1", ms=9,
+                     mew=2, label="nominal")
+    ax.axvline(0.0, color="0.6", lw=0.8)
+    ax.set_xlabel("Re s (1/s)")
+    ax.set_ylabel("Im s (1/s)")
+    ax.legend(loc="best", fontsize="small")
+    return {"draws": dots, "nominal": nom}
+
+
+# ------------------------------------------------------------- system identification (issue 5)
+
+
+def oscillation_fit(ax, t, y, fit, *, label: str = "data", unit: str = "rad", every: int = 1):
+    """A recorded decay against its fitted second-order response (handout eq. (21)).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Where to draw.
+    t, y : array_like
+        Sample times (s) and the recorded signal (``unit``).
+    fit : labkit.fitting.OscillationFit
+        The fit of ``y``; its curve is :meth:`~labkit.fitting.OscillationFit.evaluate`.
+    label : str, optional
+        Legend label of the data.
+    unit : str, optional
+        Unit of ``y`` for the axis label.
+    every : int, optional
+        Plot every ``every``-th sample as a dot (the fit is drawn at every sample).
+
+    Returns
+    -------
+    list of matplotlib artists
+        The data markers and the fitted line.
+    """
+    import numpy as np
+
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    dots = ax.plot(t[::every], y[::every], ".", ms=2, color="0.45", label=label)
+    line = ax.plot(t, fit.evaluate(t), "-", lw=1.2, color="C3",
+                   label=f"fit: omega_d = {fit.omega_d.n:.3f} rad/s, sigma = {fit.sigma.n:.3f} 1/s")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"angle ({unit})")
+    ax.legend(loc="upper right", fontsize="small")
+    return dots + line
+
+
+def identification_lines(axes, ident):
+    """The two straight-line forms of the arm identification (handout eq. (19), (22)).
+
+    ``Kp1 / omega_n^2 = (l1^2 / Km)(m1 + m0_eq)`` and ``1 / (2 sigma) = (l1^2 / b1)(m1 +
+    m0_eq)`` against the added mass moved to the arm tip, ``m0_eq = m0 r0^2 / l1^2``: both
+    lines cross zero at ``m0_eq = -m1``. Points with their standard errors, the weighted
+    lines of :class:`labkit.fitting.ArmIdentification` extended to that crossing.
+
+    Parameters
+    ----------
+    axes : sequence of two matplotlib.axes.Axes
+        Frequency line, damping line.
+    ident : labkit.fitting.ArmIdentification
+
+    Returns
+    -------
+    list of matplotlib artists
+    """
+    import numpy as np
+
+    pts = ident.points
+    artists = []
+    specs = (
+        (ident.frequency_line, "Kp_over_omega2", "Kp1 / omega_n^2 (V s^2/rad)", "l1^2/Km"),
+        (ident.damping_line, "inv_2sigma", "1 / (2 sigma) (s)", "l1^2/b1"),
+    )
+    for ax, (line, col, ylabel, slope_name) in zip(axes, specs, strict=True):
+        for kp, group in pts.groupby("Kp1"):
+            artists.append(ax.errorbar(group["m0_eq"], group[col], yerr=group[f"{col}_err"],
+                                       fmt="o", ms=4, capsize=2, label=f"Kp1 = {kp:g} V/rad"))
+        x0 = line.x_intercept.n
+        xs = np.array([min(x0, 0.0), float(pts["m0_eq"].max()) * 1.05])
+        artists += ax.plot(xs, line.slope.n * xs + line.intercept.n, "-", color="0.3", lw=1,
+                           label=f"line: slope {slope_name}, crosses 0 at -m1 = {x0:.4f} kg")
+        artists.append(ax.axhline(0.0, color="0.7", lw=0.8))
+        artists.append(ax.axvline(0.0, color="0.7", lw=0.8))
+        ax.set_xlabel("m0 r0^2 / l1^2 (kg)")
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize="small", loc="upper left")
+    return artists
+
+
+def decay_envelope(axes, turning_points, *, unit: str = "rad"):
+    """Turning-point amplitudes of a free decay on a linear and on a logarithmic scale.
+
+    Viscous friction alone gives a straight line on the logarithmic scale (exponential
+    envelope, eq. (21)); Coulomb friction alone a straight line on the linear scale (a fixed
+    loss per half swing). Curvature on both says: both kinds.
+
+    Parameters
+    ----------
+    axes : sequence of two matplotlib.axes.Axes
+        Linear scale, logarithmic scale.
+    turning_points : pandas.DataFrame
+        Columns ``t`` (s) and ``amplitude`` (``unit``), e.g.
+        :attr:`labkit.fitting.PendulumDamping.turning_points`.
+    unit : str, optional
+        Unit of the amplitudes.
+
+    Returns
+    -------
+    list of matplotlib artists
+    """
+    artists = []
+    for ax, scale in zip(axes, ("linear", "log"), strict=True):
+        artists += ax.plot(turning_points["t"], turning_points["amplitude"], "o-", ms=3, lw=0.8)
+        ax.set_yscale(scale)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(f"amplitude ({unit}), {scale} scale")
+    return artists
+
+
+__all__ += ["oscillation_fit", "identification_lines", "decay_envelope"]
