@@ -33,6 +33,9 @@ __all__ = [
     "down_linearization",
     "arm_identification",
     "pendulum_damping",
+    "closed_form_identification",
+    "least_sensitive_m1",
+    "friction_model",
 ]
 
 _UNANSWERED = (None, Ellipsis)
@@ -351,3 +354,139 @@ def pendulum_damping(b2) -> CheckResult:
     }
     _check_scalar(b2, truth, "b2_expr", allowed, hints, _samples(allowed))
     return CheckResult(name, "correct", "b2 is correct")
+
+
+# ------------------------------------------------------- notebook 01: system identification
+
+
+def _nominal(value, what: str) -> float:
+    """A number (float, int, NumPy scalar or ufloat) as a float, or an AnswerError."""
+    value = getattr(value, "nominal_value", value)
+    if isinstance(value, bool) or isinstance(value, sp.Basic) and value.free_symbols:
+        raise AnswerError(f"{what} must be a number computed from the data, got {value!r}")
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise AnswerError(f"{what} must be a number, got {type(value).__name__}") from None
+    if not np.isfinite(out):
+        raise AnswerError(f"{what} is {out}: a division by zero or a negative square root?")
+    return out
+
+
+def closed_form_identification(
+    m1, Km, b1, *, omega_a, omega_b, sigma_a, sigma_b, Kp, m0, r0, l1
+) -> CheckResult:
+    """Check numbers computed with the two-mass closed form (handout eq. (19), (22)).
+
+    Parameters
+    ----------
+    m1, Km, b1 : float or ufloat
+        The student's values, kg, N m/V, N m s/rad.
+    omega_a, omega_b : float or ufloat
+        Undamped natural frequencies without / with the added mass, rad/s.
+    sigma_a, sigma_b : float or ufloat
+        Their decay rates, 1/s (``b1`` may come from either).
+    Kp, m0, r0, l1 : float
+        Gain (V/rad), added mass (kg), its radius (m), arm length (m).
+    """
+    name = "closed-form m1, Km, b1 from runs a and b"
+    if _unanswered(m1) or _unanswered(Km) or _unanswered(b1):
+        return CheckResult(name, "unanswered", "not answered yet: fill in m1_cf, Km_cf, b1_cf")
+    sol = derivation.identification_solution()
+    sym = sol["symbols"]
+    s = derivation.symbols()
+    known = {s.Kp: _nominal(Kp, "Kp"), s.m0: _nominal(m0, "m0"), s.r0: _nominal(r0, "r0"),
+             s.l1: _nominal(l1, "l1")}
+    w = {"a": _nominal(omega_a, "omega_a"), "b": _nominal(omega_b, "omega_b")}
+    sg = {"a": _nominal(sigma_a, "sigma_a"), "b": _nominal(sigma_b, "sigma_b")}
+
+    def values(wa, wb):
+        sub = {**known, sym.omega_a: wa, sym.omega_b: wb, sym.sigma_a: sg["a"],
+               sym.sigma_b: sg["b"]}
+        return {k: float(sol[k].subs(sub)) for k in ("m1", "Km", "b1", "b1_from_b")}
+
+    true = values(w["a"], w["b"])
+    damped = values(np.sqrt(max(w["a"] ** 2 - sg["a"] ** 2, 0.0)),
+                    np.sqrt(max(w["b"] ** 2 - sg["b"] ** 2, 0.0)))
+    got = {"m1": _nominal(m1, "m1_cf"), "Km": _nominal(Km, "Km_cf"), "b1": _nominal(b1, "b1_cf")}
+    wants = {"m1": [true["m1"]], "Km": [true["Km"]], "b1": [true["b1"], true["b1_from_b"]]}
+    l1v = known[s.l1]
+    for key, options in wants.items():
+        what = f"{key}_cf"
+        if any(_close(got[key], want, rtol=1e-6) for want in options):
+            continue
+        if key == "m1" and got[key] < 0 < true["m1"]:
+            raise AnswerError(f"{what} is negative: are runs a (no mass) and b (with m0) swapped?")
+        alt = [damped[key]] + ([damped["b1_from_b"]] if key == "b1" else [])
+        if any(_close(got[key], want, rtol=1e-6) for want in alt):
+            raise AnswerError(
+                f"{what} uses the damped frequencies omega_d; the formulas need the natural "
+                "frequencies omega_n (omega_n^2 = omega_d^2 + sigma^2, errata item 5)")
+        if any(_close(got[key], want * f, rtol=1e-6) for want in options
+               for f in (l1v**2, l1v**-2)):
+            raise AnswerError(f"{what} is off by a factor l1^2: check where J = m1 l1^2 + m0 r0^2")
+        if any(_close(got[key], -want, rtol=1e-6) for want in options):
+            raise AnswerError(f"{what} has the wrong sign")
+        raise AnswerError(
+            f"{what} does not follow from omega_a, omega_b, sigma_a/sigma_b, Kp, m0, r0 and l1 "
+            "by eq. (19) and (22); check the formula (prelab exercise 2)")
+    return CheckResult(name, "correct", "m1_cf, Km_cf and b1_cf follow from the closed form")
+
+
+def least_sensitive_m1(m1_best, *, from_frequencies, from_decay_rates) -> CheckResult:
+    """Check the choice between two estimates of ``m1`` (handout 2.1: "least sensitive").
+
+    Parameters
+    ----------
+    m1_best : float or ufloat
+        The student's chosen value, kg.
+    from_frequencies, from_decay_rates : ufloat
+        The estimate from the two frequencies and the one from the two decay rates, with
+        their standard errors (from the trial-to-trial scatter). The better choice is the one
+        with the smaller relative uncertainty.
+    """
+    name = "the least sensitive estimate of m1"
+    if _unanswered(m1_best):
+        return CheckResult(name, "unanswered", "not answered yet: set m1_best")
+    got = _nominal(m1_best, "m1_best")
+    cands = {"frequencies": from_frequencies, "decay rates": from_decay_rates}
+    rel = {k: abs(v.std_dev / v.nominal_value) for k, v in cands.items()}
+    best = min(rel, key=rel.get)
+    other = "decay rates" if best == "frequencies" else "frequencies"
+    if _close(got, cands[best].nominal_value, rtol=1e-6):
+        return CheckResult(name, "correct",
+                           f"m1 from the {best}: relative uncertainty {rel[best]:.2%} against "
+                           f"{rel[other]:.2%}")
+    if _close(got, cands[other].nominal_value, rtol=1e-6):
+        raise AnswerError(
+            f"that is the estimate from the {other}: compare the relative uncertainties of the "
+            "two estimates (and how much each measurement scatters from trial to trial)")
+    raise AnswerError("m1_best is neither of the two estimates above: set it to the one you choose")
+
+
+_FRICTION_MODELS = ("viscous", "coulomb", "combined")
+
+
+def friction_model(answer, selection) -> CheckResult:
+    """Check the friction-model judgement for a free decay.
+
+    Parameters
+    ----------
+    answer : str
+        ``"viscous"``, ``"coulomb"`` or ``"combined"``.
+    selection : labkit.fitting.FrictionSelection
+        labkit's comparison of the three models on the same data (AIC and F-tests).
+    """
+    name = "friction model of the pendulum joint"
+    if _unanswered(answer):
+        return CheckResult(name, "unanswered", "not answered yet: set friction_choice")
+    if not isinstance(answer, str) or answer.strip().lower() not in _FRICTION_MODELS:
+        raise AnswerError(f"friction_choice must be one of {', '.join(map(repr, _FRICTION_MODELS))}"
+                          f", got {answer!r}")
+    answer = answer.strip().lower()
+    if answer == selection.best:
+        return CheckResult(name, "correct", f"the data support the {answer} model")
+    d = selection.delta_aic[answer]
+    raise AnswerError(
+        f"the data do not support {answer!r} best: its AIC is {d:.0f} above the best model's "
+        "(above 10 means essentially no support); read the delta AIC and the F-test p-values")
