@@ -29,7 +29,7 @@ __all__ += [
 ]
 
 #: Colours of the response traces (arm, pendulum, voltage) and of the saturation band.
-DESIGN_COLORS = {"arm": "C0", "pendulum": "C3", "voltage": "C2", "saturation": "0.85"}
+DESIGN_COLORS = {"arm": "C0", "pendulum": "C3", "voltage": "C2", "saturation": "0.92"}
 
 
 def pole_map(ax, poles, *, open_loop=None, bandwidth=None, label="closed loop"):

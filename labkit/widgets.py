@@ -1,0 +1,613 @@
+"""Slider UIs for the lab notebooks, built on labkit's functions (no numerics of their own).
+
+:func:`explorer` builds the pole/gain explorer of notebook 03: sliders for the damping ratios
+and natural frequencies of two closed-loop pole pairs (or, switchable, for the rig gains
+``Kp1 .. Kd2`` directly) and for the initial tilt; live plots of the closed-loop pole map and
+of the nonlinear closed-loop response (arm, pendulum, voltage with the saturation band); a
+readout of the rig gains to type into the rig and of the evaluation metrics; and a button that
+runs the design on the (simulated) rig and overlays the measured response.
+
+Layout of the code
+------------------
+- Pure functions of the widget values: :func:`explorer_update` (``values -> ExplorerResult``:
+  the design by :func:`labkit.design.place` or the typed gains, then
+  :func:`labkit.design.evaluate` on the nonlinear model), :func:`readout_html` (the text) and
+  :func:`run_on_rig` (a fresh rig from its URL, the gains, one capture). They read nothing but
+  their arguments: no notebook globals, no widget state.
+- :class:`Explorer` holds the widgets and the figure and only wires them to those functions.
+  A test (or a notebook cell) sets slider values and reads :attr:`Explorer.result`.
+
+Display (JupyterLab and nbval)
+------------------------------
+The figure is a persistent ipympl canvas (``ipympl.backend_nbagg.Canvas``) made for this figure
+only: the kernel's global backend stays inline, so the notebook's other plots stay PNGs
+(importing ``ipympl`` switches the global backend, which is undone here; GUIDE.md section 3).
+A slider update changes the lines in place and blits them onto a cached background (the axes,
+ticks and labels are not redrawn), so the kernel pays a few milliseconds of drawing and one
+PNG diff instead of a full Agg draw (about 40-90 ms) or an inline re-render (about 90 ms); the
+axis limits snap to a 1-1.5-2-3-5-7 ladder and a full draw happens only when one changes.
+Under nbval (no browser) the same canvas renders a static PNG into the output and the
+callbacks run when a cell sets a slider value; the explorer's cell output is a widget view, so
+that cell is tagged ``nbval-ignore-output``. With ``canvas="agg"`` (headless tests and
+benchmarks) a plain Agg canvas is used and nothing is sent anywhere.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import design, plots
+from .model import linearize, open_loop_poles
+from .params import PendulumParams
+from .report import fmt, fmt_poles
+
+__all__ = [
+    "POLE_SLIDERS",
+    "ExplorerSettings",
+    "ExplorerResult",
+    "default_values",
+    "explorer_update",
+    "readout_html",
+    "run_on_rig",
+    "Explorer",
+    "explorer",
+]
+
+#: Pole-mode sliders: damping ratios (dimensionless) and natural frequencies (rad/s) of the two
+#: closed-loop pole pairs, ``s^2 + 2 zeta omega_n s + omega_n^2`` each.
+POLE_SLIDERS = ("zeta1", "omega1", "zeta2", "omega2")
+_GAIN_LABELS = {"Kp1": "Kp1 (V/rad)", "Kp2": "Kp2 (V/rad)", "Kd1": "Kd1 (V s/rad)",
+                "Kd2": "Kd2 (V s/rad)"}
+_LADDER = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0)
+
+
+# ------------------------------------------------------------------------ pure functions
+
+
+@dataclass(frozen=True)
+class ExplorerSettings:
+    """What the explorer's callbacks need besides the slider values (fixed per explorer).
+
+    Attributes
+    ----------
+    p : PendulumParams
+        The model designed and evaluated on (identified parameters).
+    t_final : float
+        Length of the simulated (and captured) response, s.
+    rate, u_max, bandwidth : float
+        Controller rate (Hz), amplifier saturation (V), bandwidth limit (rad/s) of
+        :func:`labkit.design.evaluate`.
+    rig_url : str
+        The rig the button runs the design on (:func:`labkit.rig.open_rig`).
+    """
+
+    p: PendulumParams
+    t_final: float = 5.0
+    rate: float = design.RIG_RATE
+    u_max: float = design.RIG_U_MAX
+    bandwidth: float = design.RIG_BANDWIDTH
+    rig_url: str = "sim://"
+
+
+@dataclass(frozen=True, eq=False)
+class ExplorerResult:
+    """Result of :func:`explorer_update` for one set of slider values.
+
+    Attributes
+    ----------
+    values : dict
+        The values it was computed from (``mode``, ``tilt_deg``, the pole sliders, the gains).
+    requested : ndarray of complex or None
+        The requested poles (pole mode), 1/s.
+    evaluation : labkit.design.Evaluation or None
+        The design evaluated on the nonlinear model from the tilt (None if the design failed).
+    error : str or None
+        Why there is no design (a :class:`labkit.design.PlacementError` message).
+    """
+
+    values: dict
+    requested: np.ndarray | None
+    evaluation: design.Evaluation | None = field(repr=False)
+    error: str | None = None
+
+    @property
+    def gains(self) -> dict[str, float] | None:
+        """Rig gains ``Kp1, Kp2`` (V/rad), ``Kd1, Kd2`` (V s/rad), or None without a design."""
+        return None if self.evaluation is None else dict(self.evaluation.gains)
+
+    @property
+    def tilt(self) -> float:
+        """Initial tilt, rad."""
+        return math.radians(self.values["tilt_deg"])
+
+
+def default_values(p: PendulumParams, *, zeta=(0.7, 0.9), omega=(6.0, 12.0),
+                   tilt_deg: float = 5.0) -> dict[str, Any]:
+    """Starting slider values: a pole-placement design and its rig gains.
+
+    Parameters
+    ----------
+    p : PendulumParams
+    zeta, omega : pair of float, optional
+        Damping ratios and natural frequencies (rad/s) of the two pole pairs.
+    tilt_deg : float, optional
+        Initial tilt, degrees.
+
+    Returns
+    -------
+    dict
+        ``mode`` ("poles"), ``tilt_deg``, ``zeta1, omega1, zeta2, omega2``, ``Kp1 .. Kd2``.
+    """
+    A, B = linearize(p, "up", input="voltage")
+    K = design.place(A, B, design.poles_from_specs(zeta, omega))[0]
+    values: dict[str, Any] = {"mode": "poles", "tilt_deg": float(tilt_deg)}
+    values |= {"zeta1": float(zeta[0]), "omega1": float(omega[0]), "zeta2": float(zeta[1]),
+               "omega2": float(omega[1])}
+    values |= {name: float(k) for name, k in zip(design.GAIN_NAMES, K, strict=True)}
+    return values
+
+
+def explorer_update(settings: ExplorerSettings, values: Mapping[str, Any]) -> ExplorerResult:
+    """Design and evaluate for one set of slider values (a pure function of its arguments).
+
+    Pole mode: the poles of ``s^2 + 2 zeta_i omega_i s + omega_i^2`` (i = 1, 2;
+    :func:`labkit.design.poles_from_specs`) are placed on the voltage-input linearization
+    (handout eq. (28)-(29), :func:`labkit.design.place`). Gain mode: the rig gains ``Kp1 ..
+    Kd2`` are used as they are (eq. (17)). Either way :func:`labkit.design.evaluate` runs the
+    nonlinear model from the tilt with the rig's rate and saturation.
+
+    Parameters
+    ----------
+    settings : ExplorerSettings
+    values : mapping
+        ``mode`` ("poles" or "gains"), ``tilt_deg`` (degrees), ``zeta1, omega1, zeta2,
+        omega2`` (pole mode), ``Kp1, Kp2, Kd1, Kd2`` (gain mode; V/rad, V s/rad).
+
+    Returns
+    -------
+    ExplorerResult
+        With ``error`` set (and no evaluation) when the poles cannot be placed.
+    """
+    values = dict(values)
+    mode = values.get("mode")
+    if mode not in ("poles", "gains"):
+        raise ValueError(f"values['mode'] must be 'poles' or 'gains', got {mode!r}")
+    p = settings.p
+    requested = None
+    if mode == "poles":
+        requested = design.poles_from_specs([values["zeta1"], values["zeta2"]],
+                                            [values["omega1"], values["omega2"]])
+        A, B = linearize(p, "up", input="voltage")
+        try:
+            K = design.place(A, B, requested)[0]
+        except design.PlacementError as exc:
+            return ExplorerResult(values, requested, None, str(exc))
+        gains = dict(zip(design.GAIN_NAMES, (float(k) for k in K), strict=True))
+    else:
+        gains = {name: float(values[name]) for name in design.GAIN_NAMES}
+    ev = design.evaluate(
+        p, gains, tilts=[math.radians(values["tilt_deg"])], t_final=settings.t_final,
+        rate=settings.rate, u_max=settings.u_max, bandwidth=settings.bandwidth,
+    )
+    return ExplorerResult(values, requested, ev)
+
+
+def readout_html(result: ExplorerResult, *, measured_note: str = "") -> str:
+    """The explorer's readout: rig gains to type in, poles, metrics and warnings (HTML).
+
+    Parameters
+    ----------
+    result : ExplorerResult
+    measured_note : str, optional
+        A line about the rig run shown in the plots (plain text).
+
+    Returns
+    -------
+    str
+    """
+    if result.evaluation is None:
+        return (f"<b>no design:</b> <span style='color:#b00'>{html.escape(result.error or '')}"
+                "</span>")
+    ev = result.evaluation
+    run = ev.runs.iloc[0]
+    gains = " &nbsp; ".join(
+        f"<code>{name} = {fmt(value, 4)}</code>" for name, value in ev.gains.items()
+    )
+    zeta = ", ".join(f"{z:.2f}" for z in _pairs(ev.poles, ev.damping))
+    rows = [
+        f"<b>rig gains</b> (V/rad, V s/rad; handout eq. (17)): {gains}",
+        f"<b>closed-loop poles</b>: {fmt_poles(ev.poles, 3)} &nbsp; damping ratios {zeta}",
+    ]
+    tilt = f"{result.values['tilt_deg']:.1f} deg"
+    if run["stabilized"]:
+        rows.append(
+            f"<b>from {tilt}</b>: settles in {run['settling_time']:.2f} s; arm peak "
+            f"{run['arm_peak']:.3f} rad, overshoot {run['arm_overshoot']:.3f} rad; pendulum "
+            f"overshoot {run['pendulum_overshoot']:.3f} rad; peak voltage "
+            f"{run['peak_voltage']:.2f} V; saturated {run['saturation_time']:.3f} s"
+        )
+    else:
+        rows.append(f"<b>from {tilt}</b>: <span style='color:#b00'>does not recover</span> "
+                    f"(peak voltage {run['peak_voltage']:.2f} V)")
+    rows += [f"<span style='color:#b00'>warning: {html.escape(w)}</span>" for w in ev.warnings]
+    if measured_note:
+        rows.append(html.escape(measured_note))
+    return "<br>".join(rows)
+
+
+def _pairs(poles, values):
+    """One value per real pole or conjugate pair (the pair's upper member)."""
+    return [v for s, v in zip(poles, values, strict=True) if s.imag >= -1e-12]
+
+
+def run_on_rig(rig_url: str, gains: Mapping[str, float], tilt: float, duration: float):
+    """Balance on a freshly opened rig with the given gains, released from a tilt.
+
+    The rig's PD law (handout eq. (17)) with ``theta2`` measured from upright, the pendulum held
+    at ``theta2 = pi + tilt`` with the arm at 0 and released at t = 0. A fresh rig from the
+    same URL gives the same recording every time (its noise is seeded).
+
+    Parameters
+    ----------
+    rig_url : str
+        E.g. ``"sim://?student=class-rig"``.
+    gains : mapping
+        ``Kp1, Kp2`` (V/rad), ``Kd1, Kd2`` (V s/rad).
+    tilt : float
+        Initial tilt from upright, rad.
+    duration : float
+        Seconds to record.
+
+    Returns
+    -------
+    labkit.data.Recording
+    """
+    from .rig import open_rig
+
+    with open_rig(rig_url) as rig:
+        rig.configure(pendulum=True, theta2_reference="up", arm_held=False)
+        rig.set_gains(**{k: float(v) for k, v in gains.items()})
+        rig.controller_on()
+        return rig.capture(duration, start=[0.0, math.pi + tilt, 0.0, 0.0],
+                           notes="labkit.widgets explorer")
+
+
+def _nice(value: float) -> float:
+    """Smallest number of the 1-1.5-2-3-5-7 ladder (times a power of ten) >= value."""
+    if not (value > 0 and math.isfinite(value)):
+        return 1.0
+    k = math.floor(math.log10(value))
+    for m in (*_LADDER, 10.0):
+        if m * 10.0**k >= value * (1 - 1e-12):
+            return m * 10.0**k
+    return 10.0 ** (k + 1)  # pragma: no cover - the loop always returns
+
+
+def _snap(need: float, present: float) -> float:
+    """Axis half-range for data reaching ``need``: keep ``present`` while the data fill more than
+    a third of it (fewer full redraws), else the next ladder value (:func:`_nice`)."""
+    if present > 0 and need <= present and need >= present / 3:
+        return present
+    return _nice(need)
+
+
+def _wrap(a):
+    return np.pi - np.mod(np.pi - a, 2 * np.pi)
+
+
+# ------------------------------------------------------------------------------ the widget
+
+
+def _canvas(fig, kind: str):
+    if kind == "agg":
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        return FigureCanvasAgg(fig)
+    if kind != "ipympl":
+        raise ValueError(f"canvas must be 'ipympl' (notebooks) or 'agg' (headless), got {kind!r}")
+    import matplotlib
+
+    before = matplotlib.get_backend()
+    from ipympl.backend_nbagg import Canvas, FigureManager  # may switch the global backend
+
+    if matplotlib.get_backend() != before:
+        matplotlib.use(before)  # keep the notebook's other figures inline
+    canvas = Canvas(fig)
+    canvas.toolbar_visible = False
+    canvas.header_visible = False
+    canvas.footer_visible = False
+    canvas.resizable = False
+    FigureManager(canvas, 0)  # not registered with pyplot
+    return canvas
+
+
+class Explorer:
+    """The pole/gain explorer (see the module docstring); build it with :func:`explorer`.
+
+    Attributes
+    ----------
+    settings : ExplorerSettings
+    sliders : dict of str to ipywidgets.FloatSlider
+        ``zeta1, omega1, zeta2, omega2`` (pole mode), ``Kp1 .. Kd2`` (gain mode), ``tilt_deg``.
+    mode : ipywidgets.ToggleButtons
+        ``"poles"`` or ``"gains"``: which sliders drive the design.
+    button : ipywidgets.Button
+        Runs the present design on the rig (:meth:`run_on_rig`).
+    readout : ipywidgets.HTML
+    figure : matplotlib.figure.Figure
+    result : ExplorerResult
+        The latest update's result.
+    measured : labkit.data.Recording or None
+        The latest rig run, shown until a slider moves.
+    widget : ipywidgets.Box
+        What to display (displaying the explorer displays it).
+    """
+
+    def __init__(self, settings: ExplorerSettings, values: Mapping[str, Any], *,
+                 canvas: str = "ipympl"):
+        import ipywidgets as w
+        from matplotlib.figure import Figure
+
+        self.settings = settings
+        self.measured = None
+        self._syncing = False
+        self._limits: dict[str, tuple] = {}
+        self._background = None
+        self.full_draws = 0
+
+        slider = {"continuous_update": True, "readout_format": ".2f",
+                  "style": {"description_width": "7em"},
+                  "layout": w.Layout(width="22em")}
+        self.sliders = {
+            "zeta1": w.FloatSlider(values["zeta1"], min=0.1, max=2.0, step=0.05,
+                                   description="zeta1", **slider),
+            "omega1": w.FloatSlider(values["omega1"], min=1.0, max=60.0, step=0.5,
+                                    description="omega1 (rad/s)", **slider),
+            "zeta2": w.FloatSlider(values["zeta2"], min=0.1, max=2.0, step=0.05,
+                                   description="zeta2", **slider),
+            "omega2": w.FloatSlider(values["omega2"], min=1.0, max=60.0, step=0.5,
+                                    description="omega2 (rad/s)", **slider),
+        }
+        for name in design.GAIN_NAMES:
+            k = float(values[name])
+            span = 4.0 * max(abs(k), 1e-3)
+            self.sliders[name] = w.FloatSlider(
+                k, min=-span, max=span, step=span / 400, description=_GAIN_LABELS[name],
+                **(slider | {"readout_format": ".3f"}))
+        self.sliders["tilt_deg"] = w.FloatSlider(
+            values["tilt_deg"], min=0.5, max=60.0, step=0.5, description="tilt (deg)", **slider)
+        self.mode = w.ToggleButtons(options=[("poles (zeta, omega)", "poles"),
+                                             ("gains Kp1..Kd2", "gains")],
+                                    value=values.get("mode", "poles"))
+        self.button = w.Button(description="run on the rig", icon="play",
+                               tooltip=f"capture {settings.t_final:g} s on {settings.rig_url}")
+        self.readout = w.HTML()
+
+        self.figure = Figure(figsize=(9.6, 5.0), dpi=80)
+        self._build_figure(canvas)
+        for s in self.sliders.values():
+            s.observe(self._on_change, names="value")
+        self.mode.observe(self._on_change, names="value")
+        self.button.on_click(self.run_on_rig)
+        poles_box = w.VBox([self.sliders[n] for n in POLE_SLIDERS])
+        gains_box = w.VBox([self.sliders[n] for n in design.GAIN_NAMES])
+        controls = w.HBox([poles_box, gains_box,
+                           w.VBox([self.sliders["tilt_deg"], self.mode, self.button])])
+        figure_widget = self.figure.canvas if canvas == "ipympl" else w.HTML()
+        self.widget = w.VBox([controls, self.readout, figure_widget])
+        self.result = self.update()
+
+    # ------------------------------------------------------------------ figure
+    def _build_figure(self, canvas_kind):
+        fig = self.figure
+        _canvas(fig, canvas_kind)
+        gs = fig.add_gridspec(1, 2, width_ratios=[1.0, 1.55], left=0.08, right=0.98,
+                              bottom=0.11, top=0.93, wspace=0.3)
+        self._pole_ax = fig.add_subplot(gs[0])
+        self._axes = plots.response_axes(fig, left=gs[1])
+        ol = open_loop_poles(self.settings.p)
+        self._open_loop = ol
+        art = plots.pole_map(self._pole_ax, [], open_loop=ol,
+                             bandwidth=self.settings.bandwidth, label="closed loop")
+        self._poles_line = art["closed"]
+        self._pole_ax.legend(loc="upper left", fontsize="small")
+        empty = np.zeros(0)
+        self._model = plots.closed_loop_response(self._axes, empty, empty, empty, empty,
+                                                 u_max=self.settings.u_max, label="model")
+        self._meas = plots.closed_loop_response(self._axes, empty, empty, empty, empty,
+                                                label="rig", ls="--", lw=1.1, color="k",
+                                                alpha=0.7)
+        self._axes[0].legend(loc="upper right", fontsize="small")
+        self._axes[2].set_xlim(0.0, self.settings.t_final)
+        u = self.settings.u_max
+        self._axes[2].set_ylim(-1.3 * u, 1.3 * u)
+        self._animated = [self._poles_line, *self._model.values(), *self._meas.values()]
+        for a in self._animated:
+            a.set_animated(True)
+        fig.canvas.mpl_connect("draw_event", self._on_draw)
+
+    def _on_draw(self, event):
+        # after any full draw (ours, or one the browser asks for): new background, lines on top
+        canvas = self.figure.canvas
+        self._background = canvas.copy_from_bbox(self.figure.bbox)
+        self.full_draws += 1
+        for a in self._animated:
+            a.axes.draw_artist(a)
+
+    def _set_limits(self) -> bool:
+        """Snap the axis limits to the data; True if any changed (a full draw is needed)."""
+        ev = self.result.evaluation
+        arm = [0.01]
+        pend = [0.01]
+        pole_r = [float(np.max(np.abs(self._open_loop)))]
+        if ev is not None:
+            arm.append(float(np.nanmax(np.abs(self._model["arm"].get_ydata()))))
+            pend.append(float(np.nanmax(np.abs(self._model["pendulum"].get_ydata()))))
+            pole_r.append(float(np.max(np.abs(ev.poles))))
+        if self.measured is not None:
+            arm.append(float(np.nanmax(np.abs(self._meas["arm"].get_ydata()))))
+            pend.append(float(np.nanmax(np.abs(self._meas["pendulum"].get_ydata()))))
+        old = self._limits
+        a = _snap(1.1 * max(arm), old.get("arm", (0, 0))[1])
+        b = _snap(1.1 * max(pend), old.get("pendulum", (0, 0))[1])
+        r = _snap(1.15 * max(pole_r), -old.get("poles", (0,))[0])
+        right = max(0.4 * r, _nice(1.3 * float(np.max(self._open_loop.real))))
+        want = {"arm": (-a, a), "pendulum": (-b, b), "poles": (-r, right, -0.8 * r, 0.8 * r)}
+        changed = want != self._limits
+        if changed:
+            self._axes[0].set_ylim(*want["arm"])
+            self._axes[1].set_ylim(*want["pendulum"])
+            self._pole_ax.set_xlim(*want["poles"][:2])
+            self._pole_ax.set_ylim(*want["poles"][2:])
+            self._limits = want
+        return changed
+
+    def _redraw(self):
+        canvas = self.figure.canvas
+        if self._set_limits() or self._background is None:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+            FigureCanvasAgg.draw(canvas)  # Agg only; _on_draw adds the lines
+        else:
+            canvas.restore_region(self._background)
+            for a in self._animated:
+                a.axes.draw_artist(a)
+        canvas.blit(self.figure.bbox)  # ipympl: send the changed pixels
+
+    # --------------------------------------------------------------- callbacks
+    def values(self) -> dict[str, Any]:
+        """The present slider values (the input of :func:`explorer_update`)."""
+        out = {name: float(s.value) for name, s in self.sliders.items()}
+        out["mode"] = self.mode.value
+        return out
+
+    def _on_change(self, change):
+        if self._syncing:
+            return
+        self.update()
+
+    def update(self) -> ExplorerResult:
+        """Recompute from the slider values and redraw (what every slider move calls)."""
+        values = self.values()
+        result = explorer_update(self.settings, values)
+        self.result = result
+        pole_mode = values["mode"] == "poles"
+        for name in POLE_SLIDERS:
+            self.sliders[name].disabled = not pole_mode
+        for name in design.GAIN_NAMES:
+            self.sliders[name].disabled = pole_mode
+        if pole_mode and result.gains is not None:
+            self._sync_gains(result.gains)
+        self.measured = None
+        for line in self._meas.values():
+            line.set_data([], [])
+        ev = result.evaluation
+        if ev is not None:
+            res = ev.response
+            self._model["arm"].set_data(res.t, res.x[0, :, 0])
+            self._model["pendulum"].set_data(res.t, _wrap(res.x[0, :, 1] - np.pi))
+            self._model["voltage"].set_data(res.t, res.u[0])
+            self._poles_line.set_data(ev.poles.real, ev.poles.imag)
+        else:
+            for line in (*self._model.values(), self._poles_line):
+                line.set_data([], [])
+        self.readout.value = readout_html(result)
+        self._redraw()
+        return result
+
+    def _sync_gains(self, gains):
+        self._syncing = True
+        try:
+            for name, k in gains.items():
+                s = self.sliders[name]
+                span = max(abs(s.min), abs(s.max))
+                if abs(k) > span:  # widen the range first, or the slider would clip the value
+                    span = 2.0 * abs(k)
+                    s.min, s.max = -span, span
+                    s.step = span / 400
+                s.value = k
+        finally:
+            self._syncing = False
+
+    def run_on_rig(self, button=None):
+        """Run the present design on the rig and overlay the measured response.
+
+        Returns
+        -------
+        labkit.data.Recording or None
+            None (and a message in the readout) when there is no design or the rig fails.
+        """
+        result = self.result
+        if result.gains is None:
+            self.readout.value = readout_html(result, measured_note="no design to run")
+            return None
+        try:
+            rec = run_on_rig(self.settings.rig_url, result.gains, result.tilt,
+                             self.settings.t_final)
+        except Exception as exc:  # shown to the student: a button's error is otherwise lost
+            self.readout.value = readout_html(
+                result, measured_note=f"the rig run failed: {type(exc).__name__}: {exc}")
+            return None
+        f = rec.frame
+        t = f["t"].to_numpy()
+        self._meas["arm"].set_data(t, f["theta1"].to_numpy())
+        self._meas["pendulum"].set_data(t, _wrap(f["theta2"].to_numpy() - np.pi))
+        self._meas["voltage"].set_data(t, f["u"].to_numpy())
+        self.measured = rec
+        self.readout.value = readout_html(
+            result, measured_note=f"dashed: measured on {rec.meta.get('rig')} "
+            f"(max |phi| {np.max(np.abs(_wrap(f['theta2'].to_numpy() - np.pi))):.3f} rad)")
+        self._redraw()
+        return rec
+
+    def _repr_mimebundle_(self, **kwargs):
+        return self.widget._repr_mimebundle_(**kwargs)
+
+
+def explorer(p: PendulumParams, *, rig_url: str = "sim://", zeta=(0.7, 0.9),
+             omega=(6.0, 12.0), tilt_deg: float = 5.0, t_final: float = 5.0,
+             rate: float = design.RIG_RATE, u_max: float = design.RIG_U_MAX,
+             bandwidth: float = design.RIG_BANDWIDTH, canvas: str = "ipympl") -> Explorer:
+    """The pole/gain explorer for the parameters ``p`` (display the result in a cell).
+
+    Parameters
+    ----------
+    p : PendulumParams
+        The model to design on (identified parameters).
+    rig_url : str, optional
+        The rig of the "run on the rig" button (default the nominal simulated rig; use the
+        class rig's or your own, e.g. ``"sim://?student=class-rig"``).
+    zeta, omega : pair of float, optional
+        Starting damping ratios and natural frequencies (rad/s) of the two pole pairs.
+    tilt_deg : float, optional
+        Starting initial tilt, degrees.
+    t_final : float, optional
+        Length of the response, s.
+    rate, u_max, bandwidth : float, optional
+        Limits for :func:`labkit.design.evaluate` (Hz, V, rad/s).
+    canvas : {"ipympl", "agg"}, optional
+        ``"ipympl"`` in notebooks (default), ``"agg"`` headless (no widget display of the
+        figure; tests and benchmarks).
+
+    Returns
+    -------
+    Explorer
+
+    Examples
+    --------
+    >>> from labkit import example_params
+    >>> ex = explorer(example_params(), canvas="agg")
+    >>> ex.sliders["omega2"].value = 14.0          # a slider move recomputes everything
+    >>> round(ex.result.evaluation.omega_n.max(), 6)
+    14.0
+    """
+    settings = ExplorerSettings(p=p, t_final=t_final, rate=rate, u_max=u_max,
+                                bandwidth=bandwidth, rig_url=rig_url)
+    values = default_values(p, zeta=zeta, omega=omega, tilt_deg=tilt_deg)
+    return Explorer(settings, values, canvas=canvas)
