@@ -242,8 +242,11 @@ def load_group(group: str, folder: str | Path | None = None) -> list[_data.Recor
 # ---------------------------------------------------------------------------- making files
 
 
-def make_recording(capture: Capture) -> _data.Recording:
+def make_recording(capture: Capture, *, student: str = CLASS_RIG) -> _data.Recording:
     """Run one :class:`Capture` on a fresh class rig; deterministic (fixed seed, no clock).
+
+    ``student`` (default :data:`CLASS_RIG`) runs the same protocol on another student's
+    simulated rig instead, e.g. to capture one's own identification set live.
 
     Returns
     -------
@@ -253,7 +256,7 @@ def make_recording(capture: Capture) -> _data.Recording:
     """
     from .rig import open_rig
 
-    with open_rig("sim://", student=CLASS_RIG, seed=capture.seed, rate=capture.rate) as rig:
+    with open_rig("sim://", student=student, seed=capture.seed, rate=capture.rate) as rig:
         rig.configure(**capture.config)
         if capture.Kp1:
             rig.set_gains(Kp1=capture.Kp1)
@@ -261,7 +264,7 @@ def make_recording(capture: Capture) -> _data.Recording:
         rec = rig.capture(capture.duration, start=list(capture.start))
     meta = {k: v for k, v in rec.meta.items() if k not in ("created", "labkit_version")}
     meta["source"] = (
-        f"simulated: labkit sim rig, student {CLASS_RIG!r}, seed {capture.seed}, made by "
+        f"simulated: labkit sim rig, student {student!r}, seed {capture.seed}, made by "
         f"python -m labkit.datasets ({capture.group} set); {meta['source']}"
     )
     meta.update(trial=capture.trial, notes=capture.notes, simulated="true", dataset=DATASET_ID)
@@ -309,14 +312,16 @@ class Identified:
     info: dict
 
     def ufloats(self) -> dict:
-        """``m1, b1, Km`` as correlated ufloats and the other fields as independent ones."""
+        """``m1, b1, Km`` as correlated ufloats, the other fields as independent ones (a
+        field without a standard error, such as ``g``, as a plain float)."""
         out = dict(zip(("m1", "b1", "Km"), correlated_values(
             [self.params.m1, self.params.b1, self.params.Km], self.covariance), strict=True))
         from uncertainties import ufloat
 
         for key, value in self.params.to_dict().items():
             if key not in out:
-                out[key] = ufloat(value, self.std.get(key, 0.0))
+                std = self.std.get(key, 0.0)
+                out[key] = ufloat(value, std) if std > 0 else value
         return out
 
 
