@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import html
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -323,7 +324,10 @@ def _canvas(fig, kind: str):
     canvas.header_visible = False
     canvas.footer_visible = False
     canvas.resizable = False
-    FigureManager(canvas, 0)  # not registered with pyplot
+    with warnings.catch_warnings():  # ipympl 0.10's Toolbar passes its canvas on to traitlets
+        warnings.filterwarnings("ignore", category=DeprecationWarning,
+                                message=r"Passing unrecognized arguments to super\(Toolbar\)")
+        FigureManager(canvas, 0)  # not registered with pyplot
     return canvas
 
 
