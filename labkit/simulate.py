@@ -894,3 +894,560 @@ def simulate_batch(
     finally:
         _ACTIVE_CONTROLLERS.pop()
     return BatchResult(t, Xout, Uout, plant.state_names)
+
+
+# ===================================================== predicting a recording (handout 2.2)
+#
+# Model verification: run the identified model from a recording's initial state, under the
+# recording's input (its PD law, or its recorded voltage) and set-up, and return what the model
+# predicts at the recording's time stamps. Metrics comparing the two are in labkit.fitting.
+
+__all__ += [
+    "VELOCITY_EPS",
+    "PredictionSetup",
+    "configured_plant",
+    "configured_linear_model",
+    "recording_setup",
+    "initial_state",
+    "predict_recording",
+]
+
+#: Velocity scale of the smoothed Coulomb friction ``Tc tanh(v / VELOCITY_EPS)`` that
+#: :func:`configured_plant` can add, rad/s (the same smoothing as the simulated rig's).
+VELOCITY_EPS = 1e-3
+
+_MODE_FULL, _MODE_NO_PENDULUM, _MODE_ARM_HELD = 0.0, 1.0, 2.0
+
+
+@plant_rhs
+def _configured_rhs(x, u, c, out):  # pragma: no cover - compiled
+    # The point-mass model of handout eq. (8)-(11) in one of three set-ups, with optional
+    # smoothed Coulomb friction. c = [a0, jp, c12, gk, b1, b2, km, tc1, tc2, veps, mode]:
+    # a0 = l1^2 (m1 + m2) + m0 r0^2 (pendulum attached) or m1 l1^2 + m0 r0^2 (removed),
+    # jp = m2 l2^2, c12 = m2 l1 l2, gk = m2 g l2; u in V, tau = Km u.
+    a0, jp, c12, gk, b1, b2, km, tc1, tc2, veps, mode = (
+        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10])
+    th1d = x[2]
+    th2d = x[3]
+    f1 = b1 * th1d
+    f2 = b2 * th2d
+    if tc1 != 0.0:
+        f1 += tc1 * math.tanh(th1d / veps)
+    if tc2 != 0.0:
+        f2 += tc2 * math.tanh(th2d / veps)
+    if mode == 1.0:  # pendulum removed: handout eq. (18) (plus the added mass, eq. (22))
+        out[0] = th1d
+        out[1] = 0.0
+        out[2] = (km * u - f1) / a0
+        out[3] = 0.0
+        return
+    s = math.sin(x[1])
+    if mode == 2.0:  # arm held still: the pendulum alone, m2 l2^2 th2'' = -b2 th2' - m2 g l2 sin
+        out[0] = 0.0
+        out[1] = th2d
+        out[2] = 0.0
+        out[3] = (-f2 - gk * s) / jp
+        return
+    co = math.cos(x[1])
+    a = a0 + jp * s * s
+    b = c12 * co
+    k = jp * co * s
+    r1 = km * u - (k * th2d * th1d + (k * th1d - c12 * th2d * s) * th2d) - f1
+    r2 = k * th1d * th1d - f2 - gk * s
+    det = a * jp - b * b
+    out[0] = th1d
+    out[1] = th2d
+    out[2] = (jp * r1 - b * r2) / det
+    out[3] = (a * r2 - b * r1) / det
+
+
+def _check_setup_args(p, pendulum, m0, r0, arm_held, coulomb):
+    if not isinstance(p, PendulumParams):
+        raise TypeError(f"p must be a PendulumParams, got {type(p).__name__}")
+    for name, v in (("m0 (added mass, kg)", m0), ("r0 (radius of the added mass, m)", r0)):
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating) or (
+            not math.isfinite(v) or v < 0
+        ):
+            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+    if arm_held and not pendulum:
+        raise ValueError("arm_held=True needs the pendulum attached (pendulum=True): with the "
+                         "arm held and no pendulum nothing moves")
+    try:
+        tc = tuple(float(c) for c in coulomb)
+    except TypeError:
+        raise ValueError(f"coulomb must be a pair (Tc1, Tc2) in N m, got {coulomb!r}") from None
+    if len(tc) != 2 or not all(math.isfinite(c) and c >= 0 for c in tc):
+        raise ValueError(
+            f"coulomb must be a pair (Tc1, Tc2) of Coulomb friction torques >= 0 N m of the arm "
+            f"and pendulum joints, got {coulomb!r}"
+        )
+    return tc
+
+
+def configured_plant(
+    p: PendulumParams,
+    *,
+    pendulum: bool = True,
+    m0: float = 0.0,
+    r0: float | None = None,
+    arm_held: bool = False,
+    coulomb: tuple[float, float] = (0.0, 0.0),
+) -> Plant:
+    """The point-mass model (handout eq. (8)-(11)) in a lab set-up, as a :class:`Plant`.
+
+    The input is the computer output ``u`` in V (``tau = Km u``). With the defaults it is
+    :func:`point_mass_plant` (same equations, same numbers).
+
+    Parameters
+    ----------
+    p : PendulumParams
+    pendulum : bool, optional
+        Pendulum attached (default). False: the arm alone, ``(m1 l1^2 + m0 r0^2) th1'' + b1
+        th1' = Km u`` (handout eq. (18), (22)); ``theta2`` and its rate stay constant.
+    m0, r0 : float, optional
+        Added point mass (kg) at radius ``r0`` (m) on the arm; it adds ``m0 r0^2`` to the arm
+        inertia. ``r0=None`` puts it at the arm tip (``r0 = l1``, as the handout does).
+    arm_held : bool, optional
+        The arm held still by hand: the pendulum alone, ``m2 l2^2 th2'' + b2 th2' + m2 g l2
+        sin th2 = 0`` (``theta1`` and its rate stay constant).
+    coulomb : (float, float), optional
+        Coulomb (dry) friction torques of the arm and pendulum joints, N m, added to the
+        viscous damping as ``Tc tanh(v / VELOCITY_EPS)`` (the handout's model has none,
+        section 1.2; default zero).
+
+    Returns
+    -------
+    Plant
+    """
+    r0 = p.l1 if r0 is None else r0
+    tc = _check_setup_args(p, pendulum, m0, r0, arm_held, coulomb)
+    a0 = (p.l1**2 * (p.m1 + p.m2) if pendulum else p.m1 * p.l1**2) + m0 * r0**2
+    mode = _MODE_ARM_HELD if arm_held else (_MODE_FULL if pendulum else _MODE_NO_PENDULUM)
+    c = [a0, p.m2 * p.l2**2, p.m2 * p.l1 * p.l2, p.m2 * p.g * p.l2, p.b1, p.b2, p.Km,
+         tc[0], tc[1], VELOCITY_EPS, mode]
+    what = "arm held" if arm_held else ("pendulum attached" if pendulum else "pendulum removed")
+    return Plant(_configured_rhs, np.array(c), STATE_NAMES, f"point-mass model ({what})")
+
+
+def configured_linear_model(
+    p: PendulumParams,
+    *,
+    pendulum: bool = True,
+    m0: float = 0.0,
+    r0: float | None = None,
+    arm_held: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The pendulum-down linearization ``x_dot = A x + B u`` (u in V) in a lab set-up.
+
+    With the pendulum attached and the arm free this is ``linearize(p, "down",
+    input="voltage")`` (the prelab's linearization) with ``m1`` increased by
+    ``m0 r0^2 / l1^2``. The pendulum removed: only the arm rows remain (handout eq. (18),
+    (22)). The arm held: only the pendulum rows, ``th2'' = -(g / l2) th2 - b2 / (m2 l2^2)
+    th2'``. State ``[theta1, theta2, theta1_dot, theta2_dot]`` about hanging at rest in every
+    case (rows of the held coordinate are zero).
+
+    Parameters
+    ----------
+    p : PendulumParams
+    pendulum, m0, r0, arm_held
+        As for :func:`configured_plant`.
+
+    Returns
+    -------
+    A : ndarray, shape (4, 4)
+    B : ndarray, shape (4, 1)
+        For the computer output ``u`` in V (``B = Km B_tau``, errata item 4).
+    """
+    from .model import linearize
+
+    r0 = p.l1 if r0 is None else r0
+    _check_setup_args(p, pendulum, m0, r0, arm_held, (0.0, 0.0))
+    A = np.zeros((4, 4))
+    B = np.zeros((4, 1))
+    if arm_held:
+        A[1, 3] = 1.0
+        A[3, 1] = -p.g / p.l2
+        A[3, 3] = -p.b2 / (p.m2 * p.l2**2)
+    elif not pendulum:
+        J = p.m1 * p.l1**2 + m0 * r0**2
+        A[0, 2] = 1.0
+        A[2, 2] = -p.b1 / J
+        B[2, 0] = p.Km / J
+    else:
+        A, B = linearize(p.with_(m1=p.m1 + m0 * r0**2 / p.l1**2), "down", input="voltage")
+    return A, B
+
+
+@dataclass(frozen=True)
+class PredictionSetup:
+    """What :func:`predict_recording` reads from a recording's metadata.
+
+    Attributes
+    ----------
+    rate : float
+        Sample (and controller) rate, Hz (``meta["rate"]``).
+    pendulum : bool
+        Pendulum attached (``meta["pendulum"]``).
+    arm_held : bool
+        The arm held still by hand: ``meta["experiment"] == "free_swing"``.
+    m0, r0 : float
+        Added mass (kg) and its radius (m); ``r0`` defaults to ``meta["l1"]`` or, without it,
+        the model's ``l1`` (the arm tip) when the file does not say.
+    controller : bool
+        The PD law (handout eq. (17)) was running (``meta["controller"]``).
+    gains : dict
+        ``Kp1, Kp2`` (V/rad), ``Kd1, Kd2`` (V s/rad) from the metadata (0 when absent).
+    theta2_reference : str
+        ``"down"`` or ``"up"``: the zero of theta2 in the PD law.
+    input : str
+        ``"pd"`` (recompute the PD law from the model's state), ``"recorded"`` (replay the
+        recorded ``u`` column, zero-order hold) or ``"zero"`` (controller off and ``u = 0``).
+    """
+
+    rate: float
+    pendulum: bool
+    arm_held: bool
+    m0: float
+    r0: float | None
+    controller: bool
+    gains: dict
+    theta2_reference: str
+    input: str
+
+
+def _as_recording(recording):
+    from .data import Recording
+
+    if not isinstance(recording, Recording):
+        raise TypeError(
+            f"recording must be a labkit.data.Recording (load one with "
+            f"labkit.data.load_recording), got {type(recording).__name__}"
+        )
+    return recording
+
+
+def recording_setup(recording) -> PredictionSetup:
+    """The set-up and input of a recording, as :func:`predict_recording` uses them.
+
+    Parameters
+    ----------
+    recording : labkit.data.Recording
+
+    Returns
+    -------
+    PredictionSetup
+        The input is ``"pd"`` when the controller was on, ``"recorded"`` when it was off and
+        the recorded ``u`` is not all zero (an open-loop voltage), ``"zero"`` otherwise.
+    """
+    rec = _as_recording(recording)
+    meta = rec.meta
+    controller = bool(meta.get("controller", False))
+    gains = {k: float(meta.get(k, 0.0)) for k in ("Kp1", "Kp2", "Kd1", "Kd2")}
+    if controller:
+        kind = "pd"
+    else:
+        kind = "recorded" if np.any(rec.u != 0.0) else "zero"
+    r0 = meta.get("r0", meta.get("l1"))
+    return PredictionSetup(
+        rate=float(rec.rate), pendulum=bool(rec.pendulum),
+        arm_held=rec.kind == "free_swing", m0=float(meta.get("m0", 0.0)),
+        r0=None if r0 is None else float(r0), controller=controller, gains=gains,
+        theta2_reference=str(meta.get("theta2_reference", "down")), input=kind,
+    )
+
+
+def initial_state(recording, method: str = "local_fit", *, window: float = 0.05,
+                  degree: int = 2) -> np.ndarray:
+    """An initial state ``x0 = [theta1, theta2, theta1_dot, theta2_dot]`` for a recording.
+
+    The recorded angles are quantized by the encoders and the recorded rates are filtered
+    estimates that lag the motion (on the rig they start from the filter's rest value, 0, even
+    when the arm is pushed at t = 0), so neither the first sample's angles nor its rates are
+    the state at ``t0``.
+
+    Parameters
+    ----------
+    recording : labkit.data.Recording
+    method : {"local_fit", "first_sample"}, optional
+        ``"local_fit"`` (default): each angle is fitted by a least-squares polynomial of
+        ``degree`` over the first ``window`` seconds, and its value and slope at the first time
+        stamp are the angle and the rate (this averages the quantization out and needs no
+        velocity estimate). ``"first_sample"``: the first row as recorded (angles and filtered
+        rates).
+    window : float, optional
+        Length of the local fit, s (default 0.05 s: 25 samples at 500 Hz). Shorter is less
+        biased by the curvature of the motion, longer averages more quantization.
+    degree : int, optional
+        Degree of the local polynomial (default 2: constant acceleration over the window).
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        rad and rad/s; for a recording without the pendulum ``theta2 = theta2_dot = 0``.
+
+    Raises
+    ------
+    ValueError
+        An unknown method, or a window holding fewer than ``degree + 2`` samples.
+    """
+    rec = _as_recording(recording)
+    f = rec.frame
+    x0 = np.zeros(4)
+    if method == "first_sample":
+        x0[0], x0[2] = f["theta1"].iloc[0], f["theta1_dot"].iloc[0]
+        if rec.pendulum:
+            x0[1], x0[3] = f["theta2"].iloc[0], f["theta2_dot"].iloc[0]
+        return x0
+    if method != "local_fit":
+        raise ValueError(f"method must be 'local_fit' or 'first_sample', got {method!r}")
+    if isinstance(degree, bool) or not isinstance(degree, int | np.integer) or degree < 1:
+        raise ValueError(f"degree must be an int >= 1, got {degree!r}")
+    t = f["t"].to_numpy()
+    n = int(np.searchsorted(t, t[0] + window, side="right"))
+    if n < degree + 2:
+        raise ValueError(
+            f"window = {window!r} s holds {n} sample(s) of the recording (rate {rec.rate:g} "
+            f"Hz); a degree-{degree} local fit needs at least {degree + 2}: lengthen the window"
+        )
+    tau = t[:n] - t[0]
+    for i, name in ((0, "theta1"), (1, "theta2")):
+        if name not in f.columns:
+            continue
+        coef = np.polynomial.polynomial.polyfit(tau, f[name].to_numpy()[:n], degree)
+        x0[i], x0[i + 2] = coef[0], coef[1]
+    return x0
+
+
+class _DigitalLoop:
+    """The rig computer's loop on the model's state: PD law (eq. (17)) or a replayed input.
+
+    Called once per sample (``simulate_plant``'s controller protocol). It keeps the velocity
+    filter and the delay line and records the rates it used in ``rates``.
+    """
+
+    def __init__(self, *, steps, rate, kind, gains, reference, u_rec, delay, wc, u_max, x0):
+        self.k = 0
+        self.kind = kind
+        self.kp = np.array([gains["Kp1"], gains["Kp2"], gains["Kd1"], gains["Kd2"]])
+        self.ref = math.pi if reference == "up" else 0.0
+        self.u_rec = u_rec
+        self.u_max = math.inf if u_max is None else float(u_max)
+        self.wc = wc
+        if wc is not None:  # Tustin discretization of wc s / (s + wc), as on the rig
+            self.a = (2.0 - wc / rate) / (2.0 + wc / rate)
+            self.b = 2.0 * wc / (2.0 + wc / rate)
+        self.prev = np.array(x0[:2], dtype=float)
+        self.vel = np.zeros(2) if wc is not None else None
+        self.rates = np.empty((steps + 1, 2))
+        # held at x0 before release (at rest, as on the rig): the line holds that output
+        first = self._command(np.asarray(x0, dtype=float), np.zeros(2))
+        self.line = [first] * int(delay)
+
+    def _command(self, x, rates):
+        if self.kind == "pd":
+            e2 = math.pi - (math.pi - (x[1] - self.ref)) % (2.0 * math.pi)
+            cmd = -(self.kp[0] * x[0] + self.kp[1] * e2 + self.kp[2] * rates[0]
+                    + self.kp[3] * rates[1])
+        elif self.kind == "recorded":
+            cmd = float(self.u_rec[min(self.k, self.u_rec.size - 1)])
+        else:
+            cmd = 0.0
+        return min(max(cmd, -self.u_max), self.u_max)
+
+    def __call__(self, t, x):
+        if self.wc is not None:
+            self.vel = self.a * self.vel + self.b * (x[:2] - self.prev)
+            self.prev = x[:2].copy()
+            rates = self.vel
+        else:
+            rates = x[2:]
+        self.rates[self.k] = rates
+        cmd = self._command(x, rates)
+        self.k += 1
+        if self.line:
+            self.line.append(cmd)
+            return self.line.pop(0)
+        return cmd
+
+
+def _run_linear_model(A, B, x0, steps, rate, loop):
+    """Exact zero-order-hold discretization of ``x_dot = A x + B u`` run under ``loop``."""
+    from scipy.linalg import expm
+
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = A
+    M[:n, n] = B[:, 0]
+    E = expm(M / rate)
+    Ad, Bd = E[:n, :n], E[:n, n]
+    X = np.empty((steps + 1, n))
+    U = np.empty(steps + 1)
+    X[0] = x0
+    for k in range(steps + 1):
+        U[k] = loop(k / rate, X[k].copy())
+        if k < steps:
+            X[k + 1] = Ad @ X[k] + Bd * U[k]
+    return X, U
+
+
+def predict_recording(
+    p: PendulumParams,
+    recording,
+    model: Literal["nonlinear", "linear"] = "nonlinear",
+    *,
+    x0=None,
+    initial: str = "local_fit",
+    input: str | None = None,
+    delay: int = 0,
+    velocity_filter: float | None = None,
+    u_max: float | None = None,
+    coulomb: tuple[float, float] = (0.0, 0.0),
+    theta2_zero: float = 0.0,
+    arm_held: bool | None = None,
+    substeps: int = DEFAULT_SUBSTEPS,
+) -> pd.DataFrame:
+    """What the model predicts for a recording (handout section 2.2, model verification).
+
+    The model starts from the recording's initial state (:func:`initial_state`) in the
+    recording's set-up (pendulum attached or removed, added mass ``m0`` at ``r0``, arm held for
+    a ``free_swing``; :func:`recording_setup`) and runs under the recording's input: with the
+    controller on, the PD law of handout eq. (17) with the recording's gains and theta2
+    reference, evaluated on the model's own state at the recording's rate and held between
+    samples (zero-order hold); with it off, the recorded ``u`` column (zero-order hold).
+
+    - ``model="nonlinear"``: the point-mass model of eq. (8)-(11) integrated by
+      :func:`simulate_plant` (RK4, ``substeps`` per sample), :func:`configured_plant`;
+    - ``model="linear"``: the pendulum-down linearization (the prelab's ``A, B``,
+      :func:`configured_linear_model`) discretized exactly for the held input.
+
+    Parameters
+    ----------
+    p : PendulumParams
+        The model's parameters: the identified ones (``labkit.datasets.load_identified()``).
+    recording : labkit.data.Recording
+    model : {"nonlinear", "linear"}
+    x0 : array_like, shape (4,), optional
+        Initial state (rad, rad/s, theta2 in the recording's own zero); default from
+        :func:`initial_state` with ``initial``.
+    initial : {"local_fit", "first_sample"}, optional
+        Method of :func:`initial_state` when ``x0`` is not given.
+    input : {"pd", "recorded", "zero"}, optional
+        Override the input :func:`recording_setup` infers. ``"recorded"`` with the controller
+        on replays the rig's applied voltage instead of closing the loop through the model.
+    delay : int, optional
+        Loop delay of the modelled computer, samples (default 0: the ideal sampled law).
+    velocity_filter : float, optional
+        Cut-off ``wc`` (rad/s) of a velocity estimate ``wc s / (s + wc)`` (Tustin, as on the
+        rig) of the model's angles. When given, the PD law's ``Kd`` terms use it and the
+        returned rate columns are that estimate (what the rig's computer would record);
+        default None: the model's true rates.
+    u_max : float, optional
+        Saturation of the modelled output, V (the rig's amplifier: 10 V); default none.
+    coulomb : (float, float), optional
+        Coulomb friction torques (arm, pendulum), N m, added to the nonlinear model (see
+        :func:`configured_plant`); the linear model has none (an error if nonzero).
+    theta2_zero : float, optional
+        Reading of the recording's theta2 when the pendulum hangs at rest, rad (default 0,
+        the recording format's convention; a real encoder's zero may differ, e.g. the
+        ``offset`` of :func:`labkit.fitting.pendulum_damping`). The model runs on
+        ``theta2 - theta2_zero`` and the prediction is returned in the recording's zero.
+    arm_held : bool, optional
+        Override the set-up's ``arm_held``.
+    substeps : int, optional
+        RK4 sub-steps per sample for the nonlinear model.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The recording's columns (``t, theta1, [theta2], theta1_dot, [theta2_dot], u``) at the
+        recording's time stamps ``t`` (interpolated linearly if they are not uniform at
+        ``rate``); ``u`` is the modelled computer output.
+
+    Raises
+    ------
+    ValueError
+        An unknown model or input, a bad ``x0``, ``delay`` or ``coulomb``, Coulomb friction
+        with the linear model, the PD law on a recording that lacks theta2 while ``Kp2`` or
+        ``Kd2`` is nonzero, or a diverging prediction.
+    TypeError
+        ``p`` not a PendulumParams or ``recording`` not a Recording.
+
+    Examples
+    --------
+    >>> from labkit import datasets                                # doctest: +SKIP
+    >>> p = datasets.load_identified().params                      # doctest: +SKIP
+    >>> rec = datasets.load("free_response_small-swing_trial01.csv")  # doctest: +SKIP
+    >>> pred = predict_recording(p, rec, "linear")                  # doctest: +SKIP
+    """
+    if not isinstance(p, PendulumParams):
+        raise TypeError(f"p must be a PendulumParams, got {type(p).__name__}")
+    rec = _as_recording(recording)
+    if model not in ("nonlinear", "linear"):
+        raise ValueError(f"model must be 'nonlinear' or 'linear' (pendulum down), got {model!r}")
+    setup = recording_setup(rec)
+    kind = setup.input if input is None else input
+    if kind not in ("pd", "recorded", "zero"):
+        raise ValueError(f"input must be 'pd', 'recorded', 'zero' or None (infer), got {input!r}")
+    if isinstance(delay, bool) or not isinstance(delay, int | np.integer) or delay < 0:
+        raise ValueError(f"delay must be an int >= 0 (samples), got {delay!r}")
+    if velocity_filter is not None and not (
+        isinstance(velocity_filter, int | float) and math.isfinite(velocity_filter)
+        and velocity_filter > 0
+    ):
+        raise ValueError(f"velocity_filter must be None or a cut-off > 0 rad/s, got "
+                         f"{velocity_filter!r}")
+    u_max = None if u_max is None else _check_u_max(u_max)
+    held = setup.arm_held if arm_held is None else bool(arm_held)
+    if not isinstance(theta2_zero, int | float) or not math.isfinite(theta2_zero):
+        raise ValueError(f"theta2_zero must be a finite angle in rad, got {theta2_zero!r}")
+    if not setup.pendulum and kind == "pd" and (setup.gains["Kp2"] or setup.gains["Kd2"]):
+        raise ValueError(
+            "the recording has no pendulum (pendulum: false) but its PD law has Kp2 or Kd2 "
+            f"nonzero ({setup.gains}); check the recording's metadata"
+        )
+    r0 = setup.r0 if setup.r0 is not None else p.l1
+    if model == "linear":
+        if any(float(c) != 0.0 for c in coulomb):
+            raise ValueError("the linear model has no Coulomb friction (it cannot be "
+                             "linearized): use model='nonlinear' or coulomb=(0, 0)")
+    else:
+        plant = configured_plant(p, pendulum=setup.pendulum, m0=setup.m0, r0=r0,
+                                 arm_held=held, coulomb=coulomb)
+
+    if x0 is None:
+        x0 = initial_state(rec, initial)
+    x0 = _check_x0(x0, 4, batch=False).copy()
+    x0[1] -= theta2_zero
+    if not setup.pendulum:
+        x0[1] = x0[3] = 0.0
+    if held:
+        x0[2] = 0.0
+
+    rate = setup.rate
+    t_rec = rec.t
+    span = float(t_rec[-1] - t_rec[0])
+    steps = max(1, math.ceil(span * rate - 1e-6))
+    loop = _DigitalLoop(steps=steps, rate=rate, kind=kind, gains=setup.gains,
+                        reference=setup.theta2_reference, u_rec=rec.u, delay=delay,
+                        wc=velocity_filter, u_max=u_max, x0=x0)
+    if model == "linear":
+        A, B = configured_linear_model(p, pendulum=setup.pendulum, m0=setup.m0, r0=r0,
+                                       arm_held=held)
+        X, U = _run_linear_model(A, B, x0, steps, rate, loop)
+    else:
+        df = simulate_plant(plant, x0, steps / rate, loop, rate=rate, substeps=substeps)
+        X = df[list(STATE_NAMES)].to_numpy(copy=True)
+        U = df["u"].to_numpy(copy=True)
+    if velocity_filter is not None:
+        X[:, 2:] = loop.rates
+    X[:, 1] += theta2_zero
+    t_grid = t_rec[0] + np.arange(steps + 1) / rate
+    uniform = t_grid.size >= t_rec.size and np.allclose(
+        t_grid[: t_rec.size], t_rec, rtol=0.0, atol=1e-9 * max(1.0, abs(t_rec[-1])))
+    data = {"t": t_rec}
+    cols = (("theta1", 0), ("theta2", 1), ("theta1_dot", 2), ("theta2_dot", 3))
+    for name, i in cols:
+        if name in rec.frame.columns:
+            data[name] = X[: t_rec.size, i] if uniform else np.interp(t_rec, t_grid, X[:, i])
+    data["u"] = U[: t_rec.size] if uniform else np.interp(t_rec, t_grid, U)
+    return pd.DataFrame({k: data[k] for k in rec.frame.columns})
