@@ -490,3 +490,135 @@ def friction_model(answer, selection) -> CheckResult:
     raise AnswerError(
         f"the data do not support {answer!r} best: its AIC is {d:.0f} above the best model's "
         "(above 10 means essentially no support); read the delta AIC and the F-test p-values")
+
+
+# ------------------------------------------------------------------ controller design (notebook 03)
+
+__all__ += ["matched_gain", "voltage_limited_poles"]
+
+
+def _numeric_gain(K, what: str) -> np.ndarray:
+    try:
+        if isinstance(K, sp.MatrixBase):
+            K = [float(v) for v in K]
+        arr = np.asarray(K, dtype=float)
+    except (TypeError, ValueError):
+        raise AnswerError(
+            f"{what} must be 4 numbers (a list, an array or a SymPy Matrix of numbers), got "
+            f"{type(K).__name__}; substitute the solved k values"
+        ) from None
+    if arr.size != 4:
+        raise AnswerError(f"{what} must have 4 entries [k1, k2, k3, k4], yours has {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise AnswerError(f"{what} contains NaN or infinite entries")
+    return arr.reshape(1, 4)
+
+
+def matched_gain(K, A, B, poles, *, Km: float | None = None) -> CheckResult:
+    """Check a gain found by matching the coefficients of ``det(sI - (A - B K))`` (eq. (29)).
+
+    Parameters
+    ----------
+    K : 4 numbers
+        The student's gain for ``u = -K x`` (eq. (26)), in the units of B's input.
+    A, B : array_like
+        The linearization it was designed on (shapes (4, 4) and (4, 1)).
+    poles : array_like
+        The chosen closed-loop poles, 1/s.
+    Km : float, optional
+        N m/V; lets the check recognize a gain in the other input's units.
+    """
+    from . import design
+    from .report import fmt_poles as _fmt_poles
+
+    name = "K by matching the coefficients of the characteristic polynomial"
+    if _unanswered(K):
+        return CheckResult(name, "unanswered", "not answered yet: fill in K_matched")
+    K = _numeric_gain(K, "K_matched")
+    want = design.place(A, B, poles)
+    err = float(np.max(np.abs(K - want)) / np.max(np.abs(want)))
+    if err <= 1e-6:
+        design.verify_placement(A, B, K, poles)
+        return CheckResult(name, "correct", "K_matched places the poles where you chose, as "
+                                            "design.place does")
+    got = design.closed_loop_poles(A, B, K)
+    if np.max(np.abs(K + want)) <= 1e-6 * np.max(np.abs(want)):
+        raise AnswerError("every entry has the wrong sign: the law is u = -K x (eq. (26)), so "
+                          "the closed loop is A - B K (eq. (28))")
+    if Km is not None:
+        for factor, unit in ((Km, "K_tau * Km"), (1 / Km, "K_tau / Km")):
+            if np.max(np.abs(K - factor * want)) <= 1e-6 * factor * np.max(np.abs(want)):
+                raise AnswerError(f"off by the factor Km: yours is {unit}; design with the B "
+                                  "given (torque input) and convert to rig gains afterwards")
+    if err <= 1e-2:
+        raise AnswerError(f"close but not exact (largest relative error {err:.1e}): rounded "
+                          "coefficients or poles? Keep full precision until the end")
+    raise AnswerError(f"K_matched places the closed-loop poles at {_fmt_poles(got, 3)}, not at "
+                      "the poles you chose: compare the coefficients of det(sI - (A - B K)) "
+                      "with those of your desired polynomial, power by power")
+
+
+def voltage_limited_poles(poles, p, *, tilt: float = 0.1, settling_max: float = 3.0,
+                          u_max: float | None = None) -> CheckResult:
+    """Check a pole choice against the rig's limits, on the nonlinear model.
+
+    The poles are placed (:func:`labkit.design.place`) and evaluated
+    (:func:`labkit.design.evaluate`) from ``tilt`` with the rig's rate and saturation. Right
+    when the nonlinear model recovers, the controller never asks for more than ``u_max``, no
+    pole is beyond the rig's bandwidth and the response settles within ``settling_max``.
+
+    Parameters
+    ----------
+    poles : 4 numbers
+        Closed-loop poles, 1/s (complex ones in conjugate pairs).
+    p : PendulumParams
+        The identified parameters.
+    tilt : float, optional
+        Initial tilt, rad (default 0.1).
+    settling_max : float, optional
+        Longest allowed 2 % settling time, s (default 3).
+    u_max : float, optional
+        Voltage limit, V (default the rig's, :data:`labkit.design.RIG_U_MAX`).
+    """
+    from . import design
+    from .model import linearize
+    from .report import fmt_poles as _fmt_poles
+
+    name = "closed-loop poles under the voltage limit"
+    if _unanswered(poles):
+        return CheckResult(name, "unanswered", "not answered yet: fill in my_poles")
+    u_max = design.RIG_U_MAX if u_max is None else u_max
+    try:
+        arr = np.asarray(poles, dtype=complex).ravel()
+    except (TypeError, ValueError):
+        raise AnswerError(f"my_poles must be 4 numbers (1/s), got {poles!r}") from None
+    if arr.size != 4:
+        raise AnswerError(f"my_poles must be 4 poles (the model has 4 states), got {arr.size}")
+    if np.any(arr.real >= 0):
+        raise AnswerError("every closed-loop pole needs a negative real part (stability, "
+                          "handout section 2.3)")
+    A, B = linearize(p, "up", input="voltage")
+    try:
+        K = design.place(A, B, arr)
+    except design.PlacementError as exc:
+        raise AnswerError(f"these poles cannot be placed: {str(exc).splitlines()[0]}") from None
+    ev = design.evaluate(p, K, input="voltage", tilts=[tilt], u_max=u_max)
+    run = ev.runs.iloc[0]
+    if not run["stabilized"]:
+        raise AnswerError(f"from a tilt of {tilt:g} rad the nonlinear model with saturation does "
+                          "not recover with these poles")
+    if run["peak_voltage"] > u_max:
+        raise AnswerError(f"from a tilt of {tilt:g} rad the controller asks for "
+                          f"{run['peak_voltage']:.1f} V, more than the {u_max:g} V the rig can "
+                          "give: these poles are too far in the left half plane")
+    if float(np.max(np.abs(ev.poles))) > ev.bandwidth:
+        raise AnswerError(f"a pole beyond |s| = {ev.bandwidth:g} rad/s: faster than the rig's "
+                          "velocity estimate can follow")
+    if run["settling_time"] > settling_max:
+        raise AnswerError(f"it settles in {run['settling_time']:.1f} s; the exercise asks for "
+                          f"{settling_max:g} s or less: the slowest poles are too slow")
+    return CheckResult(
+        name, "correct",
+        f"{_fmt_poles(ev.poles, 2)}: peak {run['peak_voltage']:.2f} V from {tilt:g} rad, settles in "
+        f"{run['settling_time']:.2f} s",
+    )

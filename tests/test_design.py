@@ -771,3 +771,45 @@ def test_robustness_bad_input(K_moderate, params):
     clipped = design.robustness(params, K_moderate, {"b1": 2 * params.b1}, input="torque",
                                 n=200, tilt=None)
     assert clipped.clipped > 0 and clipped.draws["b1"].min() == 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# notebook 03 checks (labkit.checks.matched_gain, voltage_limited_poles)
+
+
+def test_check_matched_gain(AB, params):
+    from labkit import checks
+
+    A, B = AB
+    poles = design.poles_from_specs([0.7, 0.9], [6.0, 12.0])
+    K = design.coefficient_matching(A, B, design.characteristic_polynomial(poles))
+    assert not checks.matched_gain(..., A, B, poles)
+    assert checks.matched_gain(K, A, B, poles)
+    assert checks.matched_gain(sp.Matrix(K).T, A, B, poles)
+    for wrong, message in (
+        (-K, "wrong sign"),
+        (K / params.Km, "factor Km"),
+        (np.round(K, 4), "close but not exact"),
+        (1.5 * K, "places the closed-loop poles at"),
+        (K[0, :3], "4 entries"),
+    ):
+        with pytest.raises(checks.AnswerError, match=message):
+            checks.matched_gain(wrong, A, B, poles, Km=params.Km)
+
+
+def test_check_voltage_limited_poles(params):
+    from labkit import checks
+
+    assert not checks.voltage_limited_poles(..., params)
+    ok = checks.voltage_limited_poles(design.poles_from_specs([0.7, 0.9], [6.0, 12.0]), params)
+    assert ok and "settles in" in ok.message
+    for wrong, message in (
+        (design.poles_from_specs([0.7, 0.7], [10.0, 40.0]), "more than the 10 V"),
+        ([-0.5, -0.6, -14.0, -15.0], "still moving"),
+        ([-5.0, -6.0, -7.0, 1.0], "negative real part"),
+        ([-1.5, -2.0, -14.0, -15.0], "settles in"),
+        ([-5.0, -6.0, -7.0, -70.0], "beyond"),
+        ([-5.0, -6.0, -7.0], "4 poles"),
+    ):
+        with pytest.raises(checks.AnswerError, match=message):
+            checks.voltage_limited_poles(wrong, params)
