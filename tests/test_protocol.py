@@ -248,7 +248,8 @@ BAD_VALUES = [
     (P.SetController(1, 1), "SetController.enabled must be True or False"),
     (P.StartStream(1, 0), "StartStream.decimation.*1 to 65535"),
     (P.ZeroEncoders(1, arm="yes"), "ZeroEncoders.arm"),
-    (P.Ack(1, 0x55), "Ack.command must be a MsgType"),
+    (P.Ack(1, 0x155), "Ack.command must be a MsgType or a type byte 0-255"),
+    (P.Ack(1, "PING"), "Ack.command must be a MsgType"),
     (P.Nak(1, P.MsgType.PING, 99), "Nak.reason must be a NakReason"),
     (P.Nak(1, P.MsgType.PING, P.NakReason.BAD_VALUE, -1), "Nak.detail"),
     (P.Hello(1, protocol_version=256), "Hello.protocol_version"),
@@ -260,6 +261,15 @@ BAD_VALUES = [
     (sample(1, faults=0x10000), "Sample.faults"),
     (sample(1, arm_velocity=True), "Sample.arm_velocity"),
 ]
+
+
+def test_nak_of_an_unknown_type_byte_round_trips():
+    # a device answers a type byte it does not know with NAK UNKNOWN_TYPE echoing that byte
+    nak = P.Nak(4, 0x55, P.NakReason.UNKNOWN_TYPE, 0x55)
+    back = P.decode(P.encode(nak))
+    assert back == nak and back.command == 0x55 and not isinstance(back.command, P.MsgType)
+    assert "0x55 (unknown type)" in P.describe_frame(nak)
+    assert P.decode(P.encode(P.Ack(1, 2))).command is P.MsgType.PING
 
 
 def test_numpy_scalars_are_accepted():
@@ -300,7 +310,7 @@ def test_decode_errors_and_counters():
     short = _frame(bytes([1, P.MsgType.PING, 0]))
     bad_bool = _frame(bytes([1, P.MsgType.SET_CONTROLLER, 1, 0, 2]))
     bad_ref = _frame(struct.pack("<BBHffffB", 1, P.MsgType.SET_GAINS, 1, 0, 0, 0, 0, 7))
-    bad_enum = _frame(bytes([1, P.MsgType.ACK, 1, 0, 0x7E]))
+    bad_enum = _frame(bytes([1, P.MsgType.NAK, 1, 0, 0x7E, 0x63, 0, 0, 0, 0]))
     tiny = P.cobs_encode(b"\x01\x02") + b"\x00"
     cases = [
         (bad_crc, P.CrcError, "CRC mismatch", "bad_crc"),
@@ -309,7 +319,7 @@ def test_decode_errors_and_counters():
         (short, P.MalformedFrameError, "Ping payload is 1 bytes, expected 2", "malformed"),
         (bad_bool, P.MalformedFrameError, "enabled", "malformed"),
         (bad_ref, P.MalformedFrameError, "theta2_reference", "malformed"),
-        (bad_enum, P.MalformedFrameError, "command", "malformed"),
+        (bad_enum, P.MalformedFrameError, "unknown NAK reason 99", "malformed"),
         (tiny, P.MalformedFrameError, "shorter than 4", "malformed"),
         (b"\x05\x01\x00", P.MalformedFrameError, "COBS", "malformed"),
     ]

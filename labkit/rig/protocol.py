@@ -422,10 +422,12 @@ def _to_wire(cls_name: str, f: _Field, value: Any) -> Any:
             raise ProtocolError(f"{where} must be 'down' or 'up', got {value!r}")
         return _REFS[value]
     if kind == "enum_type":
-        try:
-            return int(MsgType(value))
-        except ValueError:
-            raise ProtocolError(f"{where} must be a MsgType, got {value!r}") from None
+        # any type byte: a NAK UNKNOWN_TYPE echoes a type byte the device does not know
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (
+            0 <= int(value) <= 255
+        ):
+            raise ProtocolError(f"{where} must be a MsgType or a type byte 0-255, got {value!r}")
+        return int(value)
     if kind == "enum_reason":
         try:
             return int(NakReason(value))
@@ -441,6 +443,7 @@ def _to_wire(cls_name: str, f: _Field, value: Any) -> Any:
 
 
 _REFS = {"down": 0, "up": 1}
+_KNOWN_TYPES = frozenset(int(t) for t in MsgType)
 _REF_NAMES = {0: "down", 1: "up"}
 
 
@@ -458,11 +461,8 @@ def _from_wire(f: _Field, raw: Any) -> Any:
         if raw not in _REF_NAMES:
             raise MalformedFrameError(f"field {f.name}: reference byte {raw} is not 0 or 1")
         return _REF_NAMES[raw]
-    if kind == "enum_type":
-        try:
-            return MsgType(raw)
-        except ValueError:
-            raise MalformedFrameError(f"field {f.name}: unknown message type {raw:#04x}") from None
+    if kind == "enum_type":  # a type byte this module does not know stays an int
+        return MsgType(raw) if raw in _KNOWN_TYPES else raw
     if kind == "enum_reason":
         try:
             return NakReason(raw)
@@ -768,7 +768,7 @@ class Ack(Message):
     ----------
     seq : int
         The command's ``seq`` (u16).
-    command : MsgType
+    command : MsgType or int
         The command's type byte (u8).
     """
 
@@ -790,8 +790,9 @@ class Nak(Message):
     ----------
     seq : int
         The command's ``seq`` (u16; the first two payload bytes of the refused frame).
-    command : MsgType
-        The command's type byte (u8).
+    command : MsgType or int
+        The command's type byte (u8); a plain int for a type byte unknown to this module
+        (a NAK ``UNKNOWN_TYPE`` echoes it).
     reason : NakReason
         Why (u8).
     detail : int
@@ -1231,7 +1232,7 @@ def samples_to_array(samples: list[Sample]) -> np.ndarray:
 
 def _value_text(f: _Field, value: Any) -> str:
     if f.kind == "enum_type":
-        return f"MsgType.{MsgType(value).name}"
+        return f"MsgType.{MsgType(value).name}" if value in _KNOWN_TYPES else f"{value:#04x}"
     if f.kind == "enum_reason":
         return f"NakReason.{NakReason(value).name}"
     if f.kind == "faults":
@@ -1253,7 +1254,7 @@ def _raw_text(f: _Field, raw: Any) -> str:
     if f.kind == "f32":
         return f"{raw!r} {f.unit} (float32)".replace("  ", " ")
     if f.kind == "enum_type":
-        return f"{raw:#04x} {MsgType(raw).name}"
+        return f"{raw:#04x} {MsgType(raw).name if raw in _KNOWN_TYPES else '(unknown type)'}"
     if f.kind == "enum_reason":
         return f"{raw} {NakReason(raw).name}"
     if f.kind == "faults":
