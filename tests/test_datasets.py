@@ -1,0 +1,319 @@
+"""The bundled data (labkit.datasets, data/), the free-swing importer, notebook 01's checks."""
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+from uncertainties import ufloat
+
+from labkit import checks, datasets, fitting
+from labkit.data import RecordingError, import_free_swing_txt, load_recording
+from labkit.rig import hidden_truth
+
+DATA = datasets.DATA_DIR
+RAW = DATA / datasets.REAL_FREE_SWING_RAW
+
+
+# ------------------------------------------------------------------------------ the files
+
+
+def test_make_data_regenerates_every_file_bit_for_bit(tmp_path):
+    written = datasets.regenerate(tmp_path, raw_from=DATA)
+    expected = [c.file for c in datasets.captures()] + [
+        datasets.REAL_FREE_SWING, datasets.IDENTIFIED_JSON]
+    assert sorted(written) == sorted(expected)
+    for name in expected:
+        assert (tmp_path / name).read_bytes() == (DATA / name).read_bytes(), (
+            f"data/{name} is not what `make data` makes: run it and commit the result")
+    assert datasets.regenerate(tmp_path, raw_from=DATA) == []  # nothing changes a second time
+    # a damaged file is found by --check and repaired by a rewrite
+    victim = tmp_path / datasets.names("identification")[4]
+    victim.write_bytes(victim.read_bytes().replace(b"\n0.01,", b"\n0.0100,", 1))
+    assert datasets.regenerate(tmp_path, raw_from=DATA, check=True) == [victim.name]
+    assert datasets.regenerate(tmp_path, raw_from=DATA) == [victim.name]
+    assert victim.read_bytes() == (DATA / victim.name).read_bytes()
+
+
+def test_check_mode_of_the_command_line(tmp_path, capsys):
+    for name in datasets.names() + [datasets.IDENTIFIED_JSON, datasets.REAL_FREE_SWING_RAW]:
+        shutil.copy(DATA / name, tmp_path / name)
+    assert datasets.main(["--check", "--folder", str(tmp_path)]) == 0
+    (tmp_path / datasets.IDENTIFIED_JSON).unlink()
+    assert datasets.main(["--check", "--folder", str(tmp_path)]) == 1
+    assert f"stale: {datasets.IDENTIFIED_JSON}" in capsys.readouterr().out
+    assert not (tmp_path / datasets.IDENTIFIED_JSON).exists()  # --check writes nothing
+
+
+def test_every_recording_in_data_is_listed_documented_and_small():
+    on_disk = sorted(p.name for p in DATA.glob("*.csv"))
+    assert on_disk == sorted(datasets.names())
+    readme = (DATA / "README.md").read_text(encoding="utf-8")
+    ident = set(datasets.names("identification"))
+    for name in [n for n in on_disk if n not in ident] + [
+            datasets.IDENTIFIED_JSON, datasets.REAL_FREE_SWING_RAW, "LICENSE-free-swing"]:
+        assert name in readme, f"data/README.md does not describe {name}"
+    # the 18 arm runs are described by one brace pattern
+    kp = ",".join(f"{k:g}" for k in datasets.IDENTIFICATION_KP1)
+    m0 = ",".join(f"{m:g}" for m in datasets.IDENTIFICATION_M0)
+    trials = ",".join(str(i) for i in range(1, datasets.IDENTIFICATION_TRIALS + 1))
+    assert f"arm_oscillation_Kp1-{{{kp}}}_m0-{{{m0}}}_trial0{{{trials}}}.csv" in readme
+    assert ident == {f"arm_oscillation_Kp1-{a:g}_m0-{b:g}_trial{c:02d}.csv"
+                     for a in datasets.IDENTIFICATION_KP1 for b in datasets.IDENTIFICATION_M0
+                     for c in range(1, datasets.IDENTIFICATION_TRIALS + 1)}
+    total = sum(p.stat().st_size for p in DATA.iterdir() if p.is_file())
+    assert total < 4e6, f"data/ holds {total / 1e6:.1f} MB; keep it to a few MB"
+
+
+def test_simulated_files_say_how_they_were_made():
+    for c in datasets.captures():
+        rec = datasets.load(c.file)
+        m = rec.meta
+        assert m["simulated"] == "true" and m["dataset"] == datasets.DATASET_ID
+        assert m["source"].startswith("simulated: labkit sim rig, student 'class-rig'")
+        assert "python -m labkit.datasets" in m["source"]
+        assert m["seed"] == c.seed and m["rig"] == "sim:class-rig" and m["trial"] == c.trial
+        assert "created" not in m and "labkit_version" not in m  # no clock in the bytes
+        assert m["rate"] == c.rate and rec.duration == pytest.approx(c.duration)
+    seeds = [c.seed for c in datasets.captures()]
+    assert len(set(seeds)) == len(seeds)  # independent noise in every file
+
+
+def test_identification_set_covers_the_protocol():
+    recs = datasets.load_group("identification")
+    settings = {(r.meta["Kp1"], r.meta["m0"]) for r in recs}
+    assert settings == {(k, m) for k in datasets.IDENTIFICATION_KP1
+                        for m in datasets.IDENTIFICATION_M0}
+    assert len(recs) == len(settings) * datasets.IDENTIFICATION_TRIALS
+    starts = [r.frame["theta1"].iloc[0] for r in recs]
+    assert len(set(starts)) > 3  # the "hand" releases from different angles
+    assert all(math.radians(39) < s < math.radians(51) for s in starts)
+    assert all(np.abs(r.u).max() < 10.0 for r in recs)  # no saturation
+
+
+def test_verification_set_for_issue_6():
+    recs = {n: datasets.load(n) for n in datasets.names("verification")}
+    assert all(r.pendulum and r.kind == "free_response" for r in recs.values())
+    th2_start = [abs(r.frame["theta2"].iloc[0]) for r in recs.values()]
+    assert min(th2_start) < 0.05 and max(th2_start) > 1.5  # hanging, small and large swings
+    on = [r for r in recs.values() if r.meta["controller"]]
+    assert {r.meta["Kp1"] for r in on} == {2.0, 4.0}
+    swing = datasets.load("free_swing_sim_trial01.csv")
+    assert swing.kind == "free_swing"
+    assert np.abs(swing.frame["theta1"]).max() <= 2 * math.pi / 2048  # held: encoder jitter only
+
+
+def test_names_and_errors():
+    assert datasets.names("real") == [datasets.REAL_FREE_SWING]
+    with pytest.raises(ValueError, match="group must be one of"):
+        datasets.names("bogus")
+    with pytest.raises(FileNotFoundError, match="make data"):
+        datasets.path("nothing_here.csv")
+
+
+# ------------------------------------------------------------------ identified parameters
+
+
+def test_identified_json_matches_the_recordings_and_the_hidden_truth():
+    stored = datasets.load_identified()
+    recs = datasets.load_group("identification")
+    l1 = recs[0].meta["l1"]
+    arm = fitting.identify_arm(recs, l1=l1)
+    for key in ("m1", "b1", "Km"):
+        assert stored.params.to_dict()[key] == pytest.approx(getattr(arm, key).n, rel=1e-10)
+        assert stored.std[key] == pytest.approx(getattr(arm, key).s, rel=1e-9)
+    # fitting's accuracy requirement: within 3 reported sigma of the rig's equivalent values.
+    # The fit finds J_arm = m1 l1^2 with the measured l1 (1 mm ruler), so m1 is J_arm / l1^2.
+    truth, eq = hidden_truth(datasets.CLASS_RIG)
+    for key, want in (("m1", truth.J_arm / l1**2), ("b1", eq.b1), ("Km", eq.Km),
+                      ("b2", eq.b2)):
+        got, std = stored.params.to_dict()[key], stored.std[key]
+        assert abs(got - want) < 3 * std, f"{key}: {got:.6g} +- {std:.2g}, truth {want:.6g}"
+    u = stored.ufloats()
+    assert u["m1"].s == pytest.approx(stored.std["m1"])
+    assert u["b2"].s == pytest.approx(stored.std["b2"])
+    assert u["g"] == 9.81  # no uncertainty: a plain float
+    from uncertainties import covariance_matrix
+
+    assert np.allclose(covariance_matrix([u["m1"], u["b1"], u["Km"]]), stored.covariance)
+
+
+def test_load_identified_refuses_other_files(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"params": {"m1": 1.0}}))
+    with pytest.raises(ValueError, match="bad.json"):
+        datasets.load_identified(bad)
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match="not an identified-parameters file"):
+        datasets.load_identified(bad)
+
+
+# ---------------------------------------------------------------------------- the importer
+
+
+def raw_lines():
+    return RAW.read_text(encoding="utf-8").split("\n")
+
+
+def test_importer_on_the_shipped_real_file():
+    rec = import_free_swing_txt(RAW, source="test")
+    angles = np.array([float(x) for x in raw_lines()[2:] if x.strip()])
+    assert len(rec) == 5000 == angles.size and rec.rate == 1000.0
+    assert rec.kind == "free_swing" and rec.pendulum and rec.meta["controller"] is False
+    assert np.array_equal(rec.t, np.arange(5000) / 1000.0)
+    assert np.array_equal(rec.frame["theta2"], np.deg2rad(angles))  # encoder zero and sign kept
+    for col in ("theta1", "theta1_dot", "u"):
+        assert not rec.frame[col].any(), col
+    assert np.array_equal(rec.frame["theta2_dot"], np.gradient(rec.frame["theta2"], rec.t))
+    m = rec.meta
+    assert "theta2" in m["measured"] and "theta1 = 0" in m["assumed"] and "u = 0" in m["assumed"]
+    assert "theta2_dot" in m["derived"] and "not measured" in m["derived"]
+    assert m["encoder_sign"] == "+1" and m["encoder_zero"].startswith("0.0 deg")
+    flipped = import_free_swing_txt(RAW, source="test", zero_deg=2.5, sign=-1)
+    assert np.allclose(flipped.frame["theta2"], -np.deg2rad(angles - 2.5), rtol=0, atol=1e-15)
+    assert flipped.meta["encoder_sign"] == "-1" and flipped.meta["encoder_zero"].startswith("2.5")
+
+
+def test_shipped_conversion_keeps_the_attribution():
+    rec = datasets.load(datasets.REAL_FREE_SWING)
+    assert rec == datasets.import_real_free_swing()
+    m = rec.meta
+    assert m["licence"] == "MIT"
+    assert m["origin_commit"] == "1f3bb8046d5af4cc32c2965cad34336f1e13e43a"
+    assert "jensen-benard/rotary-inverted-pendulum" in m["source"]
+    licence = (DATA / "LICENSE-free-swing").read_text(encoding="utf-8")
+    assert "MIT License" in licence and "Copyright (c) 2025 jensen-benard" in licence
+
+
+def test_real_swing_facts():
+    rec = datasets.load(datasets.REAL_FREE_SWING)
+    swing = fitting.identify_pendulum_damping(rec, m2=0.012, l2=0.082)
+    assert swing.friction.best == "combined"
+    assert swing.omega0.n == pytest.approx(10.96, abs=0.1)
+    assert swing.dropped >= 1  # the release transient
+    assert math.degrees(swing.amplitude_range[1]) > 30  # no small-amplitude tail
+
+
+def write(tmp_path, lines, name="swing.txt", ending="\n"):
+    p = tmp_path / name
+    p.write_text(ending.join(lines) + ending, encoding="utf-8", newline="")
+    return p
+
+
+@pytest.mark.parametrize(
+    ("edit", "line", "message"),
+    [
+        (lambda L: ["angle, rate, t"] + L[1:], 1, "expected the header"),
+        (lambda L: L[:1] + ["90, 1000"] + L[2:], 2, "3 comma-separated values"),
+        (lambda L: L[:1] + ["90, fast, 5"] + L[2:], 2, "sample_rate must be a decimal number"),
+        (lambda L: L[:1] + ["90, 0, 5"] + L[2:], 2, "must be > 0"),
+        (lambda L: L[:9] + ["-91.4x"] + L[10:], 10, "must be a decimal number"),
+        (lambda L: L[:9] + ["nan"] + L[10:], 10, "must be a decimal number"),
+        (lambda L: L[:9] + ["-91.4, -91.5"] + L[10:], 10, "must be a decimal number"),
+        (lambda L: L[:9] + [""] + L[10:], 10, "blank line among the angles"),
+        (lambda L: L + ["12.5"], 5003, "more angles than"),
+        (lambda L: L[:-40], None, "it is truncated"),
+    ],
+)
+def test_importer_refuses_malformed_copies(tmp_path, edit, line, message):
+    lines = [x for x in raw_lines() if x != ""]
+    p = write(tmp_path, edit(lines))
+    with pytest.raises(RecordingError, match=message) as info:
+        import_free_swing_txt(p, source="test")
+    assert str(p) in str(info.value)
+    if line is not None:
+        assert info.value.line == line and f"line {line}:" in str(info.value)
+
+
+def test_importer_edge_cases(tmp_path):
+    lines = [x for x in raw_lines() if x != ""]
+    crlf = import_free_swing_txt(write(tmp_path, lines, "crlf.txt", "\r\n"), source="t")
+    assert crlf.frame.equals(import_free_swing_txt(RAW, source="t").frame)
+    padded = import_free_swing_txt(write(tmp_path, lines + ["", " "], "pad.txt"), source="t")
+    assert len(padded) == 5000
+    short = import_free_swing_txt(write(tmp_path, lines[:-40], "short.txt"), source="t",
+                                  allow_incomplete=True)
+    assert len(short) == 4960 and short.incomplete
+    empty = tmp_path / "empty.txt"
+    empty.write_bytes(b"")
+    with pytest.raises(RecordingError, match="empty"):
+        import_free_swing_txt(empty, source="t")
+    binary = tmp_path / "bin.txt"
+    binary.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(RecordingError, match="not a UTF-8 text file"):
+        import_free_swing_txt(binary, source="t")
+    with pytest.raises(FileNotFoundError):
+        import_free_swing_txt(tmp_path / "missing.txt", source="t")
+    with pytest.raises(ValueError, match="sign must be"):
+        import_free_swing_txt(RAW, source="t", sign=2)
+    with pytest.raises(RecordingError, match="source"):
+        import_free_swing_txt(RAW, source="")
+    out = tmp_path / "converted.csv"
+    from labkit.data import save_recording
+
+    save_recording(import_free_swing_txt(RAW, source="t"), out)
+    assert load_recording(out) == import_free_swing_txt(RAW, source="t")
+
+
+# ------------------------------------------------------------------ checks of notebook 01
+
+
+def closed_form_inputs():
+    # runs computed from known parameters: m1 = 0.03 kg, Km = 0.005 N m/V, b1 = 3e-4
+    l1, r0, m0, kp = 0.085, 0.085, 0.05, 2.0
+    ja, jb = 0.03 * l1**2, 0.03 * l1**2 + m0 * r0**2
+    return dict(omega_a=math.sqrt(0.005 * kp / ja), omega_b=math.sqrt(0.005 * kp / jb),
+                sigma_a=3e-4 / (2 * ja), sigma_b=3e-4 / (2 * jb), Kp=kp, m0=m0, r0=r0, l1=l1)
+
+
+def test_check_closed_form_identification():
+    k = closed_form_inputs()
+    assert not checks.closed_form_identification(..., ..., ..., **k)
+    ok = checks.closed_form_identification(0.03, 0.005, 3e-4, **k)
+    assert ok and "[ok]" in repr(ok)
+    with_errors = {key: ufloat(v, 0.01 * v) for key, v in k.items()
+                   if key.startswith(("omega", "sigma"))}
+    assert checks.closed_form_identification(ufloat(0.03, 1e-4), 0.005, 3e-4, **(k | with_errors))
+    cases = [
+        ((-0.03 * 1.3, 0.005, 3e-4), "swapped"),
+        ((0.03 * 0.085**2, 0.005, 3e-4), "factor l1"),
+        ((0.03, -0.005, 3e-4), "wrong sign"),
+        ((0.03, 0.0051, 3e-4), "Km_cf does not follow"),
+        ((0.03, 0.005, float("nan")), "division by zero"),
+    ]
+    for args, message in cases:
+        with pytest.raises(checks.AnswerError, match=message):
+            checks.closed_form_identification(*args, **k)
+    # the damped frequencies instead of the natural ones
+    wa_d = math.sqrt(k["omega_a"] ** 2 - k["sigma_a"] ** 2)
+    wb_d = math.sqrt(k["omega_b"] ** 2 - k["sigma_b"] ** 2)
+    m1_d = k["m0"] * k["r0"] ** 2 * wb_d**2 / (k["l1"] ** 2 * (wa_d**2 - wb_d**2))
+    with pytest.raises(checks.AnswerError, match="damped frequencies"):
+        checks.closed_form_identification(m1_d, 0.005, 3e-4, **k)
+
+
+def test_check_least_sensitive_m1():
+    good, bad = ufloat(0.0338, 0.00005), ufloat(0.0322, 0.0007)
+    assert not checks.least_sensitive_m1(..., from_frequencies=good, from_decay_rates=bad)
+    assert checks.least_sensitive_m1(good, from_frequencies=good, from_decay_rates=bad)
+    with pytest.raises(checks.AnswerError, match="from the decay rates"):
+        checks.least_sensitive_m1(bad, from_frequencies=good, from_decay_rates=bad)
+    with pytest.raises(checks.AnswerError, match="neither"):
+        checks.least_sensitive_m1(0.05, from_frequencies=good, from_decay_rates=bad)
+    # the judgement follows the uncertainties, not the names
+    assert checks.least_sensitive_m1(bad, from_frequencies=ufloat(0.0338, 0.01),
+                                     from_decay_rates=bad)
+
+
+def test_check_friction_model():
+    rec = datasets.load(datasets.REAL_FREE_SWING)
+    sel = fitting.identify_pendulum_damping(rec, m2=0.012, l2=0.082).friction
+    assert not checks.friction_model(..., sel)
+    assert checks.friction_model(sel.best, sel)
+    assert checks.friction_model(" Combined ", sel)
+    for wrong in ("viscous", "coulomb"):
+        with pytest.raises(checks.AnswerError, match="do not support"):
+            checks.friction_model(wrong, sel)
+    with pytest.raises(checks.AnswerError, match="must be one of"):
+        checks.friction_model("stiction", sel)
