@@ -1509,9 +1509,21 @@ def _uncertainty(p: PendulumParams, uncertainty) -> tuple[tuple[str, ...], np.nd
     if isinstance(uncertainty, Mapping):
         names = tuple(uncertainty)
         values = list(uncertainty.values())
-        if names and all(isinstance(v, UFloat) for v in values):
-            mean = np.array([v.nominal_value for v in values], dtype=float)
-            cov = np.array(covariance_matrix(values), dtype=float)
+        if names and any(isinstance(v, UFloat) for v in values):
+            # with ufloats, a plain number is a value without uncertainty (uncertainties
+            # returns one for ufloat(x, 0), e.g. g)
+            k = len(values)
+            try:
+                mean = np.array([getattr(v, "nominal_value", v) for v in values], dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"uncertainty values must be ufloats or numbers, got {uncertainty!r}"
+                ) from None
+            idx = [i for i, v in enumerate(values) if isinstance(v, UFloat)]
+            cov = np.zeros((k, k))
+            cov[np.ix_(idx, idx)] = np.array(
+                covariance_matrix([values[i] for i in idx]), dtype=float
+            )
         elif all(
             isinstance(v, int | float | np.floating) and not isinstance(v, bool) for v in values
         ):
@@ -1583,9 +1595,10 @@ def robustness(
         The gain, as for :func:`evaluate`.
     uncertainty : dict or tuple
         - ``{name: ufloat}``, e.g. ``{"m1": arm.m1, "b1": arm.b1, "Km": arm.Km}`` from
-          :func:`labkit.fitting.identify_arm`: the draws are centred on the ufloats' nominal
-          values with their covariance (correlations included, from
-          ``uncertainties.covariance_matrix``);
+          :func:`labkit.fitting.identify_arm` (or ``labkit.datasets.load_identified().ufloats()``):
+          the draws are centred on the ufloats' nominal values with their covariance
+          (correlations included, from ``uncertainties.covariance_matrix``); a plain number
+          among ufloats is a value without uncertainty;
         - ``{name: standard deviation}`` (SI units): independent, centred on ``p``;
         - ``(names, covariance)``: centred on ``p``, covariance in SI units squared.
     input : {"torque", "voltage"}, optional

@@ -813,3 +813,17 @@ def test_check_voltage_limited_poles(params):
     ):
         with pytest.raises(checks.AnswerError, match=message):
             checks.voltage_limited_poles(wrong, params)
+
+
+def test_robustness_takes_the_identified_parameter_set(K_moderate, params):
+    # datasets.Identified.ufloats(): correlated m1, b1, Km, independent others, and g as a
+    # plain number (uncertainties returns a float for a zero standard deviation)
+    from uncertainties import ufloat
+
+    unc, cov = _identified(params, np.array([0.01, 0.1, 0.01]))
+    unc |= {"l2": ufloat(params.l2, 1e-4), "g": params.g}
+    rob = design.robustness(params, K_moderate, unc, input="torque", n=500, seed=2, tilt=None)
+    assert np.all(rob.draws["g"] == params.g)
+    assert rob.draws["l2"].std() == pytest.approx(1e-4, rel=0.15)
+    np.testing.assert_allclose(np.corrcoef(rob.draws[["m1", "Km"]].to_numpy().T)[0, 1], 0.9,
+                               atol=0.05)
