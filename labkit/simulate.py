@@ -909,6 +909,7 @@ __all__ += [
     "configured_linear_model",
     "recording_setup",
     "initial_state",
+    "fit_initial_state",
     "predict_recording",
 ]
 
@@ -1329,8 +1330,10 @@ def predict_recording(
     x0 : array_like, shape (4,), optional
         Initial state (rad, rad/s, theta2 in the recording's own zero); default from
         :func:`initial_state` with ``initial``.
-    initial : {"local_fit", "first_sample"}, optional
-        Method of :func:`initial_state` when ``x0`` is not given.
+    initial : {"local_fit", "first_sample", "shooting"}, optional
+        How to get the initial state when ``x0`` is not given: a method of
+        :func:`initial_state`, or ``"shooting"``: :func:`fit_initial_state` with this model and
+        these options (the model's own motion fitted to the first 0.1 s of the angles).
     input : {"pd", "recorded", "zero"}, optional
         Override the input :func:`recording_setup` infers. ``"recorded"`` with the controller
         on replays the rig's applied voltage instead of closing the loop through the model.
@@ -1414,7 +1417,11 @@ def predict_recording(
         plant = configured_plant(p, pendulum=setup.pendulum, m0=setup.m0, r0=r0,
                                  arm_held=held, coulomb=coulomb)
 
-    if x0 is None:
+    if x0 is None and initial == "shooting":
+        x0 = fit_initial_state(p, rec, model, input=input, delay=delay,
+                               velocity_filter=velocity_filter, u_max=u_max, coulomb=coulomb,
+                               theta2_zero=theta2_zero, arm_held=arm_held, substeps=substeps)
+    elif x0 is None:
         x0 = initial_state(rec, initial)
     x0 = _check_x0(x0, 4, batch=False).copy()
     x0[1] -= theta2_zero
@@ -1451,3 +1458,74 @@ def predict_recording(
             data[name] = X[: t_rec.size, i] if uniform else np.interp(t_rec, t_grid, X[:, i])
     data["u"] = U[: t_rec.size] if uniform else np.interp(t_rec, t_grid, U)
     return pd.DataFrame({k: data[k] for k in rec.frame.columns})
+
+
+def fit_initial_state(p: PendulumParams, recording, model: str = "nonlinear", *,
+                      window: float = 0.1, **options: Any) -> np.ndarray:
+    """The initial state whose prediction best fits the start of a recording (shooting).
+
+    Starting from the local fit of :func:`initial_state`, the four components of ``x0`` are
+    adjusted by least squares (``scipy.optimize.least_squares``) so that
+    :func:`predict_recording` with ``model`` and ``options`` matches the recorded angles over
+    the first ``window`` seconds. The model's own motion bridges the quantization that biases a
+    local polynomial when an angle moves by only a few encoder counts in the window (the arm
+    at the release of a small swing); MATLAB's ``compare`` estimates its initial conditions
+    the same way.
+
+    Parameters
+    ----------
+    p : PendulumParams
+    recording : labkit.data.Recording
+    model : {"nonlinear", "linear"}
+    window : float, optional
+        Length of the start fitted, s (default 0.1 s).
+    **options
+        Passed to :func:`predict_recording` (``coulomb``, ``delay``, ...), except ``x0`` and
+        ``initial``.
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        rad and rad/s, theta2 in the recording's own zero (as ``x0`` of
+        :func:`predict_recording`).
+
+    Raises
+    ------
+    ValueError
+        A window of fewer than 5 samples, or ``x0``/``initial`` among the options.
+    """
+    from scipy.optimize import least_squares
+
+    from .data import Recording
+
+    rec = _as_recording(recording)
+    if "x0" in options or "initial" in options:
+        raise ValueError("fit_initial_state finds x0 itself: do not pass x0 or initial")
+    t = rec.t
+    n = int(np.searchsorted(t, t[0] + window, side="right"))
+    if n < 5:
+        raise ValueError(f"window = {window!r} s holds {n} sample(s) of the recording; the "
+                         "shooting fit needs at least 5: lengthen the window")
+    start = Recording(rec.frame.iloc[:n], rec.meta)
+    angles = ["theta1", "theta2"] if rec.pendulum else ["theta1"]
+    held = recording_setup(rec).arm_held if options.get("arm_held") is None else bool(
+        options["arm_held"])
+    if held:
+        angles = ["theta2"]
+    free = [i for i in range(4) if ("theta1" in angles or i % 2 == 1)
+            and ("theta2" in angles or i % 2 == 0)]
+    x_start = initial_state(rec)
+    y = start.frame[angles].to_numpy()
+    step = 2.0 * math.pi / 2048
+
+    def resid(q):
+        x0 = x_start.copy()
+        x0[free] = q
+        pred = predict_recording(p, start, model, x0=x0, **options)
+        return ((pred[angles].to_numpy() - y) / step).ravel()
+
+    scale = np.where(np.arange(4) < 2, step, 0.1)[free]
+    sol = least_squares(resid, x_start[free], x_scale=scale, method="lm")
+    x0 = x_start.copy()
+    x0[free] = sol.x
+    return x0

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from scipy.signal import lfilter
 
-from labkit import model
+from labkit import datasets, fitting, model
 from labkit.data import Recording
 from labkit.fitting import FitError, compare_modes, fit_percent, peak_error, prediction_metrics
 from labkit.params import example_params
@@ -18,6 +18,7 @@ from labkit.simulate import (
     LinearFeedback,
     configured_linear_model,
     configured_plant,
+    fit_initial_state,
     initial_state,
     point_mass_plant,
     predict_recording,
@@ -222,6 +223,26 @@ def test_local_fit_initial_state_beats_the_first_sample_on_quantized_data():
     np.testing.assert_allclose(fit[2:], x0[2:], atol=0.25)  # 50 ms quadratic: 6 % at most
     np.testing.assert_array_equal(first, quant.iloc[0][STATE].to_numpy())
     assert np.abs(first[2:] - x0[2:]).min() > 1.0
+
+
+def test_shooting_initial_state_recovers_a_slow_start_that_a_local_fit_misses():
+    # the shipped small swing: the arm moves a few encoder counts in the first 50 ms, which
+    # biases the local parabola's slope; the model's own motion fitted to 0.1 s does not
+    rec = datasets.load("free_response_small-swing_trial01.csv")
+    start = np.array([0.0, 0.2, 0.0, 0.0])  # its documented start
+    truth, eq = hidden_truth(datasets.CLASS_RIG)
+    refined = eq.with_(m1=eq.m1 + truth.m_p - eq.m2)
+    friction = (truth.fc1, truth.fc2)
+    local = initial_state(rec)
+    shot = fit_initial_state(refined, rec, coulomb=friction)
+    assert abs(local[2] - start[2]) > 0.1
+    np.testing.assert_allclose(shot, start, atol=0.02)
+    good = predict_recording(refined, rec, initial="shooting", coulomb=friction)
+    bad = predict_recording(refined, rec, coulomb=friction)
+    assert fitting.fit_percent(rec.frame["theta1"], good["theta1"]) > 90.0
+    assert fitting.fit_percent(rec.frame["theta1"], bad["theta1"]) < 0.0
+    with pytest.raises(ValueError, match="x0"):
+        fit_initial_state(P, rec, x0=start)
 
 
 def test_class_rig_is_tracked_by_the_refined_nonlinear_model_but_not_the_linear_one():
