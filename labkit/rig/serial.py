@@ -1,0 +1,1390 @@
+"""The real rig over a serial port: ``open_rig("serial:///dev/ttyACM0")``.
+
+:class:`SerialRig` drives any rig whose firmware speaks ``labkit/rig/PROTOCOL.md`` (see
+``docs/hardware.md``), through the same :class:`labkit.rig.Rig` interface as the simulated
+rig, and :meth:`SerialRig.capture` returns the same :class:`labkit.data.Recording`. Without
+hardware, run the firmware emulator (``python -m labkit.rig.emulator``) and open the device
+path it prints.
+
+What it does for you:
+
+- **One kernel per rig.** Opening takes an exclusive lock on the port; a second kernel (or a
+  second rig object) gets :class:`PortBusy` naming the process that holds it.
+- **Handshake and keepalive.** HELLO (retried every 0.25 s for up to 3 s), the version
+  check, then the safety limits; a PING every 50 ms feeds the rig's watchdog (200 ms).
+  Commands that get no reply within 0.1 s are resent (every command is safe to repeat).
+- **Background reading.** A thread reads the port into a bounded buffer, so a busy notebook
+  cell does not lose samples; a capture drains it.
+- **Nothing captured is lost.** Samples are appended to the recording file as they arrive
+  (handed to the operating system every 20 ms, synced to disk every 0.5 s). A disconnect, a
+  crash or a kernel restart leaves a valid partial recording marked ``incomplete``; on a
+  disconnect :class:`RigDisconnected` says how many samples were saved and where.
+- **Gaps are reported, never filled.** Sample sequence numbers that jump count as lost
+  frames: ``meta["frames_lost"]`` and ``meta["gaps"]`` (where and how many). The time
+  column is the rig's own clock, so a gap shows as a missing row, not an invented one.
+- **Safety on both sides.** The rig clamps the voltage (default +-5 V; ``voltage_clamp``
+  raises it up to the rig's ``max_voltage``), trips on the arm angle and on the arm and
+  pendulum speeds (motor 0 V, fault latched until :meth:`SerialRig.reset_fault`), and its
+  watchdog zeroes the motor when the host goes silent for 200 ms. The host clamps what it
+  sends, checks every sample against the same limits (a firmware that does not trip is
+  caught and stopped: :class:`RigFault` with ``host_trip``), and puts the motor to 0 V on
+  :meth:`~labkit.rig.Rig.close`, on any exception out of a rig method, on SIGINT (the
+  kernel's interrupt button) and at interpreter exit.
+
+Where captures go: ``capture(duration, path=None)`` writes to
+``<recordings>/<YYYYmmdd-HHMMSS>-<experiment>-trial<NNN>.csv`` (``recordings`` is an option,
+default ``recordings/`` in the working directory, i.e. next to the notebook), adding
+``-2``, ``-3``, ... if that name exists: a capture never overwrites a file. Give ``path`` to
+choose the file yourself (it must not exist). The returned Recording is exactly what
+:func:`labkit.data.load_recording` reads back from that file.
+
+Units: rad, rad/s, s, V. Encoder counts become radians with the counts per revolution from
+the rig's HELLO_REPLY.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import getpass
+import json
+import math
+import os
+import signal
+import socket
+import sys
+import tempfile
+import threading
+import time
+import weakref
+from collections.abc import Callable
+from datetime import datetime, timezone
+from numbers import Real
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import serial  # pyserial
+
+from ..data import Recording, RecordingError, RecordingWriter, load_recording, make_meta
+from . import Rig, RigError
+from . import protocol as P
+from .emulator import DEFAULT_LIMITS
+from .sim import SIM_OPTIONS
+
+try:  # POSIX: our own lock file names the holder; Windows ports are exclusive anyway
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None
+
+__all__ = [
+    "DEFAULT_LIMITS",
+    "LINK_TIMEOUT",
+    "SERIAL_OPTIONS",
+    "PortBusy",
+    "RigDisconnected",
+    "RigFault",
+    "SerialRig",
+    "open_serial_rig",
+]
+
+#: The host declares the link dead after this long without any byte from the rig, s
+#: (keepalive PINGs are answered every 50 ms, samples arrive at the loop rate).
+LINK_TIMEOUT = 1.0
+#: Attempts per command (each waits :data:`labkit.rig.protocol.REPLY_TIMEOUT`).
+COMMAND_ATTEMPTS = 5
+#: Seconds between two passes of a capture over the sample buffer (each pass writes the new
+#: samples to the file).
+_DRAIN_INTERVAL = 0.02
+#: Host-side checks allow this much beyond a limit before calling the firmware faulty.
+_SPEED_TOLERANCE = 1.01
+_VOLT_TOLERANCE = 0.0015  # V: the wire resolution is 1 mV
+
+
+# ------------------------------------------------------------------------------ errors
+
+
+class RigFault(RigError):
+    """The rig tripped (or has a latched fault): the motor is at 0 V, the controller off.
+
+    Attributes
+    ----------
+    faults : labkit.rig.protocol.Fault
+        The latched fault flags reported by the rig (0 for a host-side trip).
+    host_trip : str or None
+        What the host's own check saw, if it was the host that stopped the rig.
+    path : pathlib.Path or None
+        The recording file of the capture that tripped, if any (marked incomplete).
+    recording : Recording or None
+        That recording (up to and including the sample that tripped).
+    """
+
+    def __init__(self, message: str, *, faults: int = 0, host_trip: str | None = None,
+                 path: Path | None = None, recording: Recording | None = None) -> None:
+        super().__init__(message)
+        self.faults = P.Fault(int(faults))
+        self.host_trip = host_trip
+        self.path = path
+        self.recording = recording
+
+
+class RigDisconnected(RigError):
+    """The link to the rig is gone (unplugged, powered off, the emulator stopped).
+
+    Attributes
+    ----------
+    port : str
+        The serial port.
+    reason : str
+        What the host saw (a read error, or silence).
+    path : pathlib.Path or None
+        The partial recording saved, if a capture was running (marked incomplete).
+    rows : int
+        Samples saved in it.
+    recording : Recording or None
+        The partial recording (``load_recording(path, allow_incomplete=True)``), or None.
+    """
+
+    def __init__(self, message: str, *, port: str, reason: str, path: Path | None = None,
+                 rows: int = 0, recording: Recording | None = None) -> None:
+        super().__init__(message)
+        self.port = port
+        self.reason = reason
+        self.path = path
+        self.rows = rows
+        self.recording = recording
+
+
+class PortBusy(RigError):
+    """The serial port is held by another process (or another rig object in this one).
+
+    Attributes
+    ----------
+    port : str
+        The port.
+    holder : dict
+        What is known about the holder: ``pid``, ``program``, ``user``, ``host``, ``since``.
+    """
+
+    def __init__(self, message: str, *, port: str, holder: dict[str, Any]) -> None:
+        super().__init__(message)
+        self.port = port
+        self.holder = holder
+
+
+# ----------------------------------------------------------------------------- options
+
+
+def _number(kind: type, low: float, high: float | None, unit: str, *, strict: bool = True):
+    def convert(value: Any, name: str):
+        text = value
+        if isinstance(value, str):
+            try:
+                value = kind(value.strip())
+            except ValueError:
+                value = None
+        if isinstance(value, bool) or not isinstance(value, Real) or (
+                kind is int and float(value) != int(value)) or not math.isfinite(value):
+            raise ValueError(f"option {name} must be {'an integer' if kind is int else 'a number'}"
+                             f"{' in ' + unit if unit else ''}, got {text!r}")
+        value = kind(value)
+        if (value <= low if strict else value < low) or (high is not None and value > high):
+            bound = f"{'>' if strict else '>='} {low:g}" + (f" and <= {high:g}" if high else "")
+            raise ValueError(f"option {name} must be {bound}{' ' + unit if unit else ''}, "
+                             f"got {text!r}")
+        return value
+    return convert
+
+
+def _folder(value: Any, name: str) -> Path:
+    if not isinstance(value, str | os.PathLike) or not str(value).strip():
+        raise ValueError(f"option {name} must be a folder path, got {value!r}")
+    return Path(value)
+
+
+def _optional_length(value: Any, name: str) -> float | None:
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "none")):
+        return None
+    return _number(float, 0.0, None, "m")(value, name)
+
+
+_WD_LOW, _WD_HIGH = P.WATCHDOG_RANGE
+
+#: Options of the serial rig: name -> (converter, default, description). The set-up options
+#: (``pendulum``, ``m0``, ``r0``, ``theta2_reference``, ``arm_held``) mean what they mean
+#: for the simulated rig and only describe the hardware in the metadata.
+SERIAL_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
+    "voltage_clamp": (_number(float, 0.0, None, "V"), P.DEFAULT_VOLTAGE_CLAMP,
+                      "output clamp |u| <= clamp, V (up to the rig's max_voltage)"),
+    "arm_angle_limit": (_number(float, 0.0, None, "rad"), DEFAULT_LIMITS["arm_angle_limit"],
+                        "trip when |theta1| exceeds it, rad"),
+    "arm_speed_limit": (_number(float, 0.0, None, "rad/s"), DEFAULT_LIMITS["arm_speed_limit"],
+                        "trip when |theta1_dot| exceeds it, rad/s"),
+    "pendulum_speed_limit": (_number(float, 0.0, None, "rad/s"),
+                             DEFAULT_LIMITS["pendulum_speed_limit"],
+                             "trip when |theta2_dot| exceeds it, rad/s"),
+    "watchdog_timeout": (_number(float, _WD_LOW, _WD_HIGH, "s", strict=False),
+                         P.DEFAULT_WATCHDOG_TIMEOUT,
+                         f"motor off after this long without a frame, s ({_WD_LOW:g}-"
+                         f"{_WD_HIGH:g})"),
+    "decimation": (_number(int, 1, 65535, "", strict=False), 1,
+                   "record every n-th loop sample (rate = loop rate / n)"),
+    "recordings": (_folder, "recordings", "folder of the capture files (default ./recordings)"),
+    "baudrate": (_number(int, 0, None, "baud"), 1_000_000,
+                 "UART baud rate (ignored by USB CDC and pseudo-terminals)"),
+    "l1": (_optional_length, None, "arm length motor axis to pendulum joint, m (metadata)"),
+    "pendulum": SIM_OPTIONS["pendulum"],
+    "m0": SIM_OPTIONS["m0"],
+    "r0": (_optional_length, None, "radius of the added mass, m (default: l1 if given)"),
+    "theta2_reference": SIM_OPTIONS["theta2_reference"],
+    "arm_held": SIM_OPTIONS["arm_held"],
+}
+
+
+def _parse_options(options: dict[str, Any]) -> dict[str, Any]:
+    unknown = sorted(set(options) - set(SERIAL_OPTIONS))
+    if unknown:
+        listing = "; ".join(f"{k} ({d})" for k, (_, _, d) in SERIAL_OPTIONS.items())
+        raise ValueError(f"unknown option(s) {', '.join(unknown)} for serial://; valid: "
+                         f"{listing}")
+    return {name: (conv(options[name], name) if name in options else default)
+            for name, (conv, default, _) in SERIAL_OPTIONS.items()}
+
+
+# ------------------------------------------------------------------------------ port lock
+
+
+def _lock_path(port: str) -> Path:
+    real = os.path.realpath(port)
+    name = "".join(c if c.isalnum() or c in "-." else "_" for c in real).strip("_")
+    return Path(tempfile.gettempdir()) / "labkit-serial-locks" / f"{name}.lock"
+
+
+def _processes_holding(port: str) -> list[str]:
+    """``"pid (program)"`` of the processes that have ``port`` open (Linux /proc; else [])."""
+    real = os.path.realpath(port)
+    found = []
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            for fd in (entry / "fd").iterdir():
+                if os.path.realpath(fd) == real:
+                    cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(
+                        "utf-8", "replace").strip()
+                    found.append(f"{entry.name} ({cmd[:120] or '?'})")
+                    break
+        except OSError:
+            continue
+    return found
+
+
+class _PortLock:
+    """An exclusive ``flock`` on a lock file that records who holds the port."""
+
+    def __init__(self, port: str) -> None:
+        self.port = port
+        self.fd = -1
+        if fcntl is None:  # pragma: no cover - Windows opens ports exclusively
+            return
+        path = _lock_path(port)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                holder = json.loads(os.pread(fd, 4096, 0).decode("utf-8") or "{}")
+            except (OSError, ValueError):
+                holder = {}
+            os.close(fd)
+            raise PortBusy(self._busy_text(holder), port=port, holder=holder) from None
+        info = {"pid": os.getpid(), "program": " ".join(sys.argv)[:200] or sys.executable,
+                "user": _user(), "host": socket.gethostname(), "port": port,
+                "since": datetime.now(timezone.utc).isoformat(timespec="seconds")}  # noqa: UP017
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(info).encode("utf-8"), 0)
+        self.fd = fd
+
+    def _busy_text(self, holder: dict[str, Any]) -> str:
+        pid = holder.get("pid", "?")
+        if pid == os.getpid():
+            who = (f"another rig object in this same Python process (pid {pid}, opened "
+                   f"{holder.get('since', '?')}); close it (rig.close()) before opening the "
+                   "port again")
+        else:
+            who = (f"process {pid} ({holder.get('program', '?')}) of user "
+                   f"{holder.get('user', '?')} on {holder.get('host', '?')}, since "
+                   f"{holder.get('since', '?')}. Only one kernel can drive a rig: close the "
+                   "rig there (rig.close(), or leave its with-block) or shut that kernel down")
+        return f"the serial port {self.port} is in use by {who}"
+
+    def release(self) -> None:
+        if self.fd >= 0:
+            try:
+                os.ftruncate(self.fd, 0)
+                fcntl.flock(self.fd, fcntl.LOCK_UN)
+            finally:
+                os.close(self.fd)
+                self.fd = -1
+
+
+def _user() -> str:
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # pragma: no cover - no passwd entry in a container
+        return str(os.getuid()) if hasattr(os, "getuid") else "?"
+
+
+# ------------------------------------------------------------------------- sample buffer
+
+
+class _SampleBuffer:
+    """A bounded FIFO of sample arrays between the reader thread and a capture.
+
+    When full it drops the oldest samples (counted in :attr:`dropped`); a capture sees the
+    drop as a jump in the sequence numbers, so it is reported, never hidden.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = int(capacity)
+        self._chunks: collections.deque[np.ndarray] = collections.deque()
+        self._count = 0
+        self.dropped = 0
+        self._lock = threading.Lock()
+
+    def push(self, samples: np.ndarray) -> None:
+        with self._lock:
+            self._chunks.append(samples)
+            self._count += len(samples)
+            while self._count > self.capacity:
+                over = self._count - self.capacity
+                first = self._chunks[0]
+                if len(first) <= over:
+                    self._chunks.popleft()
+                    self._count -= len(first)
+                    self.dropped += len(first)
+                else:
+                    self._chunks[0] = first[over:]
+                    self._count -= over
+                    self.dropped += over
+
+    def take(self) -> np.ndarray:
+        with self._lock:
+            chunks = list(self._chunks)
+            self._chunks.clear()
+            self._count = 0
+        if not chunks:
+            return np.empty(0, dtype=P.SAMPLE_DTYPE)
+        return chunks[0] if len(chunks) == 1 else np.concatenate(chunks)
+
+    def clear(self) -> None:
+        self.take()
+
+
+# --------------------------------------------------------------------------------- link
+
+_LIVE_LINKS: weakref.WeakSet[_Link] = weakref.WeakSet()
+_PREVIOUS_SIGINT: Any = None
+_SIGINT_INSTALLED = False
+
+
+def _sigint(signum: int, frame: Any) -> None:
+    """SIGINT (the kernel's interrupt): every open rig to 0 V first, then the usual."""
+    for link in list(_LIVE_LINKS):
+        link.emergency_zero()
+    previous = _PREVIOUS_SIGINT
+    if callable(previous):
+        previous(signum, frame)
+    elif previous != signal.SIG_IGN:
+        raise KeyboardInterrupt
+
+
+def _install_sigint() -> None:
+    global _PREVIOUS_SIGINT, _SIGINT_INSTALLED
+    if _SIGINT_INSTALLED or threading.current_thread() is not threading.main_thread():
+        return
+    try:
+        _PREVIOUS_SIGINT = signal.getsignal(signal.SIGINT)
+        signal.signal(signal.SIGINT, _sigint)
+        _SIGINT_INSTALLED = True
+    except (ValueError, OSError):  # pragma: no cover - not the main interpreter
+        pass
+
+
+def _uninstall_sigint() -> None:
+    global _SIGINT_INSTALLED
+    if (_SIGINT_INSTALLED and not _LIVE_LINKS
+            and threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is _sigint):
+        signal.signal(signal.SIGINT, _PREVIOUS_SIGINT)
+        _SIGINT_INSTALLED = False
+
+
+def _zero_all_at_exit() -> None:
+    for link in list(_LIVE_LINKS):
+        link.shutdown()
+
+
+atexit.register(_zero_all_at_exit)
+
+
+class _Waiter:
+    __slots__ = ("event", "expect", "reply")
+
+    def __init__(self, expect: P.MsgType) -> None:
+        self.event = threading.Event()
+        self.expect = expect
+        self.reply: P.Message | None = None
+
+
+class _Link:
+    """The serial link: port and lock, reader and keepalive threads, replies, samples."""
+
+    def __init__(self, port: str, *, baudrate: int, buffer_samples: int) -> None:
+        self.port_name = port
+        self.dead: str | None = None
+        self.closed = False
+        self.decoder = P.FrameDecoder()
+        self.buffer = _SampleBuffer(buffer_samples)
+        self._seq = 0
+        self._seq_lock = threading.Lock()
+        self._write_lock = threading.RLock()
+        self._waiters: dict[int, _Waiter] = {}
+        self._pings: dict[int, float] = {}
+        self.rtt: collections.deque[float] = collections.deque(maxlen=100_000)
+        self.last_rx = self.last_tx = time.monotonic()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.lock = _PortLock(port)
+        try:
+            self.port = serial.Serial(port, baudrate=baudrate, timeout=0.1, write_timeout=0.5,
+                                      exclusive=True)
+        except serial.SerialException as exc:
+            self.lock.release()
+            text = str(exc)
+            if "exclusively lock" in text or "Resource temporarily unavailable" in text:
+                holders = _processes_holding(port)
+                raise PortBusy(
+                    f"the serial port {port} is in use by another program"
+                    + (f": {', '.join(holders)}" if holders else "")
+                    + "; close it there and try again", port=port,
+                    holder={"processes": holders}) from None
+            raise RigError(f"cannot open the serial port {port}: {text}. Is the rig plugged "
+                           f"in and powered? Serial ports here: {_port_list()}") from None
+        except BaseException:
+            self.lock.release()
+            raise
+        try:
+            self.port.reset_input_buffer()  # stale bytes of an earlier session
+        except (serial.SerialException, OSError):
+            pass
+        _LIVE_LINKS.add(self)
+        _install_sigint()
+        self._start(self._reader, "labkit-serial-reader")
+
+    def _start(self, target: Callable[[], None], name: str) -> None:
+        thread = threading.Thread(target=target, name=f"{name} {self.port_name}", daemon=True)
+        thread.start()
+        self._threads.append(thread)
+
+    # -------------------------------------------------------------------- threads
+    def _reader(self) -> None:
+        port = self.port
+        decoder = self.decoder
+        while not self._stop.is_set():
+            try:
+                waiting = port.in_waiting
+                data = port.read(waiting if waiting else 1)
+            except Exception as exc:  # noqa: BLE001 - any failure of the port ends the link
+                if not self._stop.is_set():
+                    self._die(f"reading the port failed ({exc})")
+                return
+            if not data:
+                continue
+            self.last_rx = time.monotonic()
+            samples, others = decoder.feed_arrays(data)
+            if len(samples):
+                self.buffer.push(samples)
+            for msg in others:
+                self._route(msg)
+
+    def _route(self, msg: P.Message) -> None:
+        seq = getattr(msg, "seq", None)
+        if isinstance(msg, P.Ack) and msg.command == P.MsgType.PING:
+            sent = self._pings.pop(seq, None)
+            if sent is not None:
+                self.rtt.append(time.monotonic() - sent)
+        waiter = self._waiters.get(seq)
+        if waiter is None:
+            return
+        if isinstance(msg, P.HelloReply):
+            ok = waiter.expect == P.MsgType.HELLO
+        else:
+            ok = isinstance(msg, P.Ack | P.Nak) and msg.command == waiter.expect
+        if ok:
+            waiter.reply = msg
+            waiter.event.set()
+
+    def _keepalive(self) -> None:
+        while not self._stop.wait(P.KEEPALIVE_INTERVAL / 5):
+            now = time.monotonic()
+            if now - self.last_rx > LINK_TIMEOUT:
+                self._die(f"no byte from the rig for {now - self.last_rx:.1f} s (keepalive "
+                          "PINGs unanswered)")
+                return
+            if now - self.last_tx >= P.KEEPALIVE_INTERVAL:
+                seq = self.next_seq()
+                if len(self._pings) > 1000:
+                    self._pings.clear()
+                self._pings[seq] = time.monotonic()
+                try:
+                    self.write(P.encode(P.Ping(seq)))
+                except RigError:
+                    return
+
+    def start_keepalive(self) -> None:
+        self._start(self._keepalive, "labkit-serial-keepalive")
+
+    def _die(self, reason: str) -> None:
+        if self.dead is None:
+            self.dead = reason
+        for waiter in list(self._waiters.values()):
+            waiter.event.set()
+
+    # -------------------------------------------------------------------- sending
+    def next_seq(self) -> int:
+        with self._seq_lock:
+            self._seq = (self._seq + 1) & 0xFFFF
+            return self._seq
+
+    def write(self, data: bytes, *, timeout: float | None = None) -> None:
+        if self.dead is not None or self.closed:
+            raise self.disconnected()
+        if not self._write_lock.acquire(timeout=-1 if timeout is None else timeout):
+            return
+        try:
+            self.port.write(data)
+            self.last_tx = time.monotonic()
+        except Exception as exc:  # noqa: BLE001 - any failure of the port ends the link
+            self._die(f"writing to the port failed ({exc})")
+            raise self.disconnected() from None
+        finally:
+            self._write_lock.release()
+
+    def disconnected(self, *, path: Path | None = None, rows: int = 0,
+                     recording: Recording | None = None, during: str = "") -> RigDisconnected:
+        reason = self.dead or "the link was closed"
+        text = f"lost the rig on {self.port_name}: {reason}"
+        if during:
+            text += f", {during}"
+        if path is not None:
+            text += (f"; the {rows} samples received are saved in {path} (marked incomplete: "
+                     "load_recording(path, allow_incomplete=True))")
+        text += ". Check the cable and power, then rig.reconnect() (or open_rig again)"
+        return RigDisconnected(text, port=self.port_name, reason=reason, path=path, rows=rows,
+                               recording=recording)
+
+    def request(self, make: Callable[[int], P.Message], *,
+                attempts: int = COMMAND_ATTEMPTS) -> P.Message:
+        """Send a command, wait for its reply; resend (new seq) when none comes."""
+        name = None
+        for _ in range(attempts):
+            seq = self.next_seq()
+            msg = make(seq)
+            name = msg.TYPE.name
+            waiter = _Waiter(msg.TYPE)
+            self._waiters[seq] = waiter
+            try:
+                self.write(P.encode(msg))
+                got = waiter.event.wait(P.REPLY_TIMEOUT)
+            finally:
+                self._waiters.pop(seq, None)
+            if self.dead is not None:
+                raise self.disconnected(during=f"waiting for the reply to {name}")
+            if got and waiter.reply is not None:
+                return waiter.reply
+        self._die(f"no reply to {name} after {attempts} attempts of "
+                  f"{P.REPLY_TIMEOUT * 1e3:.0f} ms")
+        raise self.disconnected()
+
+    def handshake(self) -> P.HelloReply:
+        """PROTOCOL.md section 7: HELLO every 0.25 s until a reply or 3 s."""
+        start = time.monotonic()
+        while time.monotonic() - start < P.HELLO_TIMEOUT:
+            seq = self.next_seq()
+            waiter = _Waiter(P.MsgType.HELLO)
+            self._waiters[seq] = waiter
+            try:
+                self.write(b"\x00" + P.encode(P.Hello(seq)))
+                waiter.event.wait(P.HELLO_RETRY_INTERVAL)
+            finally:
+                self._waiters.pop(seq, None)
+            if self.dead is not None:
+                raise self.disconnected(during="during the handshake")
+            if waiter.reply is not None:
+                return waiter.reply
+        raise RigError(
+            f"no HELLO_REPLY from {self.port_name} within {P.HELLO_TIMEOUT:g} s: is this the "
+            "rig's port, and does its firmware speak labkit/rig/PROTOCOL.md (see "
+            f"docs/hardware.md)? Decoder counters: {self.decoder.stats()}")
+
+    def emergency_zero(self) -> None:
+        """Controller off and 0 V without waiting for replies (signal handlers, exit)."""
+        if self.dead is not None or self.closed:
+            return
+        frames = (P.encode(P.SetController(self.next_seq(), False))
+                  + P.encode(P.SetVoltage(self.next_seq(), 0.0)))
+        try:
+            self.write(frames, timeout=0.2)
+        except RigError:
+            pass
+
+    def shutdown(self) -> None:
+        """0 V, stop the threads, close the port, release the lock (idempotent)."""
+        if self.closed:
+            return
+        if self.dead is None:
+            try:
+                self.request(lambda s: P.SetController(s, False), attempts=2)
+                self.request(lambda s: P.SetVoltage(s, 0.0), attempts=2)
+                self.request(lambda s: P.StopStream(s), attempts=2)
+            except RigError:
+                self.emergency_zero()
+        self.closed = True
+        self._stop.set()
+        try:
+            self.port.cancel_read()
+        except Exception:  # noqa: BLE001, S110 - closing anyway
+            pass
+        for thread in self._threads:
+            if thread is not threading.current_thread():
+                thread.join(timeout=1.0)
+        try:
+            self.port.close()
+        except Exception:  # noqa: BLE001, S110 - closing anyway
+            pass
+        self.lock.release()
+        _LIVE_LINKS.discard(self)
+        _uninstall_sigint()
+
+
+def _port_list() -> str:
+    try:
+        from serial.tools import list_ports
+
+        ports = [p.device for p in list_ports.comports()]
+    except Exception:  # noqa: BLE001 - only for the message
+        ports = []
+    return ", ".join(ports) if ports else "none found"
+
+
+# ---------------------------------------------------------------------------- the rig
+
+
+def _check_reply(reply: P.Message, what: str) -> None:
+    if isinstance(reply, P.Nak):
+        if reply.reason == P.NakReason.FAULT_ACTIVE:
+            flags = P.Fault(reply.detail)
+            raise RigFault(
+                f"the rig refused {what}: latched fault {_fault_names(flags)}. The motor is at "
+                f"0 V; {_fault_advice(flags)}, then rig.reset_fault()", faults=flags)
+        raise RigError(f"the rig refused {what}: NAK {reply.reason.name} (detail "
+                       f"{reply.detail})")
+
+
+def _fault_names(flags: int) -> str:
+    names = [f.name for f in P.Fault if flags & f and f & P.LATCHING_FAULTS]
+    return "|".join(names) if names else "none"
+
+
+def _fault_advice(flags: int) -> str:
+    advice = []
+    if flags & P.Fault.ARM_ANGLE:
+        advice.append("move the arm back inside the arm angle limit by hand (or zero the "
+                      "encoders there with rig.zero_encoders())")
+    if flags & (P.Fault.ARM_SPEED | P.Fault.PENDULUM_SPEED):
+        advice.append("wait for the arm and the pendulum to come to rest")
+    if flags & P.Fault.WATCHDOG:
+        advice.append("the host went silent for longer than the watchdog timeout (a "
+                      "crashed or restarted kernel?)")
+    if flags & P.Fault.ESTOP:
+        advice.append("release the emergency stop")
+    if flags & (P.Fault.ENCODER | P.Fault.DRIVER):
+        advice.append("check the encoder and motor driver wiring and supply")
+    return "; ".join(advice) if advice else "check the rig"
+
+
+def _real(value: Any, what: str, unit: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
+        raise ValueError(f"{what} must be a finite number in {unit}, got {value!r}")
+    return float(value)
+
+
+class SerialRig(Rig):
+    """The real rig behind ``open_rig("serial://PORT")``; see :class:`labkit.rig.Rig`.
+
+    Create it with :func:`labkit.rig.open_rig` (options: :data:`SERIAL_OPTIONS`). Every
+    command goes to the rig at once and waits for its acknowledgement; any exception out of
+    a method leaves the motor at 0 V with the controller off.
+    """
+
+    kind = "serial"
+
+    def __init__(self, port: str, **options: Any) -> None:
+        self._opts = _parse_options(options)
+        self._port = port
+        self._link: _Link | None = None
+        self._finalizer: weakref.finalize | None = None
+        self._faults = P.Fault(0)
+        info = self._connect()
+        o = self._opts
+        try:
+            r0 = o["r0"] if o["r0"] is not None else (o["l1"] or 0.0)
+            super().__init__(rate=info.loop_rate / o["decimation"], pendulum=o["pendulum"],
+                             m0=o["m0"], r0=r0, theta2_reference=o["theta2_reference"],
+                             arm_held=o["arm_held"])
+            self._start_session()
+        except BaseException:
+            self._drop_link()
+            raise
+
+    # --------------------------------------------------------------- connection
+    def _connect(self) -> P.HelloReply:
+        o = self._opts
+        buffer = max(10_000, 10 * 65535 // o["decimation"])
+        link = _Link(self._port, baudrate=o["baudrate"], buffer_samples=buffer)
+        try:
+            info = link.handshake()
+            if info.protocol_version != P.PROTOCOL_VERSION:
+                raise RigError(
+                    f"the rig on {self._port} speaks protocol version {info.protocol_version}; "
+                    f"this labkit speaks version {P.PROTOCOL_VERSION}: update labkit or the "
+                    "firmware")
+            if o["voltage_clamp"] > info.max_voltage:
+                raise ValueError(
+                    f"option voltage_clamp = {o['voltage_clamp']:g} V exceeds the rig's "
+                    f"max_voltage of {info.max_voltage:g} V (from its HELLO_REPLY); choose "
+                    f"at most {info.max_voltage:g} V")
+            link.start_keepalive()
+        except BaseException:
+            link.shutdown()
+            raise
+        self._link = link
+        self._info = info
+        self._finalizer = weakref.finalize(self, link.shutdown)  # GC and interpreter exit
+        self._arm_step = 2 * math.pi / info.arm_counts_per_rev
+        self._pend_step = 2 * math.pi / info.pendulum_counts_per_rev
+        return info
+
+    def _drop_link(self) -> None:
+        if self._finalizer is not None:
+            self._finalizer.detach()
+            self._finalizer = None
+        if self._link is not None:
+            self._link.shutdown()
+
+    def _start_session(self) -> None:
+        o = self._opts
+        self._send(lambda s: P.SetLimits(s, o["voltage_clamp"], o["arm_angle_limit"],
+                                         o["arm_speed_limit"], o["pendulum_speed_limit"],
+                                         o["watchdog_timeout"]), "SET_LIMITS")
+        self._send_gains()
+        self._send(lambda s: P.SetController(s, False), "controller off")
+        self._send(lambda s: P.SetVoltage(s, 0.0), "0 V")
+
+    def _live(self) -> _Link:
+        self._check_open()
+        link = self._link
+        if link is None or link.closed:
+            raise RigDisconnected(f"the rig on {self._port} is not connected; call "
+                                  "rig.reconnect()", port=self._port, reason="not connected")
+        if link.dead is not None:
+            raise link.disconnected()
+        return link
+
+    def _send(self, make: Callable[[int], P.Message], what: str) -> P.Message:
+        reply = self._live().request(make)
+        if isinstance(reply, P.Nak) and reply.reason == P.NakReason.FAULT_ACTIVE:
+            self._faults = P.Fault(reply.detail)
+        _check_reply(reply, what)
+        return reply
+
+    def _send_gains(self) -> None:
+        g = self._gains
+        ref = self._config["theta2_reference"]
+        self._send(lambda s: P.SetGains(s, g["Kp1"], g["Kp2"], g["Kd1"], g["Kd2"], ref),
+                   "SET_GAINS")
+
+    def _guarded(self, action: Callable[[], Any]) -> Any:
+        try:
+            return action()
+        except BaseException:
+            self.stop()
+            raise
+
+    def reconnect(self, port: str | None = None) -> None:
+        """Open the link again (after :class:`RigDisconnected`, or to start a new session).
+
+        A new session: handshake, limits and gains sent again; controller off, 0 V. Latched
+        faults survive (the rig keeps them); :meth:`reset_fault` clears them.
+
+        Parameters
+        ----------
+        port : str, optional
+            A new device path (an emulator restarted on another pty); default the same.
+        """
+        self._check_open()
+        self._drop_link()
+        self._link = None
+        if port is not None:
+            self._port = port
+        self._on = False
+        self._voltage_source = 0.0
+        info = self._connect()
+        try:
+            self._rate = info.loop_rate / self._opts["decimation"]
+            self._start_session()
+        except BaseException:
+            self._drop_link()
+            raise
+
+    # ------------------------------------------------------------------- identity
+    @property
+    def name(self) -> str:
+        """``"serial:<port>"``."""
+        return f"serial:{self._port}"
+
+    @property
+    def port(self) -> str:
+        """The serial port (device path)."""
+        return self._port
+
+    @property
+    def info(self) -> dict[str, Any]:
+        """The rig's HELLO_REPLY: ``device_id``, ``firmware_version``, ``loop_rate`` (Hz),
+        ``arm_counts_per_rev``, ``pendulum_counts_per_rev``, ``max_voltage`` (V),
+        ``velocity_cutoff`` (rad/s), ``protocol_version``."""
+        i = self._info
+        return {k: getattr(i, k) for k in (
+            "device_id", "firmware_version", "loop_rate", "arm_counts_per_rev",
+            "pendulum_counts_per_rev", "max_voltage", "velocity_cutoff", "protocol_version")}
+
+    @property
+    def limits(self) -> dict[str, float]:
+        """The safety limits sent to the rig: ``voltage_clamp`` (V), ``arm_angle_limit``
+        (rad), ``arm_speed_limit``, ``pendulum_speed_limit`` (rad/s), ``watchdog_timeout``
+        (s)."""
+        return {k: self._opts[k] for k in ("voltage_clamp", "arm_angle_limit",
+                                           "arm_speed_limit", "pendulum_speed_limit",
+                                           "watchdog_timeout")}
+
+    @property
+    def faults(self) -> P.Fault:
+        """Latched fault flags last reported by the rig (in a sample or a refusal)."""
+        return self._faults
+
+    def measurements(self) -> dict[str, float]:
+        """What the lab measured and gave as options: ``l1`` (m) if known; else empty."""
+        return {"l1": self._opts["l1"]} if self._opts["l1"] is not None else {}
+
+    def link_stats(self) -> dict[str, Any]:
+        """Link health: decoder counters, samples dropped by the host buffer, and the
+        round-trip time of the keepalive PINGs (``rtt_median``, ``rtt_p99``, s)."""
+        link = self._link
+        if link is None:
+            return {}
+        rtt = np.array(link.rtt) if link.rtt else np.array([np.nan])
+        return {**link.decoder.stats(), "buffer_dropped": link.buffer.dropped,
+                "pings": len(link.rtt), "rtt_median": float(np.median(rtt)),
+                "rtt_p99": float(np.percentile(rtt, 99)), "dead": link.dead}
+
+    def _source(self) -> str:
+        i = self._info
+        return (f"labkit serial rig {self._port} (device {i.device_id}, firmware "
+                f"{i.firmware_version}, loop {i.loop_rate} Hz, {i.arm_counts_per_rev}/"
+                f"{i.pendulum_counts_per_rev} counts/rev, clamp +-{self._opts['voltage_clamp']:g}"
+                " V)")
+
+    # ------------------------------------------------------------------- commands
+    def set_gains(self, *, Kp1: float = 0.0, Kp2: float = 0.0, Kd1: float = 0.0,
+                  Kd2: float = 0.0) -> None:
+        """Set the four gains of the PD law, handout eq. (17), on the rig (V/rad, V s/rad);
+        see :meth:`labkit.rig.Rig.set_gains`."""
+        self._live()
+        before = self._gains
+        super().set_gains(Kp1=Kp1, Kp2=Kp2, Kd1=Kd1, Kd2=Kd2)
+
+        def send() -> None:
+            try:
+                self._send_gains()
+            except BaseException:
+                self._gains = before
+                raise
+        self._guarded(send)
+
+    def controller_on(self) -> None:
+        """Start the PD law on the rig (:class:`RigFault` while a fault is latched)."""
+        self._guarded(lambda: self._send(lambda s: P.SetController(s, True), "controller on"))
+        super().controller_on()
+
+    def controller_off(self) -> None:
+        """Stop the PD law on the rig."""
+        self._guarded(lambda: self._send(lambda s: P.SetController(s, False),
+                                         "controller off"))
+        super().controller_off()
+
+    def set_voltage(self, u: float | Callable[[float], float]) -> None:
+        """Set the open-loop voltage ``u_ff`` (V), clamped here to the voltage clamp too.
+
+        Parameters
+        ----------
+        u : float
+            Volts. A function of time is not supported over the serial link (the rig holds
+            one voltage; send steps from your code between captures instead).
+
+        Raises
+        ------
+        RigError
+            A callable, or a nonzero voltage with the controller on.
+        RigFault
+            A nonzero voltage while a fault is latched.
+        """
+        self._live()
+        if callable(u):
+            raise RigError("set_voltage(u(t)): a function of time is not supported on the "
+                           "serial rig; give a constant voltage in V")
+        u = _real(u, "voltage u", "V")
+        clamp = self._opts["voltage_clamp"]
+        u = min(max(u, -clamp), clamp)  # the host enforces the clamp too
+        super().set_voltage(u)
+        self._guarded(lambda: self._send(lambda s: P.SetVoltage(s, u), f"{u:g} V"))
+
+    def configure(self, **changes: Any) -> None:
+        """As :meth:`labkit.rig.Rig.configure`; a new ``theta2_reference`` is sent to the
+        rig with the gains. The other items describe the hardware (metadata only)."""
+        before = self._config["theta2_reference"]
+        super().configure(**changes)
+        if self._link is not None and self._config["theta2_reference"] != before:
+            self._guarded(self._send_gains)
+
+    def zero_encoders(self, *, arm: bool = True, pendulum: bool = True) -> None:
+        """Make the present positions 0 counts (the pendulum must hang at rest).
+
+        Raises
+        ------
+        RigError
+            The controller is on (the rig refuses: the PD law would jump).
+        """
+        if self._on:
+            raise RigError("zero_encoders() with the controller on would make the PD law "
+                           "jump; call controller_off() first")
+        self._guarded(lambda: self._send(lambda s: P.ZeroEncoders(s, bool(arm), bool(pendulum)),
+                                         "ZERO_ENCODERS"))
+
+    def reset_fault(self) -> None:
+        """Clear latched faults whose cause is gone; the controller stays off, ``u_ff = 0``.
+
+        Raises
+        ------
+        RigFault
+            A cause is still present (the message says what to do).
+        """
+        link = self._live()
+        reply = link.request(lambda s: P.ResetFault(s))
+        self._on = False
+        self._voltage_source = 0.0
+        if isinstance(reply, P.Nak) and reply.reason == P.NakReason.FAULT_ACTIVE:
+            self._faults = P.Fault(reply.detail)
+            raise RigFault(f"the fault {_fault_names(reply.detail)} cannot be cleared yet: "
+                           f"{_fault_advice(reply.detail)}; then call reset_fault() again",
+                           faults=reply.detail)
+        _check_reply(reply, "RESET_FAULT")
+        self._faults = P.Fault(0)
+
+    def ping(self) -> float:
+        """Round-trip time of one PING to the rig and its ACK, s."""
+        link = self._live()
+        t0 = time.perf_counter()
+        link.request(lambda s: P.Ping(s))
+        return time.perf_counter() - t0
+
+    def _output_zero(self) -> None:
+        link = self._link
+        if link is None or link.closed or link.dead is not None:
+            return  # no link: the rig's watchdog zeroes the motor within its timeout
+        try:
+            link.request(lambda s: P.SetController(s, False), attempts=2)
+            link.request(lambda s: P.SetVoltage(s, 0.0), attempts=2)
+        except RigError:
+            link.emergency_zero()
+
+    def _close_backend(self) -> None:
+        self._drop_link()
+
+    # -------------------------------------------------------------------- capture
+    def _open_writer(self, path: Any, kind: str, meta: dict[str, Any]) -> RecordingWriter:
+        if path is not None:
+            return RecordingWriter(Path(path), meta)
+        folder = self._opts["recordings"]
+        folder.mkdir(parents=True, exist_ok=True)
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        base = f"{stamp}-{kind}-trial{self._trial:03d}"
+        for k in range(1, 1000):
+            name = base + (f"-{k}" if k > 1 else "") + ".csv"
+            try:
+                return RecordingWriter(folder / name, meta)
+            except FileExistsError:
+                continue
+        raise RecordingError(f"{folder}: could not find a free file name for {base}.csv")
+
+    def _meta(self, kind: str, start: Any, notes: str) -> dict[str, Any]:
+        cfg = self._config
+        o = self._opts
+        i = self._info
+        extra: dict[str, Any] = {}
+        if o["l1"] is not None:
+            extra["l1"] = o["l1"]
+        if start is not None:
+            extra["start"] = f"{start!r} (rad, rad/s; set by hand)"
+        return make_meta(
+            kind, rate=self._rate, pendulum=cfg["pendulum"], source=self._source(),
+            controller=self._on, **self._gains, theta2_reference=cfg["theta2_reference"],
+            m0=cfg["m0"], r0=cfg["r0"], rig=self.name, trial=self._trial,
+            notes=notes + (" (arm held still)" if cfg["arm_held"] else ""),
+            device=f"id {i.device_id}, firmware {i.firmware_version}, loop {i.loop_rate} Hz",
+            limits=(f"clamp {o['voltage_clamp']:g} V, arm {o['arm_angle_limit']:g} rad, "
+                    f"{o['arm_speed_limit']:g} rad/s, pendulum {o['pendulum_speed_limit']:g} "
+                    f"rad/s, watchdog {o['watchdog_timeout']:g} s"),
+            **extra,
+        )
+
+    def capture(self, duration: float, *, start: Any = None, experiment: str | None = None,
+                notes: str = "", path: str | os.PathLike | None = None) -> Recording:
+        """Record the rig for ``duration`` seconds, writing the file as samples arrive.
+
+        Parameters
+        ----------
+        duration : float
+            Seconds; a whole number of samples at :attr:`rate`. The recording has
+            ``duration * rate + 1`` rows (t = 0 to duration) unless frames were lost.
+        start : optional
+            What the hand did before the capture (e.g. ``0.785``: the arm held at 45 deg and
+            released at t = 0); recorded in ``meta["start"]`` only. With the emulator,
+            ``hold THETA1 [THETA2]`` on its input does it (released when the capture starts).
+        experiment : str, optional
+            ``meta["experiment"]``; default inferred as for the simulated rig.
+        notes : str, optional
+            Free text for ``meta["notes"]``.
+        path : str or path-like, optional
+            The file to write (must not exist). Default: a new timestamped file in the
+            ``recordings`` folder (see the module docstring).
+
+        Returns
+        -------
+        Recording
+            Equal to ``load_recording(path)`` of the file written. ``meta["frames_lost"]``
+            and ``meta["gaps"]`` report lost samples (rows missing, not interpolated).
+
+        Raises
+        ------
+        RigFault
+            The rig tripped (or had a latched fault): ``.recording`` and ``.path`` hold the
+            samples up to the trip (marked incomplete).
+        RigDisconnected
+            The link was lost: ``.path``, ``.rows`` and ``.recording`` hold what was saved.
+        """
+        link = self._live()
+        duration = _real(duration, "duration", "s")
+        steps = round(duration * self._rate)
+        if duration <= 0 or steps < 1 or abs(steps - duration * self._rate) > 1e-6 * steps:
+            raise ValueError(
+                f"duration must be > 0 s and a whole number of samples at {self._rate:g} Hz "
+                f"(a multiple of {1 / self._rate:g} s), got {duration!r}")
+        if path is not None and Path(path).exists():
+            raise FileExistsError(f"{path}: the file exists; a capture never overwrites a "
+                                  "recording (choose another path, or leave path=None)")
+        kind = experiment if experiment is not None else self._experiment()
+        self._trial += 1
+        writer = self._open_writer(path, kind, self._meta(kind, start, notes))
+        try:
+            return self._record(link, writer, steps)
+        except RigDisconnected as exc:
+            writer.abort()
+            recording = _load_partial(writer.path)
+            raise link.disconnected(
+                path=writer.path, rows=writer.rows, recording=recording,
+                during=f"{writer.rows / self._rate:.2f} s into a {duration:g} s capture",
+            ) from exc
+        except RigFault:
+            raise
+        except BaseException as exc:
+            writer.abort()
+            self.stop()
+            if hasattr(exc, "add_note") and writer.rows:
+                exc.add_note(f"labkit: the {writer.rows} samples recorded so far are saved in "
+                             f"{writer.path} (marked incomplete)")
+            raise
+
+    def _record(self, link: _Link, writer: RecordingWriter, steps: int) -> Recording:
+        dec = self._opts["decimation"]
+        link.request(lambda s: P.StopStream(s))
+        link.buffer.clear()
+        errors0 = link.decoder.errors
+        dropped0 = link.buffer.dropped
+        reply = link.request(lambda s: P.StartStream(s, dec))
+        _check_reply(reply, "START_STREAM")
+        state = _StreamState(steps=steps, period_us=1e6 * dec / self._info.loop_rate)
+        pendulum = self._config["pendulum"]
+        limits = self._opts
+        last_data = time.monotonic()
+        # the host waits the capture's duration plus a margin for the last samples
+        deadline = last_data + steps / self._rate + 1.0
+        try:
+            while True:
+                time.sleep(_DRAIN_INTERVAL)
+                batch = link.buffer.take()
+                if link.dead is not None:
+                    self._write_rows(writer, state, batch, pendulum, limits, check=False)
+                    raise link.disconnected()
+                now = time.monotonic()
+                if not len(batch):
+                    if now - last_data > LINK_TIMEOUT:
+                        link._die(f"no samples for {now - last_data:.1f} s during a capture")
+                        raise link.disconnected()
+                    if now > deadline:
+                        break  # the last samples were lost on the wire
+                    continue
+                last_data = now
+                trip = self._write_rows(writer, state, batch, pendulum, limits, check=True)
+                if trip is not None:
+                    return self._tripped(link, writer, state, trip)
+                if state.last_seq >= steps:
+                    break
+        finally:
+            if link.dead is None and not link.closed:
+                try:
+                    link.request(lambda s: P.StopStream(s))
+                except RigError:
+                    pass
+        state.finish()
+        lost = state.lost
+        changes: dict[str, Any] = {}
+        if lost:
+            changes["frames_lost"] = lost
+            changes["gaps"] = state.gaps_text()
+        errors = link.decoder.errors - errors0
+        if errors or link.buffer.dropped - dropped0:
+            changes["link_errors"] = (f"{errors} corrupt frames dropped, "
+                                      f"{link.buffer.dropped - dropped0} samples dropped by "
+                                      "the host buffer")
+        if changes:
+            writer.update_meta(**changes)
+        file = writer.close()
+        return load_recording(file)
+
+    def _write_rows(self, writer: RecordingWriter, state: _StreamState, batch: np.ndarray,
+                    pendulum: bool, limits: dict[str, Any], *, check: bool) -> str | None:
+        """Convert, check and append a batch; return a trip description or None."""
+        batch = state.accept(batch)
+        if not len(batch):
+            return None
+        theta1 = batch["arm_counts"] * self._arm_step
+        theta2 = batch["pendulum_counts"] * self._pend_step
+        w1 = batch["arm_velocity"].astype(np.float64)
+        w2 = batch["pendulum_velocity"].astype(np.float64)
+        u = batch["voltage"].astype(np.float64)
+        faults = batch["faults"].astype(np.int64)
+        t = state.times(batch)
+        trip_at = None
+        trip = None
+        if check:
+            latched = (faults & int(P.LATCHING_FAULTS)) != 0
+            host = _host_violations(theta1, w1, w2, u, faults, limits, self._arm_step)
+            bad = latched | (host != "")
+            if bad.any():
+                trip_at = int(np.argmax(bad))
+                if latched[trip_at]:
+                    flags = int(faults[trip_at]) & int(P.LATCHING_FAULTS)
+                    self._faults = P.Fault(flags)
+                    trip = f"rig:{flags}"
+                else:
+                    trip = f"host:{host[trip_at]}"
+                state.trip_time = float(t[trip_at])
+                state.trip_values = (float(theta1[trip_at]), float(w1[trip_at]),
+                                     float(w2[trip_at]), float(u[trip_at]))
+        n = len(batch) if trip_at is None else trip_at + 1
+        if pendulum:
+            rows = np.column_stack([t, theta1, theta2, w1, w2, u])[:n]
+        else:
+            rows = np.column_stack([t, theta1, w1, u])[:n]
+        writer.extend(rows)
+        state.last_seq = int(batch["seq"][n - 1])
+        return trip
+
+    def _tripped(self, link: _Link, writer: RecordingWriter, state: _StreamState,
+                 trip: str) -> Recording:
+        source, what = trip.split(":", 1)
+        if source == "host":  # the firmware did not act: stop the rig from here
+            link.emergency_zero()
+            self._on = False
+            self._voltage_source = 0.0
+        self.stop()
+        th1, w1, w2, u = state.trip_values
+        at = f"t = {state.trip_time:.3f} s"
+        state_text = (f"theta1 = {th1:.3f} rad, theta1_dot = {w1:.2f} rad/s, theta2_dot = "
+                      f"{w2:.2f} rad/s, u = {u:.3f} V")
+        if source == "rig":
+            flags = int(what)
+            fault_text = _fault_names(flags)
+            first = writer.rows <= 1
+            message = (f"the rig {'has the latched fault' if first else 'tripped'} "
+                       f"{fault_text} at {at} ({state_text}): motor at 0 V, controller off. "
+                       f"{_fault_advice(flags)[0].upper() + _fault_advice(flags)[1:]}, then "
+                       "call rig.reset_fault()")
+            changes = {"faults": fault_text}
+        else:
+            flags = 0
+            message = (f"host-side trip at {at}: {what} ({state_text}), but the rig did not "
+                       "trip: its firmware does not enforce the limits. The host switched the "
+                       "controller off and sent 0 V; fix the firmware before going on")
+            changes = {"faults": f"host trip: {what}"}
+        if writer.rows < 2:  # nothing to keep: a recording needs 2 rows
+            writer.abort()
+            writer.path.unlink(missing_ok=True)
+            raise RigFault(message + " (nothing was recorded)", faults=flags,
+                           host_trip=what if source == "host" else None)
+        state.finish(tripped=True)
+        if state.lost:
+            changes.update(frames_lost=state.lost, gaps=state.gaps_text())
+        writer.update_meta(incomplete=True, **changes)
+        file = writer.close()
+        recording = load_recording(file)
+        raise RigFault(f"{message}. The {writer.rows} samples up to the trip are saved in "
+                       f"{file} (marked incomplete)", faults=flags,
+                       host_trip=what if source == "host" else None, path=file,
+                       recording=recording)
+
+    def _run_capture(self, duration: float, start: Any, trial: int) -> pd.DataFrame:
+        # the Rig hook; SerialRig.capture does the work (it needs the file from the start)
+        self._trial = trial - 1
+        return self.capture(duration, start=start).frame
+
+
+def _host_violations(theta1, w1, w2, u, faults, limits, step) -> np.ndarray:
+    """Per sample: what exceeds a limit without the rig having tripped for it ("" if fine)."""
+    out = np.full(len(theta1), "", dtype=object)
+    checks = (
+        (np.abs(theta1) > limits["arm_angle_limit"] + step, P.Fault.ARM_ANGLE,
+         f"|theta1| beyond the arm angle limit {limits['arm_angle_limit']:g} rad"),
+        (np.abs(w1) > limits["arm_speed_limit"] * _SPEED_TOLERANCE, P.Fault.ARM_SPEED,
+         f"|theta1_dot| beyond the arm speed limit {limits['arm_speed_limit']:g} rad/s"),
+        (np.abs(w2) > limits["pendulum_speed_limit"] * _SPEED_TOLERANCE, P.Fault.PENDULUM_SPEED,
+         f"|theta2_dot| beyond the pendulum speed limit {limits['pendulum_speed_limit']:g} "
+         "rad/s"),
+        (np.abs(u) > limits["voltage_clamp"] + _VOLT_TOLERANCE, 0,
+         f"|u| beyond the voltage clamp {limits['voltage_clamp']:g} V"),
+    )
+    for bad, flag, text in checks:
+        bad = bad & ((faults & int(flag)) == 0) if flag else bad
+        out[bad & (out == "")] = text
+    return out
+
+
+class _StreamState:
+    """Sequence numbers, gaps and the time base of one capture's stream."""
+
+    def __init__(self, *, steps: int, period_us: float) -> None:
+        self.steps = steps
+        self.period_us = period_us
+        self.last_seq = -1
+        self.received = 0
+        self.gaps: list[tuple[int, int]] = []  # (first missing seq, how many)
+        self.lost = 0
+        self.ignored = 0
+        self._t_prev_raw: int | None = None
+        self._t_abs = 0
+        self._t_ref = 0.0
+        self.trip_time = math.nan
+        self.trip_values = (math.nan,) * 4
+
+    def accept(self, batch: np.ndarray) -> np.ndarray:
+        """Rows in order with new sequence numbers up to ``steps``; count the gaps."""
+        seq = batch["seq"].astype(np.int64)
+        keep = seq <= self.steps
+        prev = np.concatenate([[self.last_seq], seq[:-1]])
+        keep &= seq > np.maximum.accumulate(prev)  # never a repeated or older sample
+        self.ignored += int((~keep & (seq <= self.steps)).sum())
+        batch = batch[keep]
+        if not len(batch):
+            return batch
+        seq = batch["seq"].astype(np.int64)
+        jumps = np.diff(np.concatenate([[self.last_seq if self.received else -1], seq]))
+        for i in np.flatnonzero(jumps > 1):
+            self.gaps.append((int(seq[i] - jumps[i] + 1), int(jumps[i] - 1)))
+            self.lost += int(jumps[i] - 1)
+        self.received += len(batch)
+        return batch
+
+    def times(self, batch: np.ndarray) -> np.ndarray:
+        """Time since seq 0 on the rig's clock (t_us unwrapped), s."""
+        raw = batch["t_us"].astype(np.int64)
+        if self._t_prev_raw is None:
+            self._t_prev_raw = int(raw[0])
+            self._t_abs = int(raw[0])
+            self._t_ref = raw[0] - batch["seq"][0] * self.period_us
+        steps = np.diff(np.concatenate([[self._t_prev_raw], raw])) % (1 << 32)
+        absolute = self._t_abs + np.cumsum(steps)
+        self._t_prev_raw = int(raw[-1])
+        self._t_abs = int(absolute[-1])
+        return (absolute - self._t_ref) / 1e6
+
+    def finish(self, *, tripped: bool = False) -> None:
+        """Count the samples missing at the end (unless the capture stopped at a trip)."""
+        if not tripped and self.last_seq < self.steps:
+            missing = self.steps - self.last_seq
+            self.gaps.append((self.last_seq + 1, missing))
+            self.lost += missing
+            self.last_seq = self.steps
+
+    def gaps_text(self, limit: int = 20) -> str:
+        """``"N gaps: seq 120 (2 lost, t = 0.120 s), ..."``."""
+        parts = [f"seq {s} ({n} lost, t = {s * self.period_us / 1e6:.3f} s)"
+                 for s, n in self.gaps[:limit]]
+        more = f", ... {len(self.gaps) - limit} more" if len(self.gaps) > limit else ""
+        return f"{len(self.gaps)} gap(s): " + ", ".join(parts) + more
+
+
+def _load_partial(path: Path) -> Recording | None:
+    try:
+        return load_recording(path, allow_incomplete=True)
+    except (RecordingError, OSError):
+        return None  # fewer than 2 rows
+
+
+def open_serial_rig(resource: str, **options: Any) -> SerialRig:
+    """Open the real rig on a serial port (the back end of ``open_rig("serial://PORT")``).
+
+    Parameters
+    ----------
+    resource : str
+        The port: ``"/dev/ttyACM0"`` (from ``serial:///dev/ttyACM0``), ``"COM3"``.
+    **options
+        See :data:`SERIAL_OPTIONS` (``voltage_clamp``, limits, ``watchdog_timeout``,
+        ``decimation``, ``recordings``, ``l1``, set-up options).
+
+    Returns
+    -------
+    SerialRig
+
+    Raises
+    ------
+    PortBusy
+        Another process (another kernel) holds the port; the message names it.
+    RigError
+        The port cannot be opened, or no valid HELLO_REPLY within 3 s.
+    ValueError
+        A bad option (named), or a clamp above the rig's ``max_voltage``.
+    """
+    if not isinstance(resource, str) or not resource.strip():
+        raise ValueError("serial:// needs a port, e.g. serial:///dev/ttyACM0 or serial://COM3")
+    return SerialRig(resource, **options)
