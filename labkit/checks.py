@@ -622,3 +622,147 @@ def voltage_limited_poles(poles, p, *, tilt: float = 0.1, settling_max: float = 
         f"{_fmt_poles(ev.poles, 2)}: peak {run['peak_voltage']:.2f} V from {tilt:g} rad, settles in "
         f"{run['settling_time']:.2f} s",
     )
+
+
+# ------------------------------------------------------------ model verification (notebook 02)
+
+__all__ += ["prediction_linearization", "linear_validity_limit", "largest_discrepancy"]
+
+
+def _numeric_matrix(value, shape: tuple[int, int], what: str) -> np.ndarray:
+    try:
+        if isinstance(value, sp.MatrixBase):
+            value = [[float(v) for v in row] for row in value.tolist()]
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise AnswerError(f"{what} must be a {shape[0]}x{shape[1]} array of numbers, got "
+                          f"{type(value).__name__}") from None
+    if arr.shape != shape:
+        if shape[1] == 1 and arr.shape in ((shape[0],), (1, shape[0])):
+            arr = arr.reshape(shape)
+        else:
+            raise AnswerError(f"{what} must have shape {shape}, yours has shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise AnswerError(f"{what} contains NaN or infinite entries (a division by zero?)")
+    return arr
+
+
+def prediction_linearization(A, B, p) -> CheckResult:
+    """Check the numeric pendulum-down model ``x_dot = A x + B u`` used for prediction.
+
+    Parameters
+    ----------
+    A : array_like, shape (4, 4)
+    B : array_like, shape (4, 1)
+        For the computer output ``u`` in V (``B = Km B_tau``, errata item 4), state
+        ``[theta1, theta2, theta1_dot, theta2_dot]`` about hanging (``theta2 = 0``).
+    p : labkit.params.PendulumParams
+        The identified parameters the matrices are evaluated at.
+    """
+    from .model import linearize
+
+    name = "pendulum-down model for prediction"
+    if _unanswered(A) or _unanswered(B):
+        return CheckResult(name, "unanswered", "not answered yet: fill in A_pred and B_pred")
+    A = _numeric_matrix(A, (4, 4), "A_pred")
+    B = _numeric_matrix(B, (4, 1), "B_pred")
+    A0, B0 = linearize(p, "down", input="voltage")
+    A_up, B_up = linearize(p, "up", input="voltage")
+
+    def same(x, y):
+        return np.allclose(x, y, rtol=1e-6, atol=1e-12 * max(1.0, float(np.abs(y).max())))
+
+    a_ok, b_ok = same(A, A0), same(B, B0)
+    if a_ok and b_ok:
+        return CheckResult(name, "correct", "A_pred and B_pred are the down model at p")
+    if same(A, A_up) and (same(B, B_up) or same(B, B_up / p.Km)):
+        raise AnswerError("this is the UPRIGHT linearization (eq. (16)); about hanging "
+                          "cos(theta2) = +1 and sin(theta2) = theta2")
+    if a_ok and same(B, B0 / p.Km):
+        raise AnswerError("B_pred is for the torque input tau; the rig's input is the computer "
+                          "output u in V, tau = Km u (errata item 4): multiply by Km")
+    undamped = p.with_(b1=0.0, b2=0.0)
+    if same(A, linearize(undamped, "down")[0]) and not a_ok:
+        raise AnswerError("A_pred has no damping terms: keep b1 and b2 (eq. (11))")
+    wrong = []
+    for (mat, truth, what) in ((A, A0, "A_pred"), (B, B0, "B_pred")):
+        for idx in np.ndindex(*truth.shape):
+            got, want = mat[idx], truth[idx]
+            if np.isclose(got, want, rtol=1e-6, atol=1e-12 * max(1.0, abs(want))):
+                continue
+            if want != 0 and np.isclose(got, -want, rtol=1e-6):
+                wrong.append(f"{what}[{idx[0]}, {idx[1]}] has the wrong sign")
+            elif want != 0 and np.isclose(got, want, rtol=1e-2):
+                wrong.append(f"{what}[{idx[0]}, {idx[1]}] is close but not equal (rounded?)")
+            else:
+                wrong.append(f"{what}[{idx[0]}, {idx[1]}] is wrong")
+    shown = "; ".join(wrong[:4]) + (f"; and {len(wrong) - 4} more" if len(wrong) > 4 else "")
+    raise AnswerError(f"{len(wrong)} wrong entr{'y' if len(wrong) == 1 else 'ies'}: {shown} "
+                      "(indices count from 0; use the identified p, SI units)")
+
+
+def linear_validity_limit(answer, angles, fits, *, threshold: float) -> CheckResult:
+    """Check the largest initial angle up to which the linear model keeps a given fit.
+
+    Parameters
+    ----------
+    answer : float
+        The student's angle, rad: one of ``angles``.
+    angles : array_like
+        The initial angles of the sweep, rad, increasing.
+    fits : array_like
+        The linear model's fit (%) at each angle.
+    threshold : float
+        The fit (%) the exercise asks for.
+    """
+    name = f"where the linear model stops reaching {threshold:g} % fit"
+    if _unanswered(answer):
+        return CheckResult(name, "unanswered", "not answered yet: set angle_limit")
+    got = _nominal(answer, "angle_limit")
+    angles = np.asarray(angles, dtype=float)
+    fits = np.asarray(fits, dtype=float)
+    ok = fits >= threshold
+    if not ok[0]:
+        raise AnswerError(f"even the smallest angle of the sweep misses {threshold:g} %: the "
+                          "sweep does not bracket the limit")
+    last = int(np.argmin(ok)) - 1 if not ok.all() else ok.size - 1
+    want = float(angles[last])
+    if np.isclose(got, want, rtol=1e-9, atol=1e-12):
+        return CheckResult(name, "correct", f"up to {want:g} rad ({np.degrees(want):.0f} deg)")
+    if np.isclose(got, np.degrees(want), rtol=1e-6):
+        raise AnswerError("that is in degrees; give the angle in rad as in the sweep")
+    near = np.isclose(angles, got, rtol=1e-9, atol=1e-12)
+    if not near.any():
+        raise AnswerError("angle_limit must be one of the sweep's initial angles (rad)")
+    i = int(np.flatnonzero(near)[0])
+    if fits[i] < threshold:
+        raise AnswerError(f"at {got:g} rad the linear model reaches only {fits[i]:.1f} %: "
+                          "below the threshold")
+    raise AnswerError(f"the linear model still reaches {threshold:g} % above {got:g} rad: look "
+                      "for the last angle before the fit first drops below it")
+
+
+def largest_discrepancy(answer, gains) -> CheckResult:
+    """Check which effect, once modelled, improves a prediction most.
+
+    Parameters
+    ----------
+    answer : str
+        The student's choice: a key of ``gains``.
+    gains : dict of str to float
+        Effect to the rise of the fit (percentage points) when it is added to the model (or
+        removed from the rig), computed in the notebook.
+    """
+    name = "the largest discrepancy between theory and experiment"
+    if _unanswered(answer):
+        return CheckResult(name, "unanswered", "not answered yet: set main_discrepancy")
+    options = ", ".join(map(repr, gains))
+    if not isinstance(answer, str) or answer.strip() not in gains:
+        raise AnswerError(f"main_discrepancy must be one of {options}, got {answer!r}")
+    answer = answer.strip()
+    best = max(gains, key=gains.get)
+    if answer == best:
+        return CheckResult(name, "correct",
+                           f"{answer}: {gains[answer]:+.1f} points of fit when modelled")
+    raise AnswerError(f"modelling {answer!r} gains {gains[answer]:+.1f} points; another effect "
+                      "gains more: read the attribution table")

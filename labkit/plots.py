@@ -338,3 +338,90 @@ def decay_envelope(axes, turning_points, *, unit: str = "rad"):
 
 
 __all__ += ["oscillation_fit", "identification_lines", "decay_envelope"]
+
+
+# ------------------------------------------------------------- model verification (issue 6)
+
+#: Styles of the traces of a model-verification overlay.
+VERIFICATION_STYLES = {
+    "measured": {"color": "0.35", "lw": 0, "marker": ".", "ms": 1.5},
+    "linear": {"color": "C0", "lw": 1.2, "ls": "--"},
+    "nonlinear": {"color": "C3", "lw": 1.2},
+}
+
+
+def prediction_overlay(axes, recording, predictions, *, channels=("theta1", "theta2"),
+                       title=None):
+    """A recording against its predictions (handout section 2.2), one axes per channel.
+
+    Parameters
+    ----------
+    axes : sequence of matplotlib.axes.Axes
+        One per channel.
+    recording : labkit.data.Recording
+        The measurement, drawn as dots.
+    predictions : dict of str to pandas.DataFrame
+        Label to prediction at the recording's time stamps
+        (:func:`labkit.simulate.predict_recording`); labels ``"linear"`` and ``"nonlinear"``
+        get the styles of :data:`VERIFICATION_STYLES`, others the next colours.
+    channels : sequence of str, optional
+        Columns to show (default the two angles).
+    title : str, optional
+        Title of the first axes.
+
+    Returns
+    -------
+    list of matplotlib artists
+    """
+    units = {"theta1": "rad", "theta2": "rad", "theta1_dot": "rad/s", "theta2_dot": "rad/s",
+             "u": "V"}
+    frame = recording.frame
+    artists = []
+    for ax, ch in zip(axes, channels, strict=True):
+        artists += ax.plot(frame["t"], frame[ch], label="measured",
+                           **VERIFICATION_STYLES["measured"])
+        for i, (label, pred) in enumerate(predictions.items()):
+            style = VERIFICATION_STYLES.get(label, {"color": f"C{i + 4}", "lw": 1.0})
+            artists += ax.plot(pred["t"], pred[ch], label=label, **style)
+        ax.set_ylabel(f"{ch} ({units.get(ch, '')})")
+    axes[-1].set_xlabel("t (s)")
+    axes[0].legend(loc="upper right", fontsize="small", markerscale=6)
+    if title is not None:
+        axes[0].set_title(title, fontsize="medium")
+    return artists
+
+
+def fit_versus_angle(ax, angles, fits, *, threshold=None, channel="theta2"):
+    """Prediction fit (NRMSE %) against the initial angle: where a model stops being valid.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    angles : array_like
+        Initial pendulum angles, rad.
+    fits : dict of str to array_like
+        Label to fit percentages (:func:`labkit.fitting.fit_percent`), one per angle.
+    threshold : float, optional
+        Draw a horizontal line at this fit, %.
+    channel : str, optional
+        Name of the channel the fits are of, for the axis label.
+
+    Returns
+    -------
+    list of matplotlib artists
+    """
+    artists = []
+    for i, (label, f) in enumerate(fits.items()):
+        style = VERIFICATION_STYLES.get(label, {"color": f"C{i + 4}", "lw": 1.2})
+        style = {k: v for k, v in style.items() if k not in ("ms", "marker")}
+        artists += ax.plot(angles, f, marker="o", ms=4, label=label, **style)
+    if threshold is not None:
+        artists.append(ax.axhline(threshold, color="0.5", lw=0.8, ls=":",
+                                  label=f"{threshold:g} % fit"))
+    ax.set_xlabel("initial pendulum angle theta2(0) (rad)")
+    ax.set_ylabel(f"fit of {channel} (NRMSE %)")
+    ax.legend(loc="lower left", fontsize="small")
+    return artists
+
+
+__all__ += ["prediction_overlay", "fit_versus_angle", "VERIFICATION_STYLES"]

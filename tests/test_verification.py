@@ -330,3 +330,45 @@ def test_compare_modes_recovers_frequency_and_decay():
     assert math.isnan(modes.loc["flat", "omega_d"])
     assert modes.loc["flat", "note"]
     assert isinstance(modes, pd.DataFrame)
+
+
+# ----------------------------------------------------------------- notebook 02 checks
+
+
+def test_prediction_linearization_check_diagnoses_mistakes():
+    from labkit import checks
+
+    A, B = model.linearize(P, "down", input="voltage")
+    assert checks.prediction_linearization(A, B, P)
+    assert not checks.prediction_linearization(..., B, P)
+    with pytest.raises(checks.AnswerError, match="torque"):
+        checks.prediction_linearization(A, B / P.Km, P)
+    with pytest.raises(checks.AnswerError, match="UPRIGHT"):
+        checks.prediction_linearization(*model.linearize(P, "up", input="voltage"), P)
+    bad = A.copy()
+    bad[2, 1] = -bad[2, 1]
+    with pytest.raises(checks.AnswerError, match=r"A_pred\[2, 1\] has the wrong sign"):
+        checks.prediction_linearization(bad, B, P)
+    with pytest.raises(checks.AnswerError, match="shape"):
+        checks.prediction_linearization(A[:3], B, P)
+
+
+def test_linear_validity_limit_and_largest_discrepancy_checks():
+    from labkit import checks
+
+    angles = [0.05, 0.1, 0.15, 0.2, 0.3]
+    fits = [99.0, 97.0, 93.0, 89.0, 91.0]  # a later recovery does not extend the range
+    assert checks.linear_validity_limit(0.15, angles, fits, threshold=90.0)
+    assert not checks.linear_validity_limit(..., angles, fits, threshold=90.0)
+    with pytest.raises(checks.AnswerError, match="below the threshold"):
+        checks.linear_validity_limit(0.2, angles, fits, threshold=90.0)
+    with pytest.raises(checks.AnswerError, match="still reaches"):
+        checks.linear_validity_limit(0.1, angles, fits, threshold=90.0)
+    with pytest.raises(checks.AnswerError, match="degrees"):
+        checks.linear_validity_limit(math.degrees(0.15), angles, fits, threshold=90.0)
+    gains = {"distributed inertia": 27.4, "arm friction": 21.6, "loop delay": 0.5}
+    assert checks.largest_discrepancy("distributed inertia", gains)
+    with pytest.raises(checks.AnswerError, match="another effect"):
+        checks.largest_discrepancy("arm friction", gains)
+    with pytest.raises(checks.AnswerError, match="one of"):
+        checks.largest_discrepancy("gremlins", gains)
