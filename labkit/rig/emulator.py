@@ -185,6 +185,7 @@ class Firmware:
         self.now_us = 0
         self.last_rx_us = 0
         self._wd_expired = True  # no host yet: the watchdog has nothing to guard
+        self.watchdog_expired_us: int | None = None  # device time of the last expiry
         self.counters = {"rx_frames": 0, "rx_dropped": 0, "naks": 0, "samples": 0,
                          "watchdog_expiries": 0, "trips": 0, "sessions": 0}
         self.on_stream_start: Callable[[], None] | None = None
@@ -234,7 +235,8 @@ class Firmware:
             "clamp": self.clamp, **self.limits, "watchdog_timeout": self.watchdog_timeout,
             "streaming": self.streaming, "faults": int(self.faults),
             "fault_names": _cause_text(self.faults), "estop": self.estop,
-            "last_rx_us": self.last_rx_us, **self.counters,
+            "last_rx_us": self.last_rx_us, "watchdog_expired_us": self.watchdog_expired_us,
+            **self.counters,
         }
 
     # ---------------------------------------------------------------------- receive
@@ -458,6 +460,7 @@ class Firmware:
         if not self._wd_expired and now_us - self.last_rx_us > self.watchdog_timeout * 1e6:
             self._wd_expired = True
             self.counters["watchdog_expiries"] += 1
+            self.watchdog_expired_us = now_us
             if self._output_enabled():
                 self.faults |= P.Fault.WATCHDOG
             self._log(f"watchdog: no frame for {(now_us - self.last_rx_us) / 1e3:.0f} ms at "

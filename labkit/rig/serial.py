@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import atexit
 import collections
+import functools
 import getpass
 import json
 import math
@@ -720,6 +721,18 @@ def _real(value: Any, what: str, unit: str) -> float:
     return float(value)
 
 
+def _zero_on_error(method: Callable[..., Any]) -> Callable[..., Any]:
+    """Any exception out of ``method`` leaves the motor at 0 V with the controller off."""
+    @functools.wraps(method)
+    def guarded(self: SerialRig, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(self, *args, **kwargs)
+        except BaseException:
+            self.stop()
+            raise
+    return guarded
+
+
 class SerialRig(Rig):
     """The real rig behind ``open_rig("serial://PORT")``; see :class:`labkit.rig.Rig`.
 
@@ -815,13 +828,6 @@ class SerialRig(Rig):
         self._send(lambda s: P.SetGains(s, g["Kp1"], g["Kp2"], g["Kd1"], g["Kd2"], ref),
                    "SET_GAINS")
 
-    def _guarded(self, action: Callable[[], Any]) -> Any:
-        try:
-            return action()
-        except BaseException:
-            self.stop()
-            raise
-
     def reconnect(self, port: str | None = None) -> None:
         """Open the link again (after :class:`RigDisconnected`, or to start a new session).
 
@@ -906,6 +912,7 @@ class SerialRig(Rig):
                 " V)")
 
     # ------------------------------------------------------------------- commands
+    @_zero_on_error
     def set_gains(self, *, Kp1: float = 0.0, Kp2: float = 0.0, Kd1: float = 0.0,
                   Kd2: float = 0.0) -> None:
         """Set the four gains of the PD law, handout eq. (17), on the rig (V/rad, V s/rad);
@@ -913,26 +920,25 @@ class SerialRig(Rig):
         self._live()
         before = self._gains
         super().set_gains(Kp1=Kp1, Kp2=Kp2, Kd1=Kd1, Kd2=Kd2)
+        try:
+            self._send_gains()
+        except BaseException:
+            self._gains = before
+            raise
 
-        def send() -> None:
-            try:
-                self._send_gains()
-            except BaseException:
-                self._gains = before
-                raise
-        self._guarded(send)
-
+    @_zero_on_error
     def controller_on(self) -> None:
         """Start the PD law on the rig (:class:`RigFault` while a fault is latched)."""
-        self._guarded(lambda: self._send(lambda s: P.SetController(s, True), "controller on"))
+        self._send(lambda s: P.SetController(s, True), "controller on")
         super().controller_on()
 
+    @_zero_on_error
     def controller_off(self) -> None:
         """Stop the PD law on the rig."""
-        self._guarded(lambda: self._send(lambda s: P.SetController(s, False),
-                                         "controller off"))
+        self._send(lambda s: P.SetController(s, False), "controller off")
         super().controller_off()
 
+    @_zero_on_error
     def set_voltage(self, u: float | Callable[[float], float]) -> None:
         """Set the open-loop voltage ``u_ff`` (V), clamped here to the voltage clamp too.
 
@@ -957,16 +963,18 @@ class SerialRig(Rig):
         clamp = self._opts["voltage_clamp"]
         u = min(max(u, -clamp), clamp)  # the host enforces the clamp too
         super().set_voltage(u)
-        self._guarded(lambda: self._send(lambda s: P.SetVoltage(s, u), f"{u:g} V"))
+        self._send(lambda s: P.SetVoltage(s, u), f"{u:g} V")
 
+    @_zero_on_error
     def configure(self, **changes: Any) -> None:
         """As :meth:`labkit.rig.Rig.configure`; a new ``theta2_reference`` is sent to the
         rig with the gains. The other items describe the hardware (metadata only)."""
         before = self._config["theta2_reference"]
         super().configure(**changes)
         if self._link is not None and self._config["theta2_reference"] != before:
-            self._guarded(self._send_gains)
+            self._send_gains()
 
+    @_zero_on_error
     def zero_encoders(self, *, arm: bool = True, pendulum: bool = True) -> None:
         """Make the present positions 0 counts (the pendulum must hang at rest).
 
@@ -978,9 +986,9 @@ class SerialRig(Rig):
         if self._on:
             raise RigError("zero_encoders() with the controller on would make the PD law "
                            "jump; call controller_off() first")
-        self._guarded(lambda: self._send(lambda s: P.ZeroEncoders(s, bool(arm), bool(pendulum)),
-                                         "ZERO_ENCODERS"))
+        self._send(lambda s: P.ZeroEncoders(s, bool(arm), bool(pendulum)), "ZERO_ENCODERS")
 
+    @_zero_on_error
     def reset_fault(self) -> None:
         """Clear latched faults whose cause is gone; the controller stays off, ``u_ff = 0``.
 
@@ -1001,6 +1009,7 @@ class SerialRig(Rig):
         _check_reply(reply, "RESET_FAULT")
         self._faults = P.Fault(0)
 
+    @_zero_on_error
     def ping(self) -> float:
         """Round-trip time of one PING to the rig and its ACK, s."""
         link = self._live()
@@ -1058,6 +1067,7 @@ class SerialRig(Rig):
             **extra,
         )
 
+    @_zero_on_error
     def capture(self, duration: float, *, start: Any = None, experiment: str | None = None,
                 notes: str = "", path: str | os.PathLike | None = None) -> Recording:
         """Record the rig for ``duration`` seconds, writing the file as samples arrive.
@@ -1119,7 +1129,6 @@ class SerialRig(Rig):
             raise
         except BaseException as exc:
             writer.abort()
-            self.stop()
             if hasattr(exc, "add_note") and writer.rows:
                 exc.add_note(f"labkit: the {writer.rows} samples recorded so far are saved in "
                              f"{writer.path} (marked incomplete)")
