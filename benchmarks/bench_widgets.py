@@ -2,10 +2,10 @@
 
 One update is what a slider move costs the kernel: the design (pole placement), a 5 s
 nonlinear closed-loop simulation at 500 Hz with saturation and its metrics
-(:func:`labkit.design.evaluate`), the readout, and the redraw. The explorer is built with its
-real ipympl canvas; ``syncing_data_url`` is switched off as it is once a browser has connected,
-so the redraw includes the PNG diff ipympl would send (without a browser ipympl also re-encodes
-the whole figure for a static fallback on every update; that case is reported too).
+(:func:`labkit.design.evaluate`), the readout, the redraw (blitted, or a full draw when an axis
+limit changes) and the PNG of the changed pixels that the browser's draw request then makes the
+canvas send (called here as the browser would, with ``syncing_data_url`` off as once a browser
+has connected). Without a browser (nbval) the PNG is never made; that case is reported too.
 
 The slider path is a user's: small steps of every pole slider and of the tilt, back and forth,
 and a switch to gain mode with moves of the gains. Targets (the issue): median under 50 ms,
@@ -61,17 +61,22 @@ def main() -> bool:
     ok = True
 
     ex = widgets.explorer(p, rig_url="sim://?student=class-rig")
-    ex.figure.canvas.syncing_data_url = False  # as with a connected browser
+    canvas = ex.figure.canvas
+    canvas.syncing_data_url = False  # as with a connected browser
+
+    def browser_fetch():  # the browser's draw request: the canvas sends the new pixels
+        canvas.handle_draw({"type": "draw"})
+
     moves = _moves(ex)
-    _time_moves(ex, moves[:5])  # warm-up (compiled code, caches)
+    _time_moves(ex, moves[:5], after=browser_fetch)  # warm-up (compiled code, caches)
     full0 = ex.full_draws
-    times = _time_moves(ex, moves)
+    times = _time_moves(ex, moves, after=browser_fetch)
     med, p95 = percentiles(times)
     detail = f"({len(times)} updates, {ex.full_draws - full0} full draws)"
     ok &= report("slider update, median (ms)", 1e3 * med, "< 50", med < 0.050, detail)
     ok &= report("slider update, 95th percentile (ms)", 1e3 * p95, "< 100", p95 < 0.100)
 
-    # without a browser (nbval, nbconvert): ipympl also re-encodes a full PNG per update
+    # without a browser (nbval, nbconvert): no PNG is made
     ex2 = widgets.explorer(p)
     _time_moves(ex2, moves[:5])
     med2, p952 = percentiles(_time_moves(ex2, moves))

@@ -605,8 +605,13 @@ def voltage_limited_poles(poles, p, *, tilt: float = 0.1, settling_max: float = 
     ev = design.evaluate(p, K, input="voltage", tilts=[tilt], u_max=u_max)
     run = ev.runs.iloc[0]
     if not run["stabilized"]:
-        raise AnswerError(f"from a tilt of {tilt:g} rad the nonlinear model with saturation does "
-                          "not recover with these poles")
+        x = ev.response.x[0]
+        phi = np.abs(np.pi - np.mod(np.pi - (x[:, 1] - np.pi), 2 * np.pi))
+        if np.all(np.isfinite(x)) and phi.max() < np.pi / 2:
+            raise AnswerError(f"from a tilt of {tilt:g} rad it is still moving after "
+                              f"{ev.response.t[-1]:g} s: the slowest poles are too slow")
+        raise AnswerError(f"from a tilt of {tilt:g} rad the nonlinear model with saturation falls "
+                          "over with these poles")
     if run["peak_voltage"] > u_max:
         raise AnswerError(f"from a tilt of {tilt:g} rad the controller asks for "
                           f"{run['peak_voltage']:.1f} V, more than the {u_max:g} V the rig can "
@@ -619,8 +624,8 @@ def voltage_limited_poles(poles, p, *, tilt: float = 0.1, settling_max: float = 
                           f"{settling_max:g} s or less: the slowest poles are too slow")
     return CheckResult(
         name, "correct",
-        f"{_fmt_poles(ev.poles, 2)}: peak {run['peak_voltage']:.2f} V from {tilt:g} rad, settles in "
-        f"{run['settling_time']:.2f} s",
+        f"{_fmt_poles(ev.poles, 2)}: peak {run['peak_voltage']:.2f} V from {tilt:g} rad, "
+        f"settles in {run['settling_time']:.2f} s",
     )
 
 

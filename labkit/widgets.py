@@ -25,7 +25,10 @@ only: the kernel's global backend stays inline, so the notebook's other plots st
 A slider update changes the lines in place and blits them onto a cached background (the axes,
 ticks and labels are not redrawn), so the kernel pays a few milliseconds of drawing and one
 PNG diff instead of a full Agg draw (about 40-90 ms) or an inline re-render (about 90 ms); the
-axis limits snap to a 1-1.5-2-3-5-7 ladder and a full draw happens only when one changes.
+axis limits snap to a 1-1.5-2-3-5-7 ladder and a full draw happens only when one changes. The
+frame is sent when the browser asks for it (ipympl's draw request), never pushed: pushed
+images overtake each other in ipympl's front end, which then loses the full frame under the
+diffs.
 Under nbval (no browser) the same canvas renders a static PNG into the output and the
 callbacks run when a cell sets a slider value; the explorer's cell output is a widget view, so
 that cell is tagged ``nbval-ignore-output``. With ``canvas="agg"`` (headless tests and
@@ -305,6 +308,42 @@ def _wrap(a):
 # ------------------------------------------------------------------------------ the widget
 
 
+_IPYMPL: tuple = ()
+
+
+def _ipympl_classes():
+    """ipympl's canvas, made to send a frame the explorer has already drawn, and its manager.
+
+    The browser asks for a frame (a "draw" message) when it has shown the previous one;
+    ipympl's canvas then redraws the whole figure. When the explorer has blitted a frame into
+    the Agg buffer (``frame_ready``), this canvas sends that buffer instead (a PNG of the
+    changed pixels), so a slider move costs no full draw and frames stay in order.
+    """
+    global _IPYMPL
+    if not _IPYMPL:
+        import matplotlib
+
+        before = matplotlib.get_backend()
+        from ipympl.backend_nbagg import Canvas, FigureManager  # switches the global backend
+
+        if matplotlib.get_backend() != before:
+            matplotlib.use(before)  # keep the notebook's other figures inline
+
+        class BlitCanvas(Canvas):
+            frame_ready = False
+
+            def handle_draw(self, event):
+                if self.frame_ready:
+                    self.frame_ready = False
+                    self._png_is_old = True
+                    self.manager.refresh_all()
+                else:
+                    super().handle_draw(event)
+
+        _IPYMPL = (BlitCanvas, FigureManager)
+    return _IPYMPL
+
+
 def _canvas(fig, kind: str):
     if kind == "agg":
         from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -312,13 +351,7 @@ def _canvas(fig, kind: str):
         return FigureCanvasAgg(fig)
     if kind != "ipympl":
         raise ValueError(f"canvas must be 'ipympl' (notebooks) or 'agg' (headless), got {kind!r}")
-    import matplotlib
-
-    before = matplotlib.get_backend()
-    from ipympl.backend_nbagg import Canvas, FigureManager  # may switch the global backend
-
-    if matplotlib.get_backend() != before:
-        matplotlib.use(before)  # keep the notebook's other figures inline
+    Canvas, FigureManager = _ipympl_classes()
     canvas = Canvas(fig)
     canvas.toolbar_visible = False
     canvas.header_visible = False
@@ -366,8 +399,8 @@ class Explorer:
         self.full_draws = 0
 
         slider = {"continuous_update": True, "readout_format": ".2f",
-                  "style": {"description_width": "7em"},
-                  "layout": w.Layout(width="22em")}
+                  "style": {"description_width": "8.5em"},
+                  "layout": w.Layout(width="24em")}
         self.sliders = {
             "zeta1": w.FloatSlider(values["zeta1"], min=0.1, max=2.0, step=0.05,
                                    description="zeta1", **slider),
@@ -386,9 +419,11 @@ class Explorer:
                 **(slider | {"readout_format": ".3f"}))
         self.sliders["tilt_deg"] = w.FloatSlider(
             values["tilt_deg"], min=0.5, max=60.0, step=0.5, description="tilt (deg)", **slider)
-        self.mode = w.ToggleButtons(options=[("poles (zeta, omega)", "poles"),
-                                             ("gains Kp1..Kd2", "gains")],
-                                    value=values.get("mode", "poles"))
+        self.mode = w.ToggleButtons(options=[("pole pairs", "poles"), ("rig gains", "gains")],
+                                    value=values.get("mode", "poles"),
+                                    tooltips=["sliders zeta, omega drive the design",
+                                              "sliders Kp1..Kd2 are the design"],
+                                    style={"button_width": "7.5em"})
         self.button = w.Button(description="run on the rig", icon="play",
                                tooltip=f"capture {settings.t_final:g} s on {settings.rig_url}")
         self.readout = w.HTML()
@@ -482,7 +517,11 @@ class Explorer:
             canvas.restore_region(self._background)
             for a in self._animated:
                 a.axes.draw_artist(a)
-        canvas.blit(self.figure.bbox)  # ipympl: send the changed pixels
+        if hasattr(canvas, "frame_ready"):
+            # ipympl: the Agg buffer holds the new frame; ask the browser to fetch it (it asks
+            # back when it has shown the previous image, so frames never overtake each other)
+            canvas.frame_ready = True
+            canvas.draw_idle()
 
     # --------------------------------------------------------------- callbacks
     def values(self) -> dict[str, Any]:

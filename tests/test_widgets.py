@@ -149,7 +149,12 @@ def test_ipympl_canvas_keeps_the_global_backend():
         "from labkit import example_params, widgets\n"
         "ex = widgets.explorer(example_params(), t_final=1.0)\n"
         "assert matplotlib.get_backend() == 'agg', matplotlib.get_backend()\n"
-        "assert type(ex.figure.canvas).__module__ == 'ipympl.backend_nbagg'\n"
+        "from ipympl.backend_nbagg import Canvas\n"
+        "assert isinstance(ex.figure.canvas, Canvas)\n"
+        "ex.sliders['omega1'].value = 7.0\n"
+        "assert ex.figure.canvas.frame_ready\n"
+        "ex.figure.canvas.handle_draw({})\n"
+        "assert not ex.figure.canvas.frame_ready\n"
         "assert ex.widget.children[-1] is ex.figure.canvas\n"
         "assert plt.get_fignums() == []\n"
     )
