@@ -22,7 +22,7 @@ import serial
 
 from labkit.rig import open_rig
 from labkit.rig import protocol as P
-from labkit.rig.emulator import DEFAULT_LIMITS, Firmware
+from labkit.rig.emulator import DEFAULT_LIMITS, Emulator, Firmware
 
 RATE = 1000
 STEP = 2 * math.pi / 2048
@@ -414,3 +414,23 @@ def test_emulator_physics_is_the_simulated_rigs(process, tmp_path):
     other.controller_on()
     far = other.capture(2.0, start=(0.6, 0.3))
     assert np.abs(far.frame["theta2"] - got.frame["theta2"]).max() > 0.03  # the test can fail
+
+
+@pytest.mark.parametrize(("corrupt", "drop"), [(1.0, 0.0), (0.0, 1.0), (0.0, 0.0)])
+def test_wire_faults_hit_what_the_host_sends_too(corrupt, drop):
+    emu = Emulator({"rate": 1000}, corrupt_rate=corrupt, drop_rate=drop)
+    path = emu.open_pty()
+    try:
+        with serial.Serial(path, timeout=0.1) as port:
+            port.write(b"".join(P.encode(P.Ping(k)) for k in range(1, 11)))
+            port.flush()
+            time.sleep(0.05)
+            data = emu._read()
+        replies = [P.decode(f) for f in emu.fw.receive(data)]
+    finally:
+        emu.close()
+    if corrupt or drop:  # every frame hit: no valid command, so no reply at all
+        assert replies == [] and emu.fw.counters["rx_dropped"] >= 5
+        assert emu.wire["rx_corrupted" if corrupt else "rx_dropped_bytes"] == 10
+    else:
+        assert [r.seq for r in replies] == list(range(1, 11))
