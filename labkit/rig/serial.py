@@ -904,6 +904,22 @@ class SerialRig(Rig):
                 "pings": len(link.rtt), "rtt_median": float(np.median(rtt)),
                 "rtt_p99": float(np.percentile(rtt, 99)), "dead": link.dead}
 
+    def keepalive_round_trips(self, *, clear: bool = False) -> np.ndarray:
+        """Round-trip times (PING sent -> ACK received) of the keepalive PINGs so far, s.
+
+        Parameters
+        ----------
+        clear : bool, optional
+            Forget them afterwards (to measure the next stretch on its own).
+        """
+        link = self._link
+        if link is None:
+            return np.empty(0)
+        out = np.array(link.rtt, dtype=np.float64)
+        if clear:
+            link.rtt.clear()
+        return out
+
     def _source(self) -> str:
         i = self._info
         return (f"labkit serial rig {self._port} (device {i.device_id}, firmware "
