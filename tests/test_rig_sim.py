@@ -333,7 +333,8 @@ def test_exception_during_capture_stops_the_rig():
         ("sim://rig1", {}, ValueError, "sim:// takes no path"),
         ("usb://rig", {}, ValueError, "unknown rig URL scheme 'usb'.*sim://, serial://"),
         ("jdoe", {}, ValueError, "must look like 'sim://'"),
-        ("serial:///dev/ttyACM0", {}, NotImplementedError, r"labkit/rig/serial\.py"),
+        ("serial:///dev/no-such-rig", {}, RigError, "cannot open the serial port"),
+        ("serial://", {}, ValueError, "serial:// needs a port"),
     ],
 )
 def test_bad_urls_and_options_raise_clear_errors(url, options, error, match):

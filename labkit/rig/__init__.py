@@ -15,8 +15,10 @@ does any exception inside a rig method). URLs:
 - ``"sim://"`` (default): the simulated rig, :mod:`labkit.rig.sim`. Options as keywords or as
   a URL query, e.g. ``"sim://?student=jdoe&seed=3"``; see :data:`labkit.rig.sim.SIM_OPTIONS`.
 - ``"serial://PORT"``: the real rig over a serial port (``serial:///dev/ttyACM0``,
-  ``serial://COM3``). Its back end, ``labkit/rig/serial.py``, comes with a later issue; until
-  then this raises :class:`NotImplementedError`.
+  ``serial://COM3``), :mod:`labkit.rig.serial`; options in
+  :data:`labkit.rig.serial.SERIAL_OPTIONS`. Any firmware that speaks
+  ``labkit/rig/PROTOCOL.md`` will do (``docs/hardware.md``); without hardware, run the
+  firmware emulator ``python -m labkit.rig.emulator`` and open the device path it prints.
 
 Units everywhere: rad, rad/s, s, V; gains ``Kp`` in V/rad and ``Kd`` in V s/rad (handout
 eq. (17): ``u = -(Kp1 th1 + Kp2 th2 + Kd1 th1d + Kd2 th2d)``, torque ``tau = Km u``).
@@ -25,7 +27,6 @@ eq. (17): ``u = -(Kp1 th1 + Kp2 th2 + Kd1 th1d + Kd2 th2d)``, torque ``tau = Km 
 from __future__ import annotations
 
 import abc
-import importlib
 import math
 from collections.abc import Callable
 from numbers import Real
@@ -353,17 +354,9 @@ def _open_sim(resource: str, **options: Any) -> Rig:
 
 
 def _open_serial(resource: str, **options: Any) -> Rig:
-    try:
-        module = importlib.import_module(f"{__name__}.serial")
-    except ModuleNotFoundError as exc:
-        if exc.name != f"{__name__}.serial":
-            raise
-        raise NotImplementedError(
-            f"the real rig (serial://{resource}) is not supported yet: its back end, "
-            "labkit/rig/serial.py (serial protocol, watchdog, port lock), is a later labkit "
-            "issue. Use the simulated rig, open_rig('sim://'), meanwhile."
-        ) from None
-    return module.open_serial_rig(resource, **options)
+    from .serial import open_serial_rig
+
+    return open_serial_rig(resource, **options)
 
 
 #: URL scheme -> function ``(resource, **options) -> Rig``. A new back end registers here.
@@ -381,7 +374,9 @@ def open_rig(url: str = "sim://", **options: Any) -> Rig:
     **options
         Back-end options; for ``sim://`` see :data:`labkit.rig.sim.SIM_OPTIONS` (``student``,
         ``seed``, ``rate``, ``counts_per_rev``, ``noise``, ``velocity_filter``, ``delay``,
-        ``u_max``, ``pendulum``, ``m0``, ``r0``, ``theta2_reference``, ``arm_held``).
+        ``u_max``, ``pendulum``, ``m0``, ``r0``, ``theta2_reference``, ``arm_held``); for
+        ``serial://`` see :data:`labkit.rig.serial.SERIAL_OPTIONS` (``voltage_clamp``, the
+        trip limits, ``watchdog_timeout``, ``decimation``, ``recordings``, ...).
 
     Returns
     -------
@@ -393,8 +388,9 @@ def open_rig(url: str = "sim://", **options: Any) -> Rig:
     ValueError
         Unknown scheme or option (the message lists the valid ones), a bad value, an option
         given twice.
-    NotImplementedError
-        ``serial://`` until the real-rig back end exists.
+    labkit.rig.RigError
+        ``serial://``: the port is busy (:class:`labkit.rig.serial.PortBusy`, naming the
+        holder), cannot be opened, or no rig answers the handshake.
     """
     if not isinstance(url, str) or "://" not in url:
         raise ValueError(
