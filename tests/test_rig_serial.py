@@ -153,6 +153,11 @@ def test_angles_use_the_counts_per_revolution_of_the_handshake(emulator, tmp_pat
     step = 2 * math.pi / 500
     assert rec.frame["theta1"].iloc[0] == step * round(1.0 / step)  # 80 counts
     assert rec.frame["theta2"].iloc[0] == step * round(0.5 / step)
+    with open_rig(emu.url, recordings=tmp_path, decimation=4) as rig:  # every 4th loop
+        assert rig.rate == 250.0
+        rec = rig.capture(0.1)
+    assert rec.rate == 250.0 and len(rec) == 26
+    np.testing.assert_array_equal(rec.t, np.arange(26) / 250)
 
 
 def test_default_file_names_never_overwrite(shared, tmp_path, monkeypatch):
@@ -365,10 +370,11 @@ def test_zero_volts_on_close_exception_sigint_and_exit(shared, procs, how):
             child.proc.send_signal(signal.SIGINT)
             assert child.line(timeout=10) == "interrupted"
         child.proc.wait(20)
-    time.sleep(0.4)  # past the watchdog timeout: the host is gone
+    # the host is gone: wait for the watchdog to expire (200 ms of the emulator's clock)
+    wait_for(lambda: shared.status()["watchdog_expiries"] > before["watchdog_expiries"],
+             what="the watchdog to expire")
     st = shared.status()
     assert st["u_ff"] == 0.0 and not st["controller"]
-    assert st["watchdog_expiries"] > before["watchdog_expiries"]
     if how == "crash":
         assert st["faults"] == WD  # what happens without the host's clean-up
         with open_rig(shared.url) as rig:

@@ -93,8 +93,9 @@ __all__ = [
 #: The host declares the link dead after this long without any byte from the rig, s
 #: (keepalive PINGs are answered every 50 ms, samples arrive at the loop rate).
 LINK_TIMEOUT = 1.0
-#: Attempts per command (each waits :data:`labkit.rig.protocol.REPLY_TIMEOUT`).
-COMMAND_ATTEMPTS = 5
+#: Attempts per command (each waits :data:`labkit.rig.protocol.REPLY_TIMEOUT`, so a rig
+#: that answers nothing for 1 s is declared lost, like :data:`LINK_TIMEOUT`).
+COMMAND_ATTEMPTS = 10
 #: Seconds between two passes of a capture over the sample buffer (each pass writes the new
 #: samples to the file).
 _DRAIN_INTERVAL = 0.02
@@ -285,11 +286,17 @@ class _PortLock:
     def __init__(self, port: str) -> None:
         self.port = port
         self.fd = -1
+        self.writable = False
         if fcntl is None:  # pragma: no cover - Windows opens ports exclusively
             return
         path = _lock_path(port)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+            writable = True
+        except PermissionError:  # another user's lock file: lock it, but cannot sign it
+            fd = os.open(path, os.O_RDONLY)
+            writable = False
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -302,8 +309,10 @@ class _PortLock:
         info = {"pid": os.getpid(), "program": " ".join(sys.argv)[:200] or sys.executable,
                 "user": _user(), "host": socket.gethostname(), "port": port,
                 "since": datetime.now(timezone.utc).isoformat(timespec="seconds")}  # noqa: UP017
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, json.dumps(info).encode("utf-8"), 0)
+        if writable:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, json.dumps(info).encode("utf-8"), 0)
+        self.writable = writable
         self.fd = fd
 
     def _busy_text(self, holder: dict[str, Any]) -> str:
@@ -322,7 +331,8 @@ class _PortLock:
     def release(self) -> None:
         if self.fd >= 0:
             try:
-                os.ftruncate(self.fd, 0)
+                if self.writable:
+                    os.ftruncate(self.fd, 0)
                 fcntl.flock(self.fd, fcntl.LOCK_UN)
             finally:
                 os.close(self.fd)
@@ -1162,8 +1172,9 @@ class SerialRig(Rig):
         pendulum = self._config["pendulum"]
         limits = self._opts
         last_data = time.monotonic()
-        # the host waits the capture's duration plus a margin for the last samples
-        deadline = last_data + steps / self._rate + 1.0
+        # a fallback only: the capture ends when a sample numbered >= steps arrives (also
+        # one past the end, if the last ones were lost), or on silence (LINK_TIMEOUT)
+        deadline = last_data + 2.0 * steps / self._rate + 2.0
         try:
             while True:
                 time.sleep(_DRAIN_INTERVAL)
@@ -1180,10 +1191,11 @@ class SerialRig(Rig):
                         break  # the last samples were lost on the wire
                     continue
                 last_data = now
+                newest = int(batch["seq"].max())
                 trip = self._write_rows(writer, state, batch, pendulum, limits, check=True)
                 if trip is not None:
                     return self._tripped(link, writer, state, trip)
-                if state.last_seq >= steps:
+                if newest >= steps:
                     break
         finally:
             if link.dead is None and not link.closed:
