@@ -69,7 +69,7 @@ def main() -> bool:
         expected = round(DURATION * RATE) + 1
         lost = rec.meta.get("frames_lost", 0)
         ok &= report("rows recorded of 60 s at 1 kHz", len(rec), f"== {expected}",
-                     len(rec) == expected)
+                     len(rec) == expected, f"({len(rec)} rows)")
         ok &= report("frames lost", lost, "== 0", lost == 0)
         errors = stats["bad_crc"] + stats["malformed"] + stats["oversized"]
         ok &= report("corrupt frames + host buffer drops", errors + stats["buffer_dropped"],

@@ -774,7 +774,7 @@ class SerialRig(Rig):
     # --------------------------------------------------------------- connection
     def _connect(self) -> P.HelloReply:
         o = self._opts
-        buffer = max(10_000, 10 * 65535 // o["decimation"])
+        buffer = 10 * 65535 // o["decimation"]  # 10 s at the fastest loop rate (u16 Hz)
         link = _Link(self._port, baudrate=o["baudrate"], buffer_samples=buffer)
         try:
             info = link.handshake()
@@ -1302,7 +1302,8 @@ class SerialRig(Rig):
                        recording=recording)
 
     def _run_capture(self, duration: float, start: Any, trial: int) -> pd.DataFrame:
-        # the Rig hook; SerialRig.capture does the work (it needs the file from the start)
+        # Rig.capture's hook, for completeness: SerialRig overrides capture() because the
+        # file must exist before the first sample arrives; undo Rig.capture's trial count
         self._trial = trial - 1
         return self.capture(duration, start=start).frame
 
