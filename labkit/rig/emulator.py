@@ -62,7 +62,6 @@ import struct
 import sys
 import threading
 import time
-import tty
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -606,6 +605,8 @@ class Emulator:
 
     def open_pty(self) -> str:
         """Create the pseudo-terminal; return the device path the host opens."""
+        import tty  # POSIX only; imported here so that the host driver imports anywhere
+
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)  # no echo, no line discipline: a binary link
         os.set_blocking(self.master, False)
