@@ -35,7 +35,7 @@ lab: $(STAMP)
 	$(VENV)/bin/jupyter lab --ServerApp.root_dir=notebooks $(ROOT_FLAG)
 
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -p no:cacheprovider
 	$(PY) -m pytest -p no:cacheprovider --nbval --nbval-sanitize-with tests/nbval_sanitize.cfg solutions
 	$(PY) -m pytest -p no:cacheprovider --nbval-lax notebooks
 
