@@ -359,9 +359,22 @@ def pendulum_damping(b2) -> CheckResult:
 # ------------------------------------------------------- notebook 01: system identification
 
 
-def _nominal(value, what: str) -> float:
-    """A number (float, int, NumPy scalar or ufloat) as a float, or an AnswerError."""
+def _nominal(value, what: str, array_hint: str = "") -> float:
+    """A number (float, int, NumPy scalar, size-1 array or ufloat) as a float, or an AnswerError.
+
+    ``array_hint`` is added to the message for an array of several numbers (e.g. "average
+    the trials").
+    """
+    if isinstance(value, np.ndarray | list | tuple):
+        arr = np.asarray(value, dtype=object)
+        if arr.size != 1:
+            raise AnswerError(f"{what} must be one number, got {arr.size} of them"
+                              + (f": {array_hint}" if array_hint else ""))
+        value = arr.reshape(-1)[0]
     value = getattr(value, "nominal_value", value)
+    if isinstance(value, str | bytes):
+        raise AnswerError(f"{what} must be a number, got the text {value!r}: compute it from the "
+                          "variables instead of typing it in quotes")
     if isinstance(value, bool) or isinstance(value, sp.Basic) and value.free_symbols:
         raise AnswerError(f"{what} must be a number computed from the data, got {value!r}")
     try:
@@ -373,10 +386,24 @@ def _nominal(value, what: str) -> float:
     return out
 
 
+def _rclose(a: float, b: float, rtol: float = 1e-6) -> bool:
+    """``a`` equals ``b`` to a relative tolerance (for answers of any magnitude, SI units)."""
+    return abs(a - b) <= rtol * abs(b) if b != 0 else abs(a) <= rtol
+
+
+_ROUNDED = 1e-2  # relative: closer than this but not equal reads as a rounded answer
+
+
 def closed_form_identification(
-    m1, Km, b1, *, omega_a, omega_b, sigma_a, sigma_b, Kp, m0, r0, l1
+    m1, Km, b1, *, omega_a, omega_b, sigma_a, sigma_b, Kp, m0, r0, l1, reference_m1=None
 ) -> CheckResult:
     """Check numbers computed with the two-mass closed form (handout eq. (19), (22)).
+
+    The data are passed explicitly (the notebook keeps them in a dict of its own), so that a
+    student who changes ``omega_a`` or ``m0`` in the answer cell does not change the reference.
+    Answers are compared to a relative tolerance of 1e-6; the message names the typical slips
+    (damped frequencies, grams, the factor 2 of ``sigma = b1/(2J)``, a damping ratio for the
+    decay rate, a decay rate paired with the other run's inertia, ``Kp`` per degree, rounding).
 
     Parameters
     ----------
@@ -388,6 +415,9 @@ def closed_form_identification(
         Their decay rates, 1/s (``b1`` may come from either).
     Kp, m0, r0, l1 : float
         Gain (V/rad), added mass (kg), its radius (m), arm length (m).
+    reference_m1 : float or ufloat, optional
+        An independent estimate of ``m1`` (kg, e.g. the least-squares fit of all runs): data
+        whose closed-form ``m1`` is more than 10 % from it were changed, and the check says so.
     """
     name = "closed-form m1, Km, b1 from runs a and b"
     if _unanswered(m1) or _unanswered(Km) or _unanswered(b1):
@@ -406,30 +436,68 @@ def closed_form_identification(
         return {k: float(sol[k].subs(sub)) for k in ("m1", "Km", "b1", "b1_from_b")}
 
     true = values(w["a"], w["b"])
-    damped = values(np.sqrt(max(w["a"] ** 2 - sg["a"] ** 2, 0.0)),
-                    np.sqrt(max(w["b"] ** 2 - sg["b"] ** 2, 0.0)))
-    got = {"m1": _nominal(m1, "m1_cf"), "Km": _nominal(Km, "Km_cf"), "b1": _nominal(b1, "b1_cf")}
+    if reference_m1 is not None:
+        ref = _nominal(reference_m1, "reference_m1")
+        if not 0.9 < true["m1"] / ref < 1.1:
+            raise AnswerError(
+                f"the data of this exercise give m1 = {true['m1']:.4g} kg, far from the "
+                f"least-squares {ref:.4g} kg: the saved data were changed; run the data cell again")
+    wd = {k: np.sqrt(max(w[k] ** 2 - sg[k] ** 2, 0.0)) for k in w}
+    damped = values(wd["a"], wd["b"])
+    trials = "average the trials (omega_a, omega_b, sigma_a, sigma_b already are trial means)"
+    got = {"m1": _nominal(m1, "m1_cf", trials), "Km": _nominal(Km, "Km_cf", trials),
+           "b1": _nominal(b1, "b1_cf", trials)}
     wants = {"m1": [true["m1"]], "Km": [true["Km"]], "b1": [true["b1"], true["b1_from_b"]]}
     l1v = known[s.l1]
+    jb_over_ja = w["a"] ** 2 / w["b"] ** 2  # (m1 l1^2 + m0 r0^2) / (m1 l1^2), eq. (19)
+    msg_damped = ("uses the damped frequencies omega_d; the formulas need the natural "
+                  "frequencies omega_n (omega_n^2 = omega_d^2 + sigma^2, errata item 5)")
+    msg_grams = ("is 1000 times too large: SI units, masses in kg (m0 = "
+                 f"{known[s.m0]:g} kg), not grams")
+    slips = {  # key -> [(value, message)], typical mistakes, checked before the generic message
+        "m1": [(damped["m1"], msg_damped), (1e3 * true["m1"], msg_grams)],
+        "Km": [(damped["Km"], msg_damped),
+               (true["Km"] * wd["a"] ** 2 / w["a"] ** 2,
+                "uses the damped omega_a: like m1, Km needs the natural frequency omega_n "
+                "(omega_n^2 = omega_d^2 + sigma^2, errata item 5)"),
+               (true["Km"] * wd["b"] ** 2 / w["b"] ** 2,
+                "uses the damped omega_b: like m1, Km needs the natural frequency omega_n "
+                "(omega_n^2 = omega_d^2 + sigma^2, errata item 5)"),
+               (1e3 * true["Km"], msg_grams)]
+        + [(true["Km"] * f, "Kp is in V/rad here (angles in rad, SI), not V/deg")
+           for f in (180 / np.pi, np.pi / 180)],
+        "b1": [(v, msg_damped) for v in (damped["b1"], damped["b1_from_b"])]
+        + [(v / 2, "is half the right value: the decay rate is sigma = b1/(2J)")
+           for v in (true["b1"], true["b1_from_b"])]
+        + [(v * wk, "treats sigma as a damping ratio: the handout's 'zeta' is the decay rate "
+                    "sigma = b1/(2J) in 1/s (errata item 5), so no frequency enters b1")
+           for v in (true["b1"], true["b1_from_b"]) for wk in (w["a"], w["b"], wd["a"], wd["b"])]
+        + [(true["b1"] * jb_over_ja, "pairs sigma_a with the inertia J_b of run b: each decay "
+                                     "rate belongs with the inertia of its own run"),
+           (true["b1_from_b"] / jb_over_ja, "pairs sigma_b with the inertia J_a of run a: each "
+                                            "decay rate belongs with the inertia of its own run")]
+        + [(1e3 * v, msg_grams) for v in (true["b1"], true["b1_from_b"])],
+    }
     for key, options in wants.items():
         what = f"{key}_cf"
-        if any(_close(got[key], want, rtol=1e-6) for want in options):
+        if any(_rclose(got[key], want) for want in options):
             continue
         if key == "m1" and got[key] < 0 < true["m1"]:
             raise AnswerError(f"{what} is negative: are runs a (no mass) and b (with m0) swapped?")
-        alt = [damped[key]] + ([damped["b1_from_b"]] if key == "b1" else [])
-        if any(_close(got[key], want, rtol=1e-6) for want in alt):
-            raise AnswerError(
-                f"{what} uses the damped frequencies omega_d; the formulas need the natural "
-                "frequencies omega_n (omega_n^2 = omega_d^2 + sigma^2, errata item 5)")
-        if any(_close(got[key], want * f, rtol=1e-6) for want in options
-               for f in (l1v**2, l1v**-2)):
+        for value, message in slips[key]:
+            if _rclose(got[key], value):
+                raise AnswerError(f"{what} {message}")
+        if any(_rclose(got[key], want * f) for want in options for f in (l1v**2, l1v**-2)):
             raise AnswerError(f"{what} is off by a factor l1^2: check where J = m1 l1^2 + m0 r0^2")
-        if any(_close(got[key], -want, rtol=1e-6) for want in options):
+        if any(_rclose(got[key], -want) for want in options):
             raise AnswerError(f"{what} has the wrong sign")
+        if any(_rclose(got[key], want, _ROUNDED) for want in options):
+            raise AnswerError(f"{what} is close but not exact: compute it from the variables "
+                              "(ufloats), not from rounded numbers")
         raise AnswerError(
             f"{what} does not follow from omega_a, omega_b, sigma_a/sigma_b, Kp, m0, r0 and l1 "
-            "by eq. (19) and (22); check the formula (prelab exercise 2)")
+            "by eq. (19) and (22) (use the data of the cell above unchanged); check the formula "
+            "(prelab exercise 2)")
     return CheckResult(name, "correct", "m1_cf, Km_cf and b1_cf follow from the closed form")
 
 
@@ -448,19 +516,22 @@ def least_sensitive_m1(m1_best, *, from_frequencies, from_decay_rates) -> CheckR
     name = "the least sensitive estimate of m1"
     if _unanswered(m1_best):
         return CheckResult(name, "unanswered", "not answered yet: set m1_best")
-    got = _nominal(m1_best, "m1_best")
+    got = _nominal(m1_best, "m1_best", "set it to one of the two estimates")
     cands = {"frequencies": from_frequencies, "decay rates": from_decay_rates}
     rel = {k: abs(v.std_dev / v.nominal_value) for k, v in cands.items()}
     best = min(rel, key=rel.get)
     other = "decay rates" if best == "frequencies" else "frequencies"
-    if _close(got, cands[best].nominal_value, rtol=1e-6):
+    if _rclose(got, cands[best].nominal_value):
         return CheckResult(name, "correct",
                            f"m1 from the {best}: relative uncertainty {rel[best]:.2%} against "
                            f"{rel[other]:.2%}")
-    if _close(got, cands[other].nominal_value, rtol=1e-6):
+    if _rclose(got, cands[other].nominal_value):
         raise AnswerError(
             f"that is the estimate from the {other}: compare the relative uncertainties of the "
             "two estimates (and how much each measurement scatters from trial to trial)")
+    if any(_rclose(got, c.nominal_value, _ROUNDED) for c in cands.values()):
+        raise AnswerError("m1_best is close to one estimate but not equal: assign the variable "
+                          "(m1_from_frequencies or m1_from_decay_rates), not a rounded number")
     raise AnswerError("m1_best is neither of the two estimates above: set it to the one you choose")
 
 
@@ -488,8 +559,9 @@ def friction_model(answer, selection) -> CheckResult:
         return CheckResult(name, "correct", f"the data support the {answer} model")
     d = selection.delta_aic[answer]
     raise AnswerError(
-        f"the data do not support {answer!r} best: its AIC is {d:.0f} above the best model's "
-        "(above 10 means essentially no support); read the delta AIC and the F-test p-values")
+        f"the data do not support {answer!r} as the best model: its AIC is {d:.0f} above the "
+        "best model's (above 10 means essentially no support); read the delta AIC and the F-test "
+        "p-values")
 
 
 # ------------------------------------------------------------------ controller design (notebook 03)
@@ -702,8 +774,10 @@ def prediction_linearization(A, B, p) -> CheckResult:
             else:
                 wrong.append(f"{what}[{idx[0]}, {idx[1]}] is wrong")
     shown = "; ".join(wrong[:4]) + (f"; and {len(wrong) - 4} more" if len(wrong) > 4 else "")
+    order = (" Many entries wrong: is the state order x = [theta1, theta2, theta1_dot, "
+             "theta2_dot] (angles first, then rates)?" if len(wrong) > 4 else "")
     raise AnswerError(f"{len(wrong)} wrong entr{'y' if len(wrong) == 1 else 'ies'}: {shown} "
-                      "(indices count from 0; use the identified p, SI units)")
+                      f"(indices count from 0; use the identified p, SI units).{order}")
 
 
 def linear_validity_limit(answer, angles, fits, *, threshold: float) -> CheckResult:
@@ -732,13 +806,21 @@ def linear_validity_limit(answer, angles, fits, *, threshold: float) -> CheckRes
                           "sweep does not bracket the limit")
     last = int(np.argmin(ok)) - 1 if not ok.all() else ok.size - 1
     want = float(angles[last])
-    if np.isclose(got, want, rtol=1e-9, atol=1e-12):
+    if np.isclose(got, want, rtol=1e-6, atol=1e-12):
         return CheckResult(name, "correct", f"up to {want:g} rad ({np.degrees(want):.0f} deg)")
-    if np.isclose(got, np.degrees(want), rtol=1e-6):
-        raise AnswerError("that is in degrees; give the angle in rad as in the sweep")
-    near = np.isclose(angles, got, rtol=1e-9, atol=1e-12)
+    if np.isclose(got, np.degrees(want), rtol=1e-6) or got > angles.max():
+        raise AnswerError(f"angle_limit = {got:g} is above the sweep's largest angle "
+                          f"({angles.max():g} rad): that looks like degrees; give the angle in "
+                          "rad, one of the sweep's initial angles")
+    near = np.isclose(angles, got, rtol=1e-6, atol=1e-12)
     if not near.any():
-        raise AnswerError("angle_limit must be one of the sweep's initial angles (rad)")
+        below, above = angles[angles < got], angles[angles > got]
+        between = (f" (it lies between {below.max():g} and {above.min():g})"
+                   if below.size and above.size else "")
+        raise AnswerError(
+            f"angle_limit = {got:g} rad is not one of the sweep's initial angles{between}: the "
+            "sweep only tested its own angles, so pick the last of them (an entry of "
+            "sweep.index) whose fit still reaches the threshold")
     i = int(np.flatnonzero(near)[0])
     if fits[i] < threshold:
         raise AnswerError(f"at {got:g} rad the linear model reaches only {fits[i]:.1f} %: "
@@ -753,21 +835,23 @@ def largest_discrepancy(answer, gains) -> CheckResult:
     Parameters
     ----------
     answer : str
-        The student's choice: a key of ``gains``.
+        The student's choice: a key of ``gains`` (case and spacing are ignored).
     gains : dict of str to float
-        Effect to the rise of the fit (percentage points) when it is added to the model (or
-        removed from the rig), computed in the notebook.
+        Effect to the fit it is worth, percentage points: the drop in fit when the effect is
+        removed from the full model, computed in the notebook.
     """
     name = "the largest discrepancy between theory and experiment"
     if _unanswered(answer):
         return CheckResult(name, "unanswered", "not answered yet: set main_discrepancy")
     options = ", ".join(map(repr, gains))
-    if not isinstance(answer, str) or answer.strip() not in gains:
+    keys = {" ".join(k.lower().split()): k for k in gains}  # case and spacing ignored
+    key = keys.get(" ".join(answer.lower().split())) if isinstance(answer, str) else None
+    if key is None:
         raise AnswerError(f"main_discrepancy must be one of {options}, got {answer!r}")
-    answer = answer.strip()
     best = max(gains, key=gains.get)
-    if answer == best:
+    if key == best:
         return CheckResult(name, "correct",
-                           f"{answer}: {gains[answer]:+.1f} points of fit when modelled")
-    raise AnswerError(f"modelling {answer!r} gains {gains[answer]:+.1f} points; another effect "
-                      "gains more: read the attribution table")
+                           f"{key}: {gains[key]:.1f} points of fit lost when it is left out")
+    raise AnswerError(f"leaving out {key!r} costs {gains[key]:.1f} points; another effect costs "
+                      "more: read the table of the fit lost when each effect is removed from the "
+                      "full model (the printed `gains`)")

@@ -145,3 +145,113 @@ def test_answer_error_renders_without_traceback():
         lines = exc._render_traceback_()
     assert "wrong sign" in lines[0]
     assert len(lines) == 2
+
+
+# ------------------------------------------- notebooks 01 and 02: review findings (review_12)
+import math  # noqa: E402
+
+from uncertainties import ufloat  # noqa: E402
+
+
+def _cf_data():
+    # two runs computed from m1 = 0.0338 kg, Km = 0.005 N m/V, b1 = 3.4e-4 N m s/rad (< 1 in SI)
+    l1, r0, m0, kp, m1, km, b1 = 0.083, 0.083, 0.05, 2.0, 0.0338, 0.005, 3.4e-4
+    ja, jb = m1 * l1**2, m1 * l1**2 + m0 * r0**2
+    return dict(omega_a=math.sqrt(km * kp / ja), omega_b=math.sqrt(km * kp / jb),
+                sigma_a=b1 / (2 * ja), sigma_b=b1 / (2 * jb), Kp=kp, m0=m0, r0=r0, l1=l1)
+
+
+CF_TRUE = (0.0338, 0.005, 3.4e-4)
+
+
+def test_closed_form_tolerance_is_relative():
+    d = _cf_data()
+    assert checks.closed_form_identification(*CF_TRUE, **d)
+    # 0.1 % off was accepted by the old absolute tolerance 1e-6 on b1 ~ 3e-4
+    for i in range(3):
+        off = list(CF_TRUE)
+        off[i] *= 1.001
+        fails(lambda *a: checks.closed_form_identification(*a, **d), *off,
+              match="close but not exact")
+    # three significant figures of m1 read as rounding, not as a wrong formula
+    fails(lambda *a: checks.closed_form_identification(*a, **d), 0.03381, *CF_TRUE[1:],
+          match="close but not exact")
+
+
+def test_closed_form_diagnoses_typical_slips():
+    d = _cf_data()
+    m1, km, b1 = CF_TRUE
+    ja_over = d["omega_a"] ** 2 / d["omega_b"] ** 2  # J_b / J_a
+    cases = [
+        ((m1, km, b1 / 2), "sigma = b1/\\(2J\\)"),
+        ((m1, km, b1 * d["omega_a"]), "errata item 5"),
+        ((1e3 * m1, 1e3 * km, 1e3 * b1), "kg"),
+        ((m1, km, b1 * ja_over), "its own run"),
+        ((m1, km * 180 / math.pi, b1), "V/rad"),
+        ((m1, km * (1 - d["sigma_a"] ** 2 / d["omega_a"] ** 2), b1), "damped omega_a"),
+    ]
+    for args, message in cases:
+        fails(lambda *a: checks.closed_form_identification(*a, **d), *args, match=message)
+
+
+def test_closed_form_number_types():
+    d = _cf_data()
+    fails(lambda *a: checks.closed_form_identification(*a, **d), "0.0338", *CF_TRUE[1:],
+          match="text")
+    assert checks.closed_form_identification(np.array([CF_TRUE[0]]), *CF_TRUE[1:], **d)
+    fails(lambda *a: checks.closed_form_identification(*a, **d), np.full(3, CF_TRUE[0]),
+          *CF_TRUE[1:], match="average the trials")
+
+
+def test_closed_form_reference_catches_changed_data():
+    d = _cf_data()
+    assert checks.closed_form_identification(*CF_TRUE, **d, reference_m1=ufloat(0.0335, 1e-4))
+    changed = d | {"m0": 50.0}  # a student's `m0 = 50  # g` copied into the data
+    m1 = CF_TRUE[0] * 1e3
+    fails(lambda *a: checks.closed_form_identification(*a, **changed, reference_m1=0.0335),
+          m1, CF_TRUE[1] * 1e3, CF_TRUE[2] * 1e3, match="data were changed")
+
+
+def test_least_sensitive_m1_rounded_and_types():
+    good, bad = ufloat(0.033808, 0.000055), ufloat(0.03223, 0.00073)
+    kw = dict(from_frequencies=good, from_decay_rates=bad)
+    assert checks.least_sensitive_m1(np.array([good.n]), **kw)
+    fails(lambda v: checks.least_sensitive_m1(v, **kw), 0.0338, match="rounded")
+    fails(lambda v: checks.least_sensitive_m1(v, **kw), "0.0338", match="text")
+
+
+def test_friction_model_message_grammar():
+    from labkit import datasets, fitting
+
+    rec = datasets.load(datasets.REAL_FREE_SWING)
+    sel = fitting.identify_pendulum_damping(rec, m2=0.012, l2=0.082).friction
+    wrong = next(k for k in ("viscous", "coulomb") if k != sel.best)
+    fails(checks.friction_model, wrong, sel, match="as the best model")
+
+
+def test_linear_validity_limit_degrees_and_between():
+    angles = [0.05, 0.1, 0.15, 0.2, 0.3]
+    fits = [99.0, 97.0, 93.0, 89.0, 91.0]
+    for deg in (8.6, 9.0):  # read off in degrees, not the exact conversion
+        fails(lambda v: checks.linear_validity_limit(v, angles, fits, threshold=90.0), deg,
+              match="looks like degrees")
+    fails(lambda v: checks.linear_validity_limit(v, angles, fits, threshold=90.0), 0.16,
+          match="between 0.15 and 0.2")
+    assert checks.linear_validity_limit(0.15 * (1 + 1e-9), angles, fits, threshold=90.0)
+
+
+def test_largest_discrepancy_ignores_case_and_names_the_table():
+    gains = {"distributed inertia": 27.4, "arm friction": 21.6, "loop delay": 0.5}
+    assert checks.largest_discrepancy("Distributed  Inertia", gains)
+    fails(checks.largest_discrepancy, "Arm friction", gains, match="removed from the full model")
+
+
+def test_prediction_linearization_reminds_of_the_state_order():
+    from labkit import model
+    from labkit.params import example_params
+
+    p = example_params()
+    A, B = model.linearize(p, "down", input="voltage")
+    perm = [2, 3, 0, 1]  # rates first
+    fails(checks.prediction_linearization, A[np.ix_(perm, perm)], B[perm], p,
+          match="state order")
