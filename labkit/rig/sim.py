@@ -44,7 +44,16 @@ import numpy as np
 import pandas as pd
 
 from ..params import PendulumParams
-from ..simulate import Plant, plant_rhs, simulate_plant
+from ..simulate import (
+    Plant,
+    encoder_counts,
+    plant_rhs,
+    rig_pd_law,
+    saturate,
+    simulate_plant,
+    velocity_filter_coefficients,
+    velocity_filter_step,
+)
 from . import Rig  # defined in the package before it imports this module
 
 __all__ = [
@@ -416,14 +425,12 @@ def _make_loop(*, steps, rate, step_angle, noise, wc, delay, u_max, gains, on, r
     Each call is one sample: read the encoders (jitter, then quantization), update the
     velocity filters, compute the output (PD law of eq. (17), or the open-loop voltage),
     saturate it and put it into the delay line; return the output the amplifier applies now.
-    The measured values are stored in ``rec`` (one row per sample).
+    The arithmetic is :mod:`labkit.simulate`'s rig-computer functions (shared with the
+    firmware emulator and PROTOCOL.md section 8). The measured values are stored in ``rec``
+    (one row per sample).
     """
     rec = np.empty((steps + 1, 5))  # theta1, theta2, theta1_dot, theta2_dot, u
-    kp1, kp2, kd1, kd2 = gains
-    ref = math.pi if reference == "up" else 0.0
-    a = (2.0 - wc / rate) / (2.0 + wc / rate)  # Tustin discretization of wc s / (s + wc)
-    bgain = 2.0 * wc / (2.0 + wc / rate)
-    two_pi = 2.0 * math.pi
+    coef = velocity_filter_coefficients(wc, rate)
     line = list(pending)  # outputs computed but not yet applied (length = delay)
     y1p, y2p, v1, v2 = filt
     k = 0
@@ -434,22 +441,20 @@ def _make_loop(*, steps, rate, step_angle, noise, wc, delay, u_max, gains, on, r
             rec[0] = first
             k = 1
             return float(first[4])
-        y1 = step_angle * math.floor((x[0] + noise[k, 0]) / step_angle + 0.5)
-        v1 = a * v1 + bgain * (y1 - y1p)
+        y1 = step_angle * encoder_counts(x[0], step_angle, noise[k, 0])
+        v1 = velocity_filter_step(coef, v1, y1, y1p)
         y1p = y1
         if pendulum:
-            y2 = step_angle * math.floor((x[1] + noise[k, 1]) / step_angle + 0.5)
-            v2 = a * v2 + bgain * (y2 - y2p)
+            y2 = step_angle * encoder_counts(x[1], step_angle, noise[k, 1])
+            v2 = velocity_filter_step(coef, v2, y2, y2p)
             y2p = y2
         else:
             y2 = 0.0
         if on:
-            e2 = math.pi - (math.pi - (y2 - ref)) % two_pi  # wrapped to (-pi, pi]
-            cmd = -(kp1 * y1 + kp2 * e2 + kd1 * v1 + kd2 * v2)  # handout eq. (17), in V
+            cmd = rig_pd_law(gains, y1, y2, v1, v2, reference)  # handout eq. (17), in V
         else:
             cmd = voltage(t) if callable(voltage) else voltage
-        cmd = min(max(cmd, -u_max), u_max)
-        line.append(cmd)
+        line.append(saturate(cmd, u_max))
         u = line.pop(0)
         rec[k] = (y1, y2, v1, v2, u)
         k += 1
@@ -585,15 +590,13 @@ class SimRig(Rig):
                 x0[1] = x0[3] = 0.0
             # held there before release: filters settled, the delay line holds the output
             # the computer computed from that (noise-free) reading
-            y1 = step_angle * math.floor(x0[0] / step_angle + 0.5)
-            y2 = step_angle * math.floor(x0[1] / step_angle + 0.5) if cfg["pendulum"] else 0.0
-            if on:
-                ref = math.pi if cfg["theta2_reference"] == "up" else 0.0
-                e2 = math.pi - (math.pi - (y2 - ref)) % (2 * math.pi)
-                cmd = -(gains[0] * y1 + gains[1] * e2)
+            y1 = step_angle * encoder_counts(x0[0], step_angle)
+            y2 = step_angle * encoder_counts(x0[1], step_angle) if cfg["pendulum"] else 0.0
+            if on:  # at rest: the velocity estimates are 0
+                cmd = rig_pd_law(gains, y1, y2, 0.0, 0.0, cfg["theta2_reference"])
             else:
                 cmd = voltage(0.0) if callable(voltage) else voltage
-            cmd = min(max(cmd, -self._u_max), self._u_max)
+            cmd = saturate(cmd, self._u_max)
             pending, filt, first = (cmd,) * self._delay, (y1, y2, 0.0, 0.0), None
         else:
             x0 = self._x.copy()
