@@ -2003,3 +2003,96 @@ def compare_modes(t: Any, signals: dict, *, t_start: float = 0.0, min_cycles: fl
                        sigma_std=fit.sigma.s, omega_n=fit.omega_n.n)
         rows.append(row)
     return pd.DataFrame(rows).set_index("label")
+
+
+# ================================================================= two-mass closed form
+
+
+@dataclass(frozen=True)
+class TwoMassClosedForm:
+    """``m1, Km, b1`` from two runs at one gain, with and without an added mass.
+
+    Attributes
+    ----------
+    m1 : UFloat
+        From the two natural frequencies, kg.
+    Km : UFloat
+        From ``omega_a`` and that ``m1``, N m/V.
+    b1 : UFloat
+        From ``sigma_a`` and that ``m1``, N m s/rad.
+    m1_from_decay_rates : UFloat
+        The same ratio taken from the decay rates instead, kg (the less repeatable way).
+    """
+
+    m1: UFloat
+    Km: UFloat
+    b1: UFloat
+    m1_from_decay_rates: UFloat
+
+
+def two_mass_closed_form(
+    *, omega_a: Any, omega_b: Any, sigma_a: Any, sigma_b: Any, Kp: float, m0: float, r0: float,
+    l1: float,
+) -> TwoMassClosedForm:
+    """Solve handout eq. (19) and (22) for ``m1, Km, b1`` from runs "a" (no mass) and "b".
+
+    With ``J_a = m1 l1^2`` and ``J_b = m1 l1^2 + m0 r0^2`` at the same gain ``Kp``:
+    ``omega_a^2 / omega_b^2 = J_b / J_a = sigma_a / sigma_b`` fixes ``m1`` (from either ratio),
+    ``omega_a^2 = Km Kp / J_a`` then ``Km`` and ``sigma_a = b1 / (2 J_a)`` ``b1`` (prelab
+    exercise 2; the expressions are :func:`labkit.derivation.identification_solution`'s).
+    Uncertainties propagate (linearly, with correlations) when the inputs are ufloats.
+
+    Parameters
+    ----------
+    omega_a, omega_b : float or UFloat
+        Natural frequencies without / with the added mass, rad/s (not the damped ones).
+    sigma_a, sigma_b : float or UFloat
+        Their decay rates, 1/s.
+    Kp : float
+        The gain of both runs, V/rad.
+    m0, r0 : float
+        Added mass (kg) and its radius (m).
+    l1 : float
+        Arm length, m.
+
+    Returns
+    -------
+    TwoMassClosedForm
+
+    Raises
+    ------
+    FitError
+        If run "b" is not the slower one (``omega_b >= omega_a``: the runs are swapped or the
+        mass made no difference) or an input is not positive.
+    """
+    values = {"omega_a": omega_a, "omega_b": omega_b, "sigma_a": sigma_a, "sigma_b": sigma_b,
+              "Kp": Kp, "m0": m0, "r0": r0, "l1": l1}
+    for name, v in values.items():
+        n = float(getattr(v, "nominal_value", v))
+        if not np.isfinite(n) or n <= 0:
+            raise FitError(f"two_mass_closed_form: {name} must be positive and finite, got {n}")
+    if float(getattr(omega_b, "nominal_value", omega_b)) >= float(
+            getattr(omega_a, "nominal_value", omega_a)):
+        raise FitError("two_mass_closed_form: omega_b must be below omega_a (run b carries the "
+                       "added mass); are the runs swapped?")
+    order = (omega_a, omega_b, sigma_a, sigma_b, Kp, m0, r0, l1)
+    return TwoMassClosedForm(*(f(*order) for f in _closed_form_functions()))
+
+
+def _closed_form_functions():
+    """labkit.derivation's closed-form solution as plain functions (they work on ufloats)."""
+    import sympy as sp
+
+    from . import derivation
+
+    sol = derivation.identification_solution()
+    w = sol["symbols"]
+    s = derivation.symbols()
+    args = (w.omega_a, w.omega_b, w.sigma_a, w.sigma_b, s.Kp, s.m0, s.r0, s.l1)
+    # the decay rates obey the same ratio as the squared frequencies: sigma_a/sigma_b = J_b/J_a
+    m1_sigma = sol["m1"].subs({w.omega_a: sp.sqrt(w.sigma_a), w.omega_b: sp.sqrt(w.sigma_b)})
+    return tuple(sp.lambdify(args, e, modules="math")
+                 for e in (sol["m1"], sol["Km"], sol["b1"], m1_sigma))
+
+
+__all__ += ["TwoMassClosedForm", "two_mass_closed_form"]

@@ -317,3 +317,21 @@ def test_check_friction_model():
             checks.friction_model(wrong, sel)
     with pytest.raises(checks.AnswerError, match="must be one of"):
         checks.friction_model("stiction", sel)
+
+
+def test_two_mass_closed_form_recovers_the_parameters():
+    # the runs of closed_form_inputs() were made from m1 = 0.03 kg, Km = 0.005, b1 = 3e-4
+    k = closed_form_inputs()
+    cf = fitting.two_mass_closed_form(**k)
+    for got, want in ((cf.m1, 0.03), (cf.Km, 0.005), (cf.b1, 3e-4), (cf.m1_from_decay_rates, 0.03)):
+        assert math.isclose(got, want, rel_tol=1e-12)
+    # with ufloats the uncertainties propagate: frequencies measured to 0.01 %, decay rates to
+    # 1 % (as in notebook 01) make the frequency route the precise one
+    u = k | {key: ufloat(v, (1e-4 if key.startswith("omega") else 1e-2) * v)
+             for key, v in k.items() if key.startswith(("omega", "sigma"))}
+    cf = fitting.two_mass_closed_form(**u)
+    assert cf.m1.s / cf.m1.n < cf.m1_from_decay_rates.s / cf.m1_from_decay_rates.n
+    with pytest.raises(fitting.FitError, match="swapped"):
+        fitting.two_mass_closed_form(**(k | {"omega_a": k["omega_b"], "omega_b": k["omega_a"]}))
+    with pytest.raises(fitting.FitError, match="m0 must be positive"):
+        fitting.two_mass_closed_form(**(k | {"m0": 0.0}))
