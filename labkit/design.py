@@ -108,6 +108,7 @@ __all__ = [
     "RegionOfAttraction",
     "Robustness",
     "closed_loop_metrics",
+    "saturation_cause",
     "evaluate",
     "region_of_attraction",
     "robustness",
@@ -1079,8 +1080,14 @@ def closed_loop_metrics(
         largest ``|theta1|``), ``arm_overshoot`` (rad, how far the arm swings past 0 on the
         other side of its largest excursion, after it), ``pendulum_overshoot`` (rad, how far
         ``phi`` swings past upright to the side opposite ``phi0``), ``peak_voltage`` (V, the
-        largest ``|u|`` the controller asks for, saturation ignored), ``saturation_time`` (s,
-        time with ``|u_demand| > u_max``).
+        largest ``|u|`` the controller asks for, saturation ignored; for a run that falls, up
+        to the fall: afterwards the demand of a linear law on a fallen pendulum means nothing),
+        ``saturation_time`` (s, time with ``|u_demand| > u_max``, up to the fall),
+        ``initial_voltage`` (V, ``|u_demand|`` at release: ``|Kp2 phi0|`` from rest),
+        ``saturation_start`` (s, the first time ``|u_demand| > u_max``; NaN if never),
+        ``arm_at_saturation`` (rad, ``|theta1|`` then; NaN if never) and ``fall_time`` (s, the
+        first time ``|phi|`` reaches ``pi/2`` or the state stops being finite; NaN if never).
+        For a run that falls, ``arm_peak`` too is taken up to the fall.
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -1090,6 +1097,9 @@ def closed_loop_metrics(
     phi = np.pi - np.mod(np.pi - (x[:, 1] - np.pi), 2 * np.pi)
     th1 = x[:, 0]
     with np.errstate(invalid="ignore"):
+        # the fall: the first sample past the horizontal (or a diverged, non-finite state)
+        gone = ~np.isfinite(x).all(axis=1) | ~(np.abs(phi) < RECOVERY_TOL["fall"])
+        k_fall = int(np.argmax(gone)) if gone.any() else t.size
         max_phi = float(np.nanmax(np.abs(phi))) if finite else math.inf
         stabilized = bool(
             finite
@@ -1107,8 +1117,14 @@ def closed_loop_metrics(
         arm_peak = float(np.max(np.abs(th1)))
     else:
         settling = arm_over = pend_over = math.nan
-        arm_peak = float(np.max(np.abs(th1))) if finite else math.inf
-    finite_u = u_demand[np.isfinite(u_demand)]
+        before = th1[:max(k_fall, 1)]
+        arm_peak = float(np.max(np.abs(before))) if np.isfinite(before).all() else math.inf
+    # voltages up to the fall only (the demand on a fallen pendulum is meaningless)
+    u_live = u_demand[:max(k_fall, 1)]
+    finite_u = u_live[np.isfinite(u_live)]
+    with np.errstate(invalid="ignore"):
+        over = np.flatnonzero(np.abs(u_live) > u_max)
+    k_sat = int(over[0]) if over.size else None
     return {
         "stabilized": stabilized,
         "settling_time": settling,
@@ -1117,7 +1133,76 @@ def closed_loop_metrics(
         "pendulum_overshoot": pend_over,
         "peak_voltage": float(np.max(np.abs(finite_u))) if finite_u.size else math.nan,
         "saturation_time": float(np.count_nonzero(np.abs(finite_u) > u_max)) * dt,
+        "initial_voltage": float(abs(u_demand[0])) if u_demand.size else math.nan,
+        "saturation_start": float(t[k_sat]) if k_sat is not None else math.nan,
+        "arm_at_saturation": float(abs(th1[k_sat])) if k_sat is not None else math.nan,
+        "fall_time": float(t[k_fall]) if k_fall < t.size else math.nan,
     }
+
+
+#: Below this damping ratio a pole pair counts as lightly damped in :func:`saturation_cause`.
+LIGHT_DAMPING = 0.3
+#: An arm swing (rad) beyond which :func:`saturation_cause` calls a design too slow.
+ARM_SWING = 1.0
+
+
+def saturation_cause(run, poles, *, u_max: float) -> tuple[str, str]:
+    """Why a balancing run hit the voltage limit (or fell), as a kind and a sentence.
+
+    The voltage a linear law asks for is not monotone in the pole speed: from rest at a tilt
+    ``phi0`` it starts at ``|Kp2 phi0|``, which grows quickly with the poles' speed, but slow
+    poles let the pendulum and the arm drift far before the law catches them, and the demand
+    then grows again. The kinds, tested in this order:
+
+    - ``"fast"``: the demand at release ``initial_voltage`` already exceeds ``u_max``;
+    - ``"damping"``: a complex pair has a damping ratio below :data:`LIGHT_DAMPING` (its
+      oscillation grows into saturation);
+    - ``"slow"``: the arm has swung :data:`ARM_SWING` rad or more when the demand first exceeds
+      ``u_max`` (or, without saturation, before the fall);
+    - ``"tilt"``: none of these: the design is reasonable and the tilt too large for it.
+
+    Parameters
+    ----------
+    run : mapping
+        One row of :attr:`Evaluation.runs` (the fields of :func:`closed_loop_metrics`).
+    poles : array_like of complex
+        The closed-loop poles of the linear model, 1/s.
+    u_max : float
+        Saturation, V.
+
+    Returns
+    -------
+    kind : str
+        ``"fast"``, ``"damping"``, ``"slow"`` or ``"tilt"``.
+    sentence : str
+        What happened and what to change, for a message (no leading capital, no full stop).
+    """
+    poles = np.asarray(poles, dtype=complex)
+    u0 = float(run["initial_voltage"])
+    t_sat = float(run["saturation_start"])
+    if math.isnan(t_sat):
+        when, arm = "", float(run["arm_peak"])
+    else:
+        when, arm = f" at t = {t_sat:.2f} s", float(run["arm_at_saturation"])
+    if u0 > u_max:
+        return "fast", (f"the controller asks for {u0:.3g} V at release (|Kp2 phi0|), more "
+                        f"than the {u_max:g} V the amplifier gives, so the poles are too fast "
+                        "for this tilt: choose slower poles or expect a smaller recoverable "
+                        "tilt")
+    pairs = poles[poles.imag > 1e-9 * max(1.0, float(np.max(np.abs(poles))))]
+    zeta = damping_ratios(pairs) if pairs.size else np.zeros(0)
+    if zeta.size and float(zeta.min()) < LIGHT_DAMPING:
+        i = int(np.argmin(zeta))
+        return "damping", (f"the least-damped pair (zeta = {zeta[i]:.2f}, Re s = "
+                           f"{pairs[i].real:.2f} 1/s) swings up until the controller asks for "
+                           f"more than {u_max:g} V{when}, so that pair is too lightly damped: "
+                           "raise its damping ratio")
+    if arm >= ARM_SWING:
+        return "slow", (f"the arm swings {arm:.2f} rad before the controller catches the "
+                        f"pendulum and then asks for more than {u_max:g} V{when}, so the poles "
+                        "are too slow: move the slowest poles left")
+    return "tilt", (f"the controller asks for more than {u_max:g} V{when} (from "
+                    f"{u0:.3g} V at release), so the tilt is too large for these poles")
 
 
 @dataclass(frozen=True, eq=False)
@@ -1197,8 +1282,10 @@ def evaluate(
     Warnings (the handout's limits, section 2.3: "if the roots of the characteristic
     polynomial are too far in the left half plane, the motor will not be able to apply the input
     torque"): a closed-loop pole in the right half plane; a run whose controller asks for more
-    than ``u_max`` (saturation: the linear design no longer holds); a pole faster than
-    ``bandwidth`` (the rig's velocity estimate cannot follow it); a run that does not recover.
+    than ``u_max`` (saturation: the linear design no longer holds), with its cause from
+    :func:`saturation_cause` (poles too fast, too slow, too lightly damped, or the tilt too
+    large); a pole faster than ``bandwidth`` (the rig's velocity estimate cannot follow it); a
+    run that does not recover, with the time it falls.
 
     Parameters
     ----------
@@ -1280,18 +1367,21 @@ def evaluate(
     sat = runs[runs["peak_voltage"] > u_max]
     if not sat.empty:
         tilt = float(sat.index[0])
+        run = sat.iloc[0]
+        _, why = saturation_cause(run, poles, u_max=u_max)
         notes.append(
-            f"saturation: from a tilt of {tilt:.3g} rad the controller asks for "
-            f"{sat['peak_voltage'].iloc[0]:.3g} V, more than the amplifier's {u_max:.3g} V "
-            f"(saturated for {sat['saturation_time'].iloc[0]:.3g} s); the linear design does "
-            "not hold there: choose slower poles or expect a smaller recoverable tilt"
+            f"saturation: from a tilt of {tilt:.3g} rad {why} (saturated for "
+            f"{run['saturation_time']:.3g} s, where the linear design does not hold)"
         )
-    fell = runs.index[~runs["stabilized"].to_numpy(bool)]
-    if fell.size and not np.any(poles.real >= 0):
+    fell = runs[~runs["stabilized"].to_numpy(bool)]
+    if not fell.empty and not np.any(poles.real >= 0):
         notes.append(
             "not recovered on the nonlinear model from tilt(s) "
-            + ", ".join(f"{float(v):.3g}" for v in fell)
-            + " rad"
+            + ", ".join(
+                f"{float(v):.3g} rad" + ("" if math.isnan(r["fall_time"])
+                                         else f" (falls after {r['fall_time']:.2f} s)")
+                for v, r in fell.iterrows()
+            )
         )
     return Evaluation(
         K=fb.K.copy(),

@@ -255,3 +255,90 @@ def test_prediction_linearization_reminds_of_the_state_order():
     perm = [2, 3, 0, 1]  # rates first
     fails(checks.prediction_linearization, A[np.ix_(perm, perm)], B[perm], p,
           match="state order")
+
+
+# ------------------------------------------- notebook 03 (matched_gain, voltage_limited_poles)
+# review_03 findings: tolerances, entry-by-entry diagnoses, directions of the pole advice
+
+
+@pytest.fixture(scope="module")
+def class_rig():
+    from labkit import datasets, design, model
+
+    p = datasets.load_identified().params
+    A, B = model.linearize(p, "up")
+    poles = design.poles_from_specs([0.7, 0.9], [6.0, 12.0])
+    return p, A, B, poles, design.place(A, B, poles)[0]
+
+
+def test_matched_gain_accepts_the_printed_precision(class_rig):
+    # design.verify_placement used to reject these with a raw PlacementError (condition
+    # number ~1e3), and 6 significant figures (what the notebook prints) read as rounded
+    p, A, B, poles, K = class_rig
+    for near in (K * (1 + 9e-7), [float(f"{v:.7g}") for v in K],
+                 [float(f"{v:.6g}") for v in K]):
+        assert checks.matched_gain(near, A, B, poles, params=p)
+    fails(checks.matched_gain, [float(f"{v:.5g}") for v in K], A, B, poles,
+          match="close but not exact.*places the closed-loop poles at")
+    fails(checks.matched_gain, np.round(K, 3), A, B, poles, match="rounded to 3 decimal places")
+
+
+def test_matched_gain_compares_entry_by_entry_and_names_the_mistake(class_rig):
+    from labkit import design, model
+
+    p, A, B, poles, K = class_rig
+    swapped = design.place(A, B, design.poles_from_specs([0.9, 0.7], [6.0, 12.0]))[0]
+    undamped = design.place(*model.linearize(p.with_(b1=0.0, b2=0.0), "up"), poles)[0]
+    down = design.place(*model.linearize(p, "down"), poles)[0]
+    decay = np.concatenate([np.roots([1, 2 * 0.7, 36]), np.roots([1, 2 * 0.9, 144])])
+    voltage = design.place(*model.linearize(p, "up", input="voltage"), poles)[0]
+    for wrong, message in (
+        (swapped, r"k3, k4 are wrong\. K_matched places the closed-loop poles at -8\.400"),
+        (undamped, "without damping"),
+        (down, "hanging"),
+        (K * [1, -1, 1, -1], "k2 and k4"),
+        (K * [-1, 1, -1, 1], "k1 and k3"),
+        (design.place(A, B, decay)[0], "erratum 5"),
+        (voltage, r"voltage input B_u = Km B"),
+        (K + [1e14, 0, 0, 0], "spurious root"),
+    ):
+        with pytest.raises(checks.AnswerError, match=message):
+            checks.matched_gain(wrong, A, B, poles, params=p)
+    # without params a design on another model is still not called "rounding"
+    fails(checks.matched_gain, undamped, A, B, poles, match=r"k3 is wrong\. K_matched places")
+
+
+def test_matched_gain_explains_sympy_output(class_rig):
+    p, A, B, poles, K = class_rig
+    ks = sp.symbols("k1:5")
+    sol = {k: sp.Float(v) for k, v in zip(ks, K, strict=True)}
+    fails(checks.matched_gain, [sol], A, B, poles, match=r"list of dicts: use \[sol\[0\]\[k\]")
+    fails(checks.matched_gain, sol, A, B, poles, match=r"a dict: use \[sol\[k\]")
+    fails(checks.matched_gain, list(ks), A, B, poles, match="still contains the symbols k1, k2")
+    fails(checks.matched_gain, [sol[ks[0]], ks[1], 0, 0], A, B, poles, match="symbols k2")
+    assert checks.matched_gain([sol[k] for k in ks], A, B, poles)
+    # a complex NumPy array with zero imaginary parts (no ComplexWarning: warnings are errors)
+    assert checks.matched_gain(K.astype(complex), A, B, poles)
+    fails(checks.matched_gain, K + 1e-3j * np.abs(K), A, B, poles, match="complex entries")
+
+
+def test_voltage_limited_poles_says_which_way_to_move(class_rig):
+    from labkit import design
+
+    p = class_rig[0]
+    for wrong, message in (
+        ([-1.0] * 4, r"falls over after 0\.78 s: the arm swings 3\.45 rad .* too slow"),
+        ([-1.5] * 4, "falls over after .* too slow"),
+        ([-15.0] * 4, r"asks for 11\.1 V at release .* too fast"),
+        ([-2.0] * 4, r"not settled to 2 % within the 5 s simulated: the slowest poles"),
+        (design.poles_from_specs([0.1, 0.9], [6.0, 12.0]),
+         r"least-damped pair \(zeta = 0\.10, Re s = -0\.60 1/s\) decays too slowly "
+         r"\(4/\|Re s\| ~ 6\.7 s\)"),
+        ([0.7, 6.0, 0.9, 12.0], r"not \(zeta, omega_n\): use design\.poles_from_specs"),
+        ([(0.7, 6.0), (0.9, 12.0)], r"not \(zeta, omega_n\)"),
+        ([-1e6] * 4, "beyond the rig's bandwidth of 50 rad/s"),  # before simulating or placing
+        (design.poles_from_specs([0.7, 0.7], [20.0, 60.0]), "bandwidth"),
+    ):
+        fails(checks.voltage_limited_poles, wrong, p, match=message)
+    fails(lambda q: checks.voltage_limited_poles(q, p, tilt=0.2),
+          design.poles_from_specs([0.7, 0.1], [6.0, 12.0]), match="too lightly damped")

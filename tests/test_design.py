@@ -788,7 +788,7 @@ def test_check_matched_gain(AB, params):
     assert checks.matched_gain(sp.Matrix(K).T, A, B, poles)
     for wrong, message in (
         (-K, "wrong sign"),
-        (K / params.Km, "factor Km"),
+        (K / params.Km, "voltage input"),
         (np.round(K, 4), "close but not exact"),
         (1.5 * K, "places the closed-loop poles at"),
         (K[0, :3], "4 entries"),
@@ -807,7 +807,7 @@ def test_check_voltage_limited_poles(params):
         (design.poles_from_specs([0.7, 0.7], [10.0, 40.0]), "more than the 10 V"),
         ([-0.5, -0.6, -14.0, -15.0], "still moving"),
         ([-5.0, -6.0, -7.0, 1.0], "negative real part"),
-        ([-1.5, -2.0, -14.0, -15.0], "settles in"),
+        ([-1.5, -2.0, -14.0, -15.0], r"settles \(2 %\) in"),
         ([-5.0, -6.0, -7.0, -70.0], "beyond"),
         ([-5.0, -6.0, -7.0], "4 poles"),
     ):
@@ -827,3 +827,53 @@ def test_robustness_takes_the_identified_parameter_set(K_moderate, params):
     assert rob.draws["l2"].std() == pytest.approx(1e-4, rel=0.15)
     np.testing.assert_allclose(np.corrcoef(rob.draws[["m1", "Km"]].to_numpy().T)[0, 1], 0.9,
                                atol=0.05)
+
+
+# --------------------------------------------------------------------------------------------
+# review_03: voltages up to the fall, and the direction of the saturation advice
+
+
+@pytest.fixture(scope="module")
+def class_rig_up():
+    from labkit import datasets
+
+    p = datasets.load_identified().params
+    return p, *linearize(p, "up", input="voltage")
+
+
+def test_evaluate_reports_a_fallen_run_up_to_the_fall(class_rig_up):
+    p, A, B = class_rig_up
+    K = design.place(A, B, [-1.0] * 4)  # too slow: the arm runs away and the pendulum falls
+    ev = design.evaluate(p, K, input="voltage", tilts=[0.1])
+    run = ev.runs.iloc[0]
+    assert not run["stabilized"]
+    phi = np.abs(wrap_angle(ev.response.x[0, :, 1] - np.pi))
+    k = int(np.argmax(phi >= np.pi / 2))  # the first sample past the horizontal
+    assert run["fall_time"] == pytest.approx(ev.response.t[k])
+    assert run["peak_voltage"] == pytest.approx(np.max(np.abs(ev.u_demand[0, :k])))
+    assert run["peak_voltage"] < np.max(np.abs(ev.u_demand[0]))  # the fallen tail is excluded
+    assert run["arm_peak"] == pytest.approx(np.max(np.abs(ev.response.x[0, :k, 0])))
+    assert run["arm_peak"] < 10.0  # not the hundreds of rad the arm runs off to afterwards
+    assert run["initial_voltage"] == pytest.approx(abs(K[0, 1]) * 0.1)  # |Kp2 phi0|
+    assert run["saturation_start"] < run["fall_time"]
+    assert any("falls after 0.78 s" in w for w in ev.warnings)
+
+
+def test_saturation_warning_points_the_right_way(class_rig_up):
+    p, A, B = class_rig_up
+    cases = (
+        ([-1.0] * 4, 0.1, "slow", "poles are too slow"),
+        ([-15.0] * 4, 0.1, "fast", "poles are too fast"),
+        (design.poles_from_specs([0.7, 0.1], [6.0, 12.0]), 0.2, "damping", "lightly damped"),
+        (design.poles_from_specs([0.7, 0.9], [6.0, 12.0]), 0.4, "fast", "at release"),
+    )
+    for poles, tilt, kind, words in cases:
+        ev = design.evaluate(p, design.place(A, B, poles), input="voltage", tilts=[tilt])
+        assert design.saturation_cause(ev.runs.iloc[0], ev.poles, u_max=10.0)[0] == kind
+        sat = [w for w in ev.warnings if w.startswith("saturation")]
+        assert len(sat) == 1 and words in sat[0], ev.warnings
+        if kind != "fast":
+            assert "slower poles" not in sat[0]
+    run = {"initial_voltage": 4.0, "saturation_start": 0.5, "arm_at_saturation": 0.3,
+           "arm_peak": 0.3}
+    assert design.saturation_cause(run, [-5.0] * 4, u_max=10.0)[0] == "tilt"
