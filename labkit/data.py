@@ -111,6 +111,7 @@ import math
 import os
 import re
 import shutil
+import stat
 import tempfile
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -618,12 +619,27 @@ def format_recording(rec: Recording) -> str:
     -------
     str
         Metadata lines, the header and one line per sample, each ending in ``"\\n"``.
+
+    Raises
+    ------
+    RecordingError
+        If the recording's ``meta`` or ``frame`` was changed after it was made (they are a
+        dict and a DataFrame, so they can be) into something :func:`load_recording` would
+        refuse: they are validated again here, so no file is written that cannot be read.
     """
     if not isinstance(rec, Recording):
         raise TypeError(f"format_recording needs a Recording, got {type(rec).__name__}")
-    lines = _meta_lines(rec.meta, rows=len(rec.frame))
-    lines.append(",".join(rec.frame.columns))
-    return "\n".join(lines) + "\n" + _data_text(rec.frame.to_numpy())
+    try:
+        meta = _normalize_meta(rec.meta)
+        frame = _normalize_frame(rec.frame, meta["pendulum"])
+    except RecordingError as exc:
+        raise RecordingError(
+            f"the recording is no longer valid (its meta or frame was changed after it was "
+            f"made), so it is not written: {exc}"
+        ) from None
+    lines = _meta_lines(meta, rows=len(frame))
+    lines.append(",".join(frame.columns))
+    return "\n".join(lines) + "\n" + _data_text(frame.to_numpy())
 
 
 def save_recording(rec: Recording, path: str | os.PathLike, *, overwrite: bool = False) -> Path:
@@ -670,10 +686,36 @@ def save_recording(rec: Recording, path: str | os.PathLike, *, overwrite: bool =
     return path
 
 
+def _new_file_mode(path: Path) -> int:
+    """Permission bits for ``path`` written anew: those of the file it replaces, else those
+    of a plain ``open()`` (0o666 less the umask), as for a save without ``overwrite``."""
+    try:
+        return stat.S_IMODE(path.stat().st_mode)
+    except OSError:
+        pass
+    umask = None
+    try:  # Linux: read it without changing it (os.umask is process-wide, not thread-safe)
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                umask = int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    if umask is None:
+        umask = os.umask(0o022)
+        os.umask(umask)
+    return 0o666 & ~umask
+
+
 def _atomic_write(path: Path, chunks: Iterable[bytes | tuple[Path, int]]) -> None:
-    """Write ``chunks`` (bytes, or (file, offset) to copy from) to a temp file, then replace."""
+    """Write ``chunks`` (bytes, or (file, offset) to copy from) to a temp file, then replace.
+
+    The result has the permissions of the file it replaces, or of a plain new file
+    (``mkstemp`` alone would leave it readable by its owner only).
+    """
+    mode = _new_file_mode(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, mode)
         with os.fdopen(fd, "wb") as out:
             for chunk in chunks:
                 if isinstance(chunk, bytes):

@@ -35,6 +35,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from dataclasses import replace as dataclasses_replace
+from numbers import Real
 from typing import Any
 
 import numpy as np
@@ -89,7 +90,7 @@ def _as_series(t: Any, y: Any, what: str = "y") -> tuple[np.ndarray, np.ndarray]
         if bad.size:
             raise FitError(
                 f"{name} contains NaN or infinite values ({bad.size} of {arr.size}, first at "
-                f"index {bad[0]}: {arr[bad[0]]!r}); drop or repair those samples first"
+                f"index {bad[0]}: {float(arr[bad[0]])!r}); drop or repair those samples first"
             )
     if t.size < 10:
         raise FitError(f"too few samples: {t.size} (need at least 10 to fit a damped oscillation)")
@@ -97,11 +98,12 @@ def _as_series(t: Any, y: Any, what: str = "y") -> tuple[np.ndarray, np.ndarray]
     if np.any(dt <= 0):
         i = int(np.flatnonzero(dt <= 0)[0])
         raise FitError(
-            f"t must strictly increase: t[{i}] = {t[i]!r} s, t[{i + 1}] = {t[i + 1]!r} s"
+            f"t must strictly increase: t[{i}] = {float(t[i])!r} s, "
+            f"t[{i + 1}] = {float(t[i + 1])!r} s"
         )
     ptp = float(np.ptp(y))
     if ptp <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
-        raise FitError(f"constant signal: every {what} sample equals {y[0]!r}; nothing oscillates")
+        raise FitError(f"constant signal: every {what} sample equals {float(y[0])!r}; nothing oscillates")
     if np.unique(y).size < 4:
         raise FitError(
             f"constant signal (within quantization): {what} takes only {np.unique(y).size} "
@@ -369,10 +371,57 @@ def _fit_core(
 
 
 def _covariance(jac: np.ndarray, var: float) -> np.ndarray:
-    """``var * (J^T J)^-1`` via the SVD (stable when columns have very different scales)."""
+    """``var * (J^T J)^-1`` via the SVD (stable when columns have very different scales).
+
+    A parameter the data cannot determine (it has a share in a direction whose singular value
+    is below ``1e-12`` of the largest: the Jacobian is rank deficient there) gets an infinite
+    variance and NaN covariances, rather than the pseudo-inverse's zero, which would claim it
+    exactly known.
+    """
     _, s, vt = np.linalg.svd(jac, full_matrices=False)
-    s = np.where(s > s[0] * 1e-12, s, np.inf)
-    return var * (vt.T / s**2) @ vt
+    ok = s > s[0] * 1e-12
+    cov = var * (vt[ok].T / s[ok] ** 2) @ vt[ok]
+    if not ok.all() or vt.shape[0] < jac.shape[1]:
+        # rows of vt span the determined directions; a parameter with a share outside them
+        # (including the directions missing when there are fewer samples than parameters)
+        # is undetermined
+        share = 1.0 - np.sum(vt[ok] ** 2, axis=0)
+        free = share > 1e-9
+        cov[free, :] = np.nan
+        cov[:, free] = np.nan
+        cov[free, free] = np.inf
+    return cov
+
+
+def _correlated(p: np.ndarray, cov: np.ndarray) -> list:
+    """``correlated_values(p, cov)``, with undetermined parameters (infinite variance, see
+    :func:`_covariance`) as independent ufloats of infinite standard deviation."""
+    bad = ~np.isfinite(np.diag(cov))
+    if not bad.any():
+        return list(correlated_values(p, cov))
+    out = [ufloat(float(v), math.inf) for v in p]
+    good = np.flatnonzero(~bad)
+    if good.size:
+        for i, v in zip(good, correlated_values(p[good], cov[np.ix_(good, good)]), strict=True):
+            out[i] = v
+    return out
+
+
+def _check_min_cycles(min_cycles: Any) -> None:
+    if isinstance(min_cycles, bool) or not isinstance(min_cycles, Real) or not (
+        math.isfinite(min_cycles) and min_cycles >= 0
+    ):
+        raise FitError(
+            f"min_cycles (the fewest damped periods the record must span) must be a finite "
+            f"number >= 0, got {_show(min_cycles)}"
+        )
+
+
+def _show(value: Any) -> str:
+    """``repr`` of a value for a message, NumPy scalars shown as plain Python numbers."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    return repr(value)
 
 
 def fit_damped_oscillation(
@@ -404,8 +453,9 @@ def fit_damped_oscillation(
     min_cycles : float, optional
         Fewest damped periods the record must span (default 1.5).
     noise_std : float, optional
-        Known noise standard deviation of ``y``. By default it is estimated from the residuals
-        (``rss / (n - 5)``), which also absorbs quantization and small model errors.
+        Known noise standard deviation of ``y`` (> 0, unit of ``y``). By default it is
+        estimated from the residuals (``rss / (n - 5)``), which also absorbs quantization and
+        small model errors.
     allow_growth : bool, optional
         Accept a growing envelope (sigma significantly < 0). Default False: a diverging record
         is refused.
@@ -418,9 +468,10 @@ def fit_damped_oscillation(
     Raises
     ------
     FitError
-        Mismatched lengths, NaN/inf, non-increasing ``t``, fewer than 10 samples, a constant
-        signal, a clipped/saturated signal, a signal that does not oscillate (overdamped or
-        diverging), or fewer than ``min_cycles`` visible cycles.
+        A ``noise_std`` that is not a number > 0 or a negative ``min_cycles`` (both checked
+        before fitting), mismatched lengths, NaN/inf, non-increasing ``t``, fewer than 10
+        samples, a constant signal, a clipped/saturated signal, a signal that does not
+        oscillate (overdamped or diverging), or fewer than ``min_cycles`` visible cycles.
 
     Examples
     --------
@@ -431,6 +482,20 @@ def fit_damped_oscillation(
     >>> round(fit.omega_d.n, 6), round(fit.sigma.n, 6)
     (6.0, 0.4)
     """
+    _check_min_cycles(min_cycles)
+    if noise_std is not None:
+        if isinstance(noise_std, bool) or not isinstance(noise_std, Real):
+            raise FitError(
+                f"noise_std must be None (estimate it from the residuals) or the known noise "
+                f"standard deviation of y, a number > 0 in the unit of y; got {_show(noise_std)} "
+                f"of type {type(noise_std).__name__}"
+            )
+        if not (math.isfinite(noise_std) and noise_std > 0):
+            raise FitError(
+                f"noise_std must be None (estimate it from the residuals) or a finite number "
+                f"> 0 in the unit of y (a standard deviation; 0 would claim exact samples), "
+                f"got {float(noise_std)!r}"
+            )
     t, y = _as_series(t, y)
     x, dt = _uniform(t, y)
     w_fft = _fft_peak(x, dt)
@@ -442,8 +507,6 @@ def fit_damped_oscillation(
     n = t.size
     dof = n - 5
     var = float(noise_std) ** 2 if noise_std is not None else rss / dof
-    if not math.isfinite(var) or var < 0:
-        raise FitError(f"noise_std must be a finite number >= 0, got {noise_std!r}")
     cov = _covariance(jac, max(var, 1e-300))
     omega, sigma = float(p[0]), float(p[1])
     span = float(t[-1] - t[0])
@@ -474,7 +537,7 @@ def fit_damped_oscillation(
         )
 
     # --- parameters on the caller's time axis, with correlations ---------------------------
-    w_u, s_u, a_u, b_u, c_u = correlated_values(p, cov)
+    w_u, s_u, a_u, b_u, c_u = _correlated(p, cov)
     amp_ref = umath.sqrt(a_u**2 + b_u**2)
     phase_ref = umath.atan2(-b_u, a_u)
     amplitude = amp_ref * umath.exp(s_u * t_ref)
@@ -914,7 +977,7 @@ def fit_friction_models(
         return p_full, cov, rss
 
     def package(name: str, p: np.ndarray, cov: np.ndarray, rss: float, k: int) -> FrictionFit:
-        w, s, b, _, _, c = correlated_values(p, cov)
+        w, s, b, _, _, c = _correlated(p, cov)
         wn2 = w**2 + s**2
         return FrictionFit(
             model=name,
@@ -1056,6 +1119,7 @@ def identify_arm_from_values(
     r0: Sequence[float],
     l1: float,
     *,
+    Kd1: Sequence[float] | None = None,
     frequency_rel_error: float = 2e-3,
     damping_rel_error: float = 0.2,
 ) -> ArmIdentification:
@@ -1065,6 +1129,9 @@ def identify_arm_from_values(
     proportional law ``tau = -Km Kp1 theta1``, the arm with a known mass ``m0`` at radius
     ``r0`` obeys ``J theta1'' + b1 theta1' + Km Kp1 theta1 = 0`` with
     ``J = m1 l1^2 + m0 r0^2``, so ``omega_n^2 = Km Kp1 / J`` and ``sigma = b1 / (2 J)``.
+    A derivative gain ``Kd1`` (the PD law of handout eq. (17) on the arm) adds ``Km Kd1`` to
+    the damping: ``sigma = (b1 + Km Kd1) / (2 J)``; it is part of the model, so ``b1`` stays
+    unbiased (with ``Kd1 = 0``, the usual case, the two forms are the same).
     All pairs are fitted at once by weighted nonlinear least squares (analytic Jacobian).
 
     Weighting: each residual is divided by its total standard error, the statistical one (if
@@ -1096,10 +1163,13 @@ def identify_arm_from_values(
         Proportional gain of each run, V/rad (> 0).
     m0 : sequence of float
         Added mass of each run, kg (>= 0).
-    r0 : sequence of float
-        Radius of the added mass, m (>= 0).
+    r0 : sequence of float or None
+        Radius of the added mass, m (>= 0); None (for a run or all of them) means the arm tip,
+        ``r0 = l1`` (handout eq. (22)), as in :func:`identify_arm`.
     l1 : float
         Arm length, m (> 0); ``m1`` is referred to this radius.
+    Kd1 : sequence of float, optional
+        Derivative gain of each run, V s/rad (>= 0; default: 0 for all).
     frequency_rel_error, damping_rel_error : float, optional
         Systematic relative errors of ``omega_n`` (default 0.2 %) and ``sigma`` (default 20 %).
 
@@ -1118,26 +1188,35 @@ def identify_arm_from_values(
     """
     w_nom, w_items = _nominal_and_cov(omega_n, "omega_n")
     s_nom, s_items = _nominal_and_cov(sigma, "sigma")
+    try:
+        l1_value = math.nan if isinstance(l1, bool | str | bytes) else float(l1)
+    except (TypeError, ValueError):
+        l1_value = math.nan
+    if not (math.isfinite(l1_value) and l1_value > 0):
+        raise FitError(f"l1 (arm length) must be a finite number > 0 m, got {_show(l1)}")
+    l1 = l1_value
     Kp = np.asarray(Kp1, dtype=float).ravel()
     m0a = np.asarray(m0, dtype=float).ravel()
-    r0a = np.asarray(r0, dtype=float).ravel()
+    # r0 missing (None) means the arm tip, as in identify_arm and handout eq. (22)
+    r0_in = np.asarray(r0, dtype=object).ravel()
+    r0a = np.array([l1 if v is None else v for v in r0_in], dtype=float)
     n = w_nom.size
-    lengths = {"omega_n": n, "sigma": s_nom.size, "Kp1": Kp.size, "m0": m0a.size, "r0": r0a.size}
+    Kd = np.zeros(n) if Kd1 is None else np.asarray(Kd1, dtype=float).ravel()
+    lengths = {"omega_n": n, "sigma": s_nom.size, "Kp1": Kp.size, "m0": m0a.size, "r0": r0a.size,
+               "Kd1": Kd.size}
     if len(set(lengths.values())) != 1:
         raise FitError(f"mismatched lengths: {lengths}; give one value of each per recording")
-    l1 = float(l1)
-    if not (math.isfinite(l1) and l1 > 0):
-        raise FitError(f"l1 (arm length) must be a finite number > 0 m, got {l1!r}")
     for name, arr, ok, rule in (
         ("omega_n", w_nom, lambda a: a > 0, "> 0 rad/s"),
         ("sigma", s_nom, lambda a: np.isfinite(a), "finite (1/s)"),
         ("Kp1", Kp, lambda a: a > 0, "> 0 V/rad"),
+        ("Kd1", Kd, lambda a: a >= 0, ">= 0 V s/rad"),
         ("m0", m0a, lambda a: a >= 0, ">= 0 kg"),
-        ("r0", r0a, lambda a: a >= 0, ">= 0 m"),
+        ("r0", r0a, lambda a: a >= 0, ">= 0 m (or None: the arm tip)"),
     ):
         bad = np.flatnonzero(~(np.isfinite(arr) & ok(arr)))
         if bad.size:
-            raise FitError(f"{name}[{bad[0]}] = {arr[bad[0]]!r}: must be {rule}")
+            raise FitError(f"{name}[{bad[0]}] = {float(arr[bad[0]])!r}: must be {rule}")
     if n < 2:
         raise FitError(f"need at least 2 recordings to identify m1, b1 and Km, got {n}")
     I0 = m0a * r0a**2
@@ -1177,12 +1256,14 @@ def identify_arm_from_values(
         m1, b1, Km = p
         J = m1 * l1**2 + I0
         w = np.sqrt(np.maximum(Km * Kp / J, 0.0))
-        s = b1 / (2.0 * J)
+        c = b1 + Km * Kd  # total viscous damping: the joint's and the derivative gain's
+        s = c / (2.0 * J)
         jac = np.zeros((2 * n, 3))
         jac[:n, 0] = -w * l1**2 / (2.0 * J)
         jac[:n, 2] = w / (2.0 * Km)
-        jac[n:, 0] = -b1 * l1**2 / (2.0 * J**2)
+        jac[n:, 0] = -c * l1**2 / (2.0 * J**2)
         jac[n:, 1] = 1.0 / (2.0 * J)
+        jac[n:, 2] = Kd / (2.0 * J)
         return np.concatenate([w, s]), jac
 
     # start: the straight-line forms, unweighted
@@ -1196,7 +1277,7 @@ def identify_arm_from_values(
             f"intercept {icpt:.3g}; check the Kp1, m0 and r0 of each recording"
         )
     Km0, m10 = l1**2 / slope, icpt / slope
-    b10 = float(np.mean(2.0 * s_nom * (m10 * l1**2 + I0)))
+    b10 = float(np.mean(2.0 * s_nom * (m10 * l1**2 + I0) - Km0 * Kd))
     p0 = np.array([m10, b10, Km0])
     typical = np.array([m10, max(abs(b10), 1e-9), Km0])
 
@@ -1298,8 +1379,9 @@ def identify_arm(
     """Identify ``m1, b1, Km`` from arm-oscillation recordings (handout section 2.1).
 
     Each recording (``labkit.data.Recording`` with ``meta["experiment"] == "arm_oscillation"``,
-    pendulum removed, proportional gain ``Kp1`` in the metadata, optional added mass ``m0``
-    at radius ``r0``) is fitted with :func:`fit_damped_oscillation` on ``theta1`` from the
+    pendulum removed, controller on with the proportional gain ``Kp1`` in the metadata (a
+    derivative gain ``Kd1`` is modelled; ``Kp2`` and ``Kd2`` must be 0), optional added mass
+    ``m0`` at radius ``r0``) is fitted with :func:`fit_damped_oscillation` on ``theta1`` from the
     moment it starts to move (a leading stretch held at rest is cut off), then
     :func:`identify_arm_from_values` fits all ``(omega_n, sigma)`` pairs together; see there for
     the physics (handout eq. (19), (22)), the weighting and the identifiability condition.
@@ -1323,10 +1405,11 @@ def identify_arm(
     Raises
     ------
     FitError
-        A recording of the wrong kind or without ``Kp1``, a fit that fails (the message names
-        the recording), or a set that cannot identify all three parameters.
+        A recording of the wrong kind, with the pendulum attached, the controller off, no
+        ``Kp1`` or a nonzero ``Kp2``/``Kd2``; a fit that fails (the message names the
+        recording), or a set that cannot identify all three parameters.
     """
-    omegas, sigmas, Kps, m0s, r0s, fits = [], [], [], [], [], []
+    omegas, sigmas, Kps, Kd1s, m0s, r0s, fits = [], [], [], [], [], [], []
     for i, rec in enumerate(recordings):
         meta = getattr(rec, "meta", None)
         frame = getattr(rec, "frame", None)
@@ -1340,6 +1423,22 @@ def identify_arm(
             )
         if meta.get("Kp1") is None:
             raise FitError(f"{label} has no Kp1 in its metadata; the gain is needed (V/rad)")
+        if meta.get("pendulum"):
+            raise FitError(
+                f"{label} was recorded with the pendulum attached (pendulum: true); the arm "
+                f"oscillation of handout section 2.1 is recorded with the pendulum removed"
+            )
+        if meta.get("controller") is False:
+            raise FitError(
+                f"{label} was recorded with the controller off (controller: off): there is no "
+                f"proportional law, so the frequency says nothing about Km"
+            )
+        pendulum_gains = {k: meta.get(k) for k in ("Kp2", "Kd2") if meta.get(k)}
+        if pendulum_gains:
+            raise FitError(
+                f"{label} has pendulum gains {pendulum_gains} in its law; identify_arm models "
+                f"the arm under Kp1 (and Kd1) only: record with Kp2 = Kd2 = 0"
+            )
         m0 = float(meta.get("m0", 0.0) or 0.0)
         r0 = float(meta.get("r0", l1)) if meta.get("r0") is not None else float(l1)
         t = frame["t"].to_numpy()
@@ -1352,6 +1451,7 @@ def identify_arm(
         omegas.append(fit.omega_n)
         sigmas.append(fit.sigma)
         Kps.append(float(meta["Kp1"]))
+        Kd1s.append(float(meta.get("Kd1", 0.0) or 0.0))
         m0s.append(m0)
         r0s.append(r0)
         fits.append(fit)
@@ -1362,6 +1462,7 @@ def identify_arm(
         m0s,
         r0s,
         l1,
+        Kd1=Kd1s,
         frequency_rel_error=frequency_rel_error,
         damping_rel_error=damping_rel_error,
     )
@@ -1757,7 +1858,7 @@ def pendulum_damping(
     fits_raw, omega0, w0 = _fit_turning_points(tk, pk)
     fits = {}
     for name, (p, cov, rss, k) in fits_raw.items():
-        a0u, cu, su, fu = correlated_values(p, cov)
+        a0u, cu, su, fu = _correlated(p, cov)
         fits[name] = FrictionFit(
             model=name,
             omega=omega0,

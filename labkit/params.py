@@ -42,12 +42,24 @@ _MEANING = {
 _POSITIVE = {"m1", "m2", "l1", "l2", "Km", "g"}  # > 0; the dampings may be 0
 
 
+def _is_scalar_array(value: Any) -> bool:
+    """True for a 0-d NumPy array (without importing NumPy here)."""
+    return getattr(value, "shape", None) == () and getattr(value, "ndim", None) == 0 and (
+        hasattr(value, "dtype") and not isinstance(value, Real))
+
+
 def _check_field(name: str, value: Any) -> float:
     unit = UNITS[name]
+    if _is_scalar_array(value):  # a 0-d array (e.g. np.array(0.02)) is one number
+        value = value[()]
     if isinstance(value, bool) or not isinstance(value, Real):
+        hint = ""
+        if hasattr(value, "nominal_value") and hasattr(value, "std_dev"):
+            hint = (f"; a number with an uncertainty is not a parameter value: pass its "
+                    f"nominal value, {name}=x.n (or x.nominal_value)")
         raise ValueError(
             f"PendulumParams.{name} ({_MEANING[name]}) must be a real number in {unit}, "
-            f"got {value!r} of type {type(value).__name__}"
+            f"got {value!r} of type {type(value).__name__}{hint}"
         )
     value = float(value)
     if not math.isfinite(value):
