@@ -36,6 +36,7 @@ too (NumPy RK4; slower, handy for experiments).
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -44,6 +45,7 @@ import numba
 import numpy as np
 import pandas as pd
 
+from .model import wrap_angle
 from .params import PendulumParams
 
 __all__ = [
@@ -59,6 +61,7 @@ __all__ = [
     "simulate_plant",
     "simulate",
     "simulate_batch",
+    "wrap_angle_nb",
 ]
 
 #: Default number of RK4 sub-steps per controller sample. At 500 Hz (h = 0.67 ms) the large
@@ -304,7 +307,7 @@ class LinearFeedback:
         """``x - x_ref`` with the ``wrap`` components wrapped to (-pi, pi]; shape of ``x``."""
         d = np.asarray(x, dtype=np.float64) - self.x_ref
         for i in self.wrap:
-            d[..., i] = np.pi - np.mod(np.pi - d[..., i], 2 * np.pi)
+            d[..., i] = wrap_angle(d[..., i])
         return d
 
     def __call__(self, t: float, x) -> float | np.ndarray:
@@ -323,25 +326,39 @@ class LinearFeedback:
 
 
 @numba.njit(cache=True)
-def _wrap(a):  # pragma: no cover - compiled; same formula as model.wrap_angle
+def wrap_angle_nb(a):  # pragma: no cover - compiled
+    """Wrap an angle in rad to (-pi, pi]: the compiled (numba) twin of
+    :func:`labkit.model.wrap_angle` for one float, the same formula bit for bit, for use inside
+    other compiled functions (the simulated rig's loop, :class:`LinearFeedback`'s fast path)."""
     return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+_wrap = wrap_angle_nb
 
 
 # The loops below take the plant's rhs as a function pointer (first argument ``f``), so each
 # is compiled once for every plant and cached on disk. A Python controller is called from the
 # compiled loop through numba's object mode and the trampoline below (about 1-2 us a call).
-_ACTIVE_CONTROLLERS: list[Callable] = []  # a stack, so a controller may itself simulate
+class _ControllerStack(threading.local):
+    """The running Python controllers, one stack per thread (so a controller may itself
+    simulate, and two threads simulating at once each call their own controller)."""
+
+    def __init__(self) -> None:
+        self.stack: list[Callable] = []
+
+
+_ACTIVE_CONTROLLERS = _ControllerStack()
 
 
 def _controller_trampoline(t, x):
-    u = _ACTIVE_CONTROLLERS[-1](t, x)
+    u = _ACTIVE_CONTROLLERS.stack[-1](t, x)
     if type(u) is float or type(u) is np.float64:  # the fast path; finiteness is checked later
         return u
     return _scalar_u(u, t, x)
 
 
 def _batch_trampoline(t, X):
-    return _ACTIVE_CONTROLLERS[-1](t, X)
+    return _ACTIVE_CONTROLLERS.stack[-1](t, X)
 
 
 @numba.njit(cache=True)
@@ -466,15 +483,15 @@ def _check_timing(t_final: float, rate: float, substeps: int) -> int:
         if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
             raise TypeError(f"{name} must be a number in {unit}, got {value!r}")
         if not math.isfinite(value) or value <= 0:
-            raise ValueError(f"{name} must be finite and > 0 {unit}, got {value!r}")
+            raise ValueError(f"{name} must be finite and > 0 {unit}, got {float(value)!r}")
     if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
         raise ValueError(f"substeps must be an int >= 1 (RK4 steps per sample), got {substeps!r}")
     steps = round(t_final * rate)
     if steps < 1 or abs(steps - t_final * rate) > 1e-6 * max(1.0, steps):
         raise ValueError(
-            f"t_final = {t_final!r} s is not a whole number of controller samples at "
-            f"rate = {rate!r} Hz (t_final * rate = {t_final * rate!r}); use a multiple of "
-            f"1/rate = {1 / rate!r} s"
+            f"t_final = {float(t_final)!r} s is not a whole number of controller samples at "
+            f"rate = {float(rate)!r} Hz (t_final * rate = {float(t_final * rate)!r}); use a "
+            f"multiple of 1/rate = {float(1 / rate)!r} s"
         )
     return steps
 
@@ -507,6 +524,11 @@ def _scalar_u(u: Any, t: float, x: np.ndarray) -> float:
             f"the state became non-finite at t = {t:.6g} s, x = {x!r}: the simulation "
             "diverged (an unstable closed loop or a huge input; try u_max, or check gains "
             "and units)"
+        )
+    if u is None:
+        raise ValueError(
+            f"the controller returned None at t = {t:.6g} s instead of the input u (V): "
+            "does it end with `return u`?"
         )
     if type(u) is not float:
         a = np.asarray(u, dtype=np.float64)
@@ -552,11 +574,11 @@ def _run(plant, x0, steps, controller, rate, u_max, substeps):
             f"got {controller!r}"
         )
     if compiled:
-        _ACTIVE_CONTROLLERS.append(controller)
+        _ACTIVE_CONTROLLERS.stack.append(controller)
         try:
             bad = _run_callable(plant.rhs, plant.params, X, U, u_max, h, substeps, rate)
         finally:
-            _ACTIVE_CONTROLLERS.pop()
+            _ACTIVE_CONTROLLERS.stack.pop()
         if bad >= 0:
             _scalar_u(math.nan, bad / rate, X[bad])  # raises: diverged, or a bad controller
     else:
@@ -790,7 +812,7 @@ def simulate_batch(
     p: PendulumParams | Plant,
     x0s,
     t_final: float,
-    controller: Controller | LinearFeedback | np.ndarray | None = None,
+    controller: Controller | LinearFeedback | None = None,
     *,
     rate: float = 500.0,
     u_max: float | None = None,
@@ -800,9 +822,9 @@ def simulate_batch(
     """Simulate many initial conditions at once (region-of-attraction maps, Monte Carlo).
 
     Each run is what :func:`simulate` gives for its initial state (same sampling, hold,
-    saturation and RK4 sub-steps). With a :class:`LinearFeedback` (or a gain array) the runs
-    are compiled and spread over the CPU cores. A run that diverges is not an error here: its
-    states become inf/NaN (check ``np.isfinite(result.final)``).
+    saturation and RK4 sub-steps). With a :class:`LinearFeedback` the runs are compiled and
+    spread over the CPU cores. A run that diverges is not an error here: its states become
+    inf/NaN (check ``np.isfinite(result.final)``).
 
     Parameters
     ----------
@@ -812,11 +834,10 @@ def simulate_batch(
         Initial states, one per row.
     t_final : float
         Duration, s (a multiple of ``1/rate``).
-    controller : LinearFeedback, array_like, callable or None
+    controller : LinearFeedback, callable or None
         - :class:`LinearFeedback`: ``u = -K (x - x_ref)``, run fully compiled (fast path).
-        - an array ``K`` of shape (4,) or (1, 4): shorthand for
-          ``LinearFeedback(K, about="up")``, state feedback on the upright deviation
-          ``[theta1, wrap(theta2 - pi), theta1_dot, theta2_dot]``, V per state unit.
+          A plain gain array is refused, as by :func:`simulate`: it does not say its
+          reference or its input (a torque gain ``K_tau`` is ``LinearFeedback(K_tau / Km)``).
         - a callable ``controller(t, X) -> U`` taking the raw states ``X`` of shape (n, s)
           (a copy) and returning the inputs of shape (n,) in V.
         - None: ``u = 0``.
@@ -860,7 +881,12 @@ def simulate_batch(
     if controller is None:
         controller = LinearFeedback(np.zeros(s), about="down", wrap=())
     elif not isinstance(controller, LinearFeedback) and not callable(controller):
-        controller = LinearFeedback(controller, about="up")
+        raise TypeError(
+            "controller must be None, a LinearFeedback or a callable (t, X) -> U (V), got "
+            f"{type(controller).__name__}: a plain gain array does not say its reference or "
+            "its input; wrap a voltage gain as LinearFeedback(K, about='up') (a torque gain "
+            "designed on linearize(p, input='torque') as LinearFeedback(K_tau / p.Km))"
+        )
     if isinstance(controller, LinearFeedback):
         if controller.K.size != s:
             raise ValueError(
@@ -883,16 +909,17 @@ def simulate_batch(
         if bad_u.any():
             bad = int(np.flatnonzero(bad_u)[0])
             raise ValueError(
-                f"the controller returned u = {U[bad]!r} V for run {bad} at t = {tk:.6g} s"
+                f"the controller returned u = {float(U[bad])!r} V for run {bad} at "
+                f"t = {tk:.6g} s"
             )
         return U
 
-    _ACTIVE_CONTROLLERS.append(step)
+    _ACTIVE_CONTROLLERS.stack.append(step)
     try:
         _run_callable_batch(plant.rhs, plant.params, X0, umax, h, int(substeps), steps, Xout,
                             Uout, every)
     finally:
-        _ACTIVE_CONTROLLERS.pop()
+        _ACTIVE_CONTROLLERS.stack.pop()
     return BatchResult(t, Xout, Uout, plant.state_names)
 
 
@@ -1380,6 +1407,21 @@ class _DigitalLoop:
         return cmd
 
 
+def _held_input(t_rec: np.ndarray, u_rec: np.ndarray, rate: float, steps: int) -> np.ndarray:
+    """The recorded input at the loop's samples ``t_rec[0] + k / rate``, k = 0..steps,
+    zero-order hold on the recording's own time stamps (V).
+
+    Each recorded sample belongs to the loop tick nearest its time stamp (so time-stamp jitter
+    below half a period changes nothing); tick ``k`` takes the last recorded value of a tick
+    ``<= k``. A gap in the recording (lost frames) thus holds the input across it instead of
+    shifting the rest of the record; past the end the last value holds. On a gap-free
+    recording this is ``u_rec[min(k, len - 1)]``.
+    """
+    t_grid = t_rec[0] + np.arange(steps + 1) / rate
+    idx = np.searchsorted(t_rec, t_grid + 0.5 / rate, side="left") - 1
+    return u_rec[np.clip(idx, 0, u_rec.size - 1)]
+
+
 def _run_linear_model(A, B, x0, steps, rate, loop):
     """Exact zero-order-hold discretization of ``x_dot = A x + B u`` run under ``loop``."""
     from scipy.linalg import expm
@@ -1544,7 +1586,8 @@ def predict_recording(
     span = float(t_rec[-1] - t_rec[0])
     steps = max(1, math.ceil(span * rate - 1e-6))
     loop = _DigitalLoop(steps=steps, rate=rate, kind=kind, gains=setup.gains,
-                        reference=setup.theta2_reference, u_rec=rec.u, delay=delay,
+                        reference=setup.theta2_reference,
+                        u_rec=_held_input(t_rec, rec.u, rate, steps), delay=delay,
                         wc=velocity_filter, u_max=u_max, x0=x0)
     if model == "linear":
         A, B = configured_linear_model(p, pendulum=setup.pendulum, m0=setup.m0, r0=r0,

@@ -154,7 +154,7 @@ def test_batch_runs_equal_single_runs():
     rng = np.random.default_rng(4)
     X0 = np.column_stack([rng.uniform(-0.3, 0.3, 6), math.pi + rng.uniform(-0.4, 0.4, 6),
                           np.zeros(6), rng.uniform(-1, 1, 6)])
-    res = simulate_batch(P, X0, 1.0, K, u_max=10.0)
+    res = simulate_batch(P, X0, 1.0, LinearFeedback(K), u_max=10.0)
     assert res.x.shape == (6, 501, 4) and res.u.shape == (6, 501) and res.t.shape == (501,)
     for i in (0, 3, 5):
         single = simulate(P, X0[i], 1.0, LinearFeedback(K), u_max=10.0)
@@ -164,11 +164,11 @@ def test_batch_runs_equal_single_runs():
     res2 = simulate_batch(P, X0, 1.0, lambda t, X: fb(t, X), u_max=10.0)
     np.testing.assert_allclose(res2.x, res.x, atol=1e-9)
     # storing only the ends
-    ends = simulate_batch(P, X0, 1.0, K, u_max=10.0, every=None)
+    ends = simulate_batch(P, X0, 1.0, LinearFeedback(K), u_max=10.0, every=None)
     assert ends.x.shape == (6, 2, 4)
     np.testing.assert_allclose(ends.t, [0.0, 1.0])
     np.testing.assert_array_equal(ends.final, res.final)
-    some = simulate_batch(P, X0, 1.0, K, u_max=10.0, every=100)
+    some = simulate_batch(P, X0, 1.0, LinearFeedback(K), u_max=10.0, every=100)
     np.testing.assert_allclose(some.t, np.arange(6) * 0.2)
     np.testing.assert_array_equal(some.x, res.x[:, ::100])
 
