@@ -165,10 +165,40 @@ def test_pd_law_with_loop_delay_and_wrapped_upright_reference(turns):
     expected = -(2.0 * y1 - 20.0 * (y2 - math.pi))  # handout eq. (17), phi = theta2 - pi
     assert dev.tick(x) == 0.0  # one tick of delay, as on the simulated rig
     assert dev.tick(x) == pytest.approx(expected, abs=1e-9)
-    dev.command(P.SetGains, 2.0, 0.25, 0.0, 0.0, "down")  # phi = theta2, not wrapped
+    dev.command(P.SetGains, 2.0, 0.25, 0.0, 0.0, "down")  # phi = wrap(theta2)
     dev.tick(x)
-    assert dev.tick(x) == pytest.approx(-(2.0 * y1 + 0.25 * (y2 + 2 * math.pi * turns)),
-                                        abs=1e-9)
+    assert dev.tick(x) == pytest.approx(-(2.0 * y1 + 0.25 * (y2 - 2 * math.pi)), abs=1e-9)
+
+
+def test_the_output_is_the_pd_law_or_the_voltage_never_their_sum(dev):
+    assert acked(dev.command(P.SetVoltage, 1.0), P.SetVoltage)
+    assert nak(dev.command(P.SetController, True), P.NakReason.BAD_STATE, 0)
+    assert not dev.fw.controller
+    dev.command(P.SetVoltage, 0.0)
+    dev.command(P.SetGains, 1.0, 0.0, 0.0, 0.0, "down")
+    assert acked(dev.command(P.SetController, True), P.SetController)
+    assert nak(dev.command(P.SetVoltage, 1.0), P.NakReason.BAD_STATE, 0)
+    assert acked(dev.command(P.SetVoltage, 0.0), P.SetVoltage)  # 0 V always accepted
+    assert dev.fw.u_ff == 0.0
+    dev.tick((0.5, 0.0, 0.0, 0.0), n=3)
+    assert dev.tick((0.5, 0.0, 0.0, 0.0)) == pytest.approx(-STEP * round(0.5 / STEP))
+
+
+def test_firmware_and_simulated_rig_run_the_same_law_at_large_angles():
+    """theta2 = 3.5 rad from hanging (over the top): phi = wrap(theta2) on both back ends."""
+    dev = Device()
+    dev.send(P.Hello(1))
+    dev.command(P.SetGains, 0.0, 1.0, 0.0, 0.0, "down")
+    dev.command(P.SetController, True)
+    x = (0.0, 3.5, 0.0, 0.0)
+    dev.tick(x)
+    u_fw = dev.tick(x)
+    with open_rig("sim://?noise=0") as sim:
+        sim.set_gains(Kp2=1.0)
+        sim.controller_on()
+        rec = sim.capture(0.002, start=(0.0, 3.5))
+    y2 = STEP * math.floor(3.5 / STEP + 0.5)
+    assert u_fw == rec.u[0] == pytest.approx(-(y2 - 2 * math.pi), abs=1e-12)  # +2.78 V
 
 
 def test_voltage_clamp_and_its_flag(dev):

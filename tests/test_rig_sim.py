@@ -286,7 +286,9 @@ def test_exception_in_with_block_leaves_motor_at_zero_volts():
             rig.set_voltage(3.0)
             assert rig.voltage == 3.0
             rig.set_gains(Kp1=1.0)
-            rig.controller_on()
+            with pytest.raises(RigError, match=r"open-loop voltage is set \(3 V\).*set_voltage"):
+                rig.controller_on()  # the PD law is never added to a voltage
+            assert not rig.controller_enabled
             raise KeyboardInterrupt  # the student stops the kernel
 
     with pytest.raises(KeyboardInterrupt):

@@ -170,9 +170,29 @@ class Rig(abc.ABC):
         self._gains = new
 
     def controller_on(self) -> None:
-        """Start the PD law (eq. (17)) with the present gains."""
+        """Start the PD law (eq. (17)) with the present gains.
+
+        The output is then the PD law's alone: the rig never adds an open-loop voltage to it
+        (the same rule on every back end, labkit/rig/PROTOCOL.md sections 6 and 8).
+
+        Raises
+        ------
+        RigError
+            An open-loop voltage is set (nonzero, or a function of time): call
+            ``set_voltage(0.0)`` first.
+        """
         self._check_open()
+        self._check_no_voltage()
         self._on = True
+
+    def _check_no_voltage(self) -> None:
+        u = self._voltage_source
+        if callable(u) or u != 0.0:
+            shown = "a function of time" if callable(u) else f"{u:g} V"
+            raise RigError(
+                f"an open-loop voltage is set ({shown}); the PD controller's output is never "
+                "added to it: call set_voltage(0.0) before controller_on()"
+            )
 
     def controller_off(self) -> None:
         """Stop the PD law; the output returns to the open-loop voltage (normally 0 V)."""
@@ -192,14 +212,14 @@ class Rig(abc.ABC):
         Raises
         ------
         RigError
-            A nonzero voltage while the PD controller is on (call :meth:`controller_off`).
+            A nonzero voltage (or a function) while the PD controller is on (call
+            :meth:`controller_off`): the rig outputs the PD law or this voltage, never their
+            sum.
         """
         self._check_open()
-        if callable(u):
-            self._voltage_source = u
-            return
-        u = _real(u, "voltage u", "V")
-        if self._on and u != 0.0:
+        if not callable(u):
+            u = _real(u, "voltage u", "V")
+        if self._on and (callable(u) or u != 0.0):
             raise RigError(
                 "the PD controller is on, so the output is the PD law's; call controller_off() "
                 "before set_voltage()"
@@ -299,21 +319,23 @@ class Rig(abc.ABC):
                 f"(a multiple of {1 / self._rate:g} s), got {duration!r}"
             )
         kind = experiment if experiment is not None else self._experiment()
-        self._trial += 1
-        try:
-            frame = self._run_capture(duration, start, self._trial)
-        except BaseException:
-            self._trial -= 1
-            self.stop()
-            raise
         cfg = self._config
+        trial = self._trial + 1
+        # the metadata first: a bad experiment or notes is refused before anything runs
         meta = make_meta(
             kind, rate=self._rate, pendulum=cfg["pendulum"], source=self._source(),
             controller=self._on, **self._gains, theta2_reference=cfg["theta2_reference"],
             m0=cfg["m0"], r0=cfg["r0"], l1=self.measurements()["l1"], rig=self.name,
-            trial=self._trial, seed=int(getattr(self, "seed", 0)),
+            trial=trial, seed=int(getattr(self, "seed", 0)),
             notes=notes + (" (arm held still)" if cfg["arm_held"] else ""),
         )
+        self._trial = trial
+        try:
+            frame = self._run_capture(duration, start, trial)
+        except BaseException:
+            self._trial -= 1
+            self.stop()
+            raise
         return Recording(frame, meta)
 
     def stop(self) -> None:

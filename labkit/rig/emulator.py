@@ -67,6 +67,13 @@ from typing import Any
 
 import numpy as np
 
+from ..simulate import (
+    encoder_counts,
+    rig_pd_law,
+    saturate,
+    velocity_filter_coefficients,
+    velocity_filter_step,
+)
 from . import protocol as P
 from .sim import SIM_OPTIONS, parse_options, rig_truth, true_plant
 
@@ -165,10 +172,8 @@ class Firmware:
         self._noise_block = np.empty((0, 2))
         self._noise_i = 0
         self._step = _TWO_PI / self.counts_per_rev
-        wc_t = self.velocity_cutoff / self.rate
         # Tustin discretization of wc s / (s + wc): the simulated rig's loop, labkit.rig.sim
-        self._fa = (2.0 - wc_t) / (2.0 + wc_t)
-        self._fb = 2.0 * self.velocity_cutoff / (2.0 + wc_t)
+        self._coef = velocity_filter_coefficients(self.velocity_cutoff, self.rate)
         self._rx = b""
         self._rx_discard = False
         # state kept across sessions: latched faults, encoder zero, filters
@@ -345,11 +350,15 @@ class Firmware:
         if isinstance(msg, P.SetController):
             if msg.enabled and latched:
                 return self._nak(msg.seq, t, P.NakReason.FAULT_ACTIVE, int(latched))
+            if msg.enabled and self.u_ff != 0.0:  # PD law or u_ff, never their sum
+                return self._nak(msg.seq, t, P.NakReason.BAD_STATE, 0)
             self.controller = msg.enabled
             return ack
         if isinstance(msg, P.SetVoltage):
             if msg.voltage != 0.0 and latched:
                 return self._nak(msg.seq, t, P.NakReason.FAULT_ACTIVE, int(latched))
+            if msg.voltage != 0.0 and self.controller:
+                return self._nak(msg.seq, t, P.NakReason.BAD_STATE, 0)
             self.u_ff = msg.voltage
             return ack
         if isinstance(msg, P.SetLimits):
@@ -443,16 +452,16 @@ class Firmware:
         # 1. encoders (jitter, quantization) and filtered velocities
         noise = self._jitter()
         step = self._step
-        self._raw[0] = math.floor(x[0] / step + noise[0] + 0.5)
-        self._raw[1] = math.floor(x[1] / step + noise[1] + 0.5) if self.pendulum else 0
+        self._raw[0] = encoder_counts(x[0], step, noise[0] * step)
+        self._raw[1] = encoder_counts(x[1], step, noise[1] * step) if self.pendulum else 0
         y1 = step * (self._raw[0] - self._zero[0])
         y2 = step * (self._raw[1] - self._zero[1])
         if self._settle:
             self._y = [y1, y2]
             self._v = [0.0, 0.0]
             self._settle = False
-        self._v[0] = self._fa * self._v[0] + self._fb * (y1 - self._y[0])
-        self._v[1] = self._fa * self._v[1] + self._fb * (y2 - self._y[1])
+        self._v[0] = velocity_filter_step(self._coef, self._v[0], y1, self._y[0])
+        self._v[1] = velocity_filter_step(self._coef, self._v[1], y2, self._y[1])
         self._y = [y1, y2]
         v1, v2 = self._v
         # 2. watchdog and trips
@@ -479,14 +488,12 @@ class Firmware:
                           f"{v2:.2f} rad/s); motor 0 V, latched until RESET_FAULT")
         # 3. the output
         flags = 0
+        # the PD law (handout eq. (17), phi wrapped) or u_ff, never both (section 6)
         if self.controller:
-            kp1, kp2, kd1, kd2 = self.gains
-            phi = y2 if self.reference == "down" else math.pi - (math.pi - (y2 - math.pi)) % _TWO_PI
-            u_req = self.u_ff - (kp1 * y1 + kp2 * phi + kd1 * v1 + kd2 * v2)  # handout eq. (17)
+            u_req = rig_pd_law(self.gains, y1, y2, v1, v2, self.reference)
         else:
             u_req = self.u_ff
-        limit = self.clamp if self.safety else self.max_voltage
-        cmd = min(max(u_req, -limit), limit)
+        cmd = saturate(u_req, self.clamp if self.safety else self.max_voltage)
         if cmd != u_req and self.safety:
             flags |= P.Fault.CLAMPED
         if self.faults & P.LATCHING_FAULTS:
@@ -498,7 +505,7 @@ class Firmware:
             applied = self._line.pop(0)
         else:
             applied = cmd
-        applied = min(max(applied, -self.max_voltage), self.max_voltage)  # the amplifier
+        applied = saturate(applied, self.max_voltage)  # the amplifier
         self.applied = applied
         if overrun:
             flags |= P.Fault.OVERRUN

@@ -954,7 +954,16 @@ class SerialRig(Rig):
 
     @_zero_on_error
     def controller_on(self) -> None:
-        """Start the PD law on the rig (:class:`RigFault` while a fault is latched)."""
+        """Start the PD law on the rig (:class:`RigFault` while a fault is latched).
+
+        Raises
+        ------
+        RigError
+            An open-loop voltage is set: the output is the PD law or that voltage, never
+            their sum (call ``set_voltage(0.0)`` first).
+        """
+        self._live()
+        self._check_no_voltage()
         self._send(lambda s: P.SetController(s, True), "controller on")
         super().controller_on()
 
