@@ -20,6 +20,11 @@ files with labkit's own fits (see :func:`identify_class_rig`), the input of the 
 notebooks (:func:`load_identified`). ``python -m labkit.datasets --check`` writes nothing and
 exits 1 if a file differs from what the code makes.
 
+A rewrite never silently replaces a file that was changed by hand: ``data/`` keeps the
+SHA-256 of every file as last generated in :data:`MANIFEST` (``sha256sum -c`` format); a
+file that differs from both that and what the code makes now is refused (exit 2 naming it)
+unless ``--force`` is given, which first copies it to ``data/.backup/``.
+
 Files are written without a ``created`` time stamp or a ``labkit_version`` (they would change
 the bytes on every run); the ``dataset`` key names the set instead.
 """
@@ -27,10 +32,12 @@ the bytes on every run); the ``dataset`` key names the set instead.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,6 +71,8 @@ __all__ = [
     "identify_class_rig",
     "load_identified",
     "regenerate",
+    "MANIFEST",
+    "EditedDataError",
     "main",
 ]
 
@@ -453,9 +462,70 @@ def _rounded(value: Any, digits: int = 12) -> Any:
     return value
 
 
+#: Name of the file in the data folder that records the SHA-256 of every generated file as
+#: :func:`regenerate` last wrote it (``sha256sum -c`` format), to tell a hand edit from a file
+#: that is merely out of date.
+MANIFEST = ".generated.sha256"
+
+
+class EditedDataError(FileExistsError):
+    """A generated data file was changed by hand; :func:`regenerate` will not overwrite it
+    unless forced. ``names`` lists the files."""
+
+    def __init__(self, message: str, names: list[str]):
+        super().__init__(message)
+        self.names = names
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _read_manifest(folder: Path) -> dict[str, str]:
+    """File name -> SHA-256 from the manifest (empty if there is none)."""
+    try:
+        text = (folder / MANIFEST).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return {}
+    out = {}
+    for line in text.splitlines():
+        digest, _, name = line.partition("  ")
+        if name:
+            out[name] = digest
+    return out
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    with tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", delete=False) as f:
+        f.write(data)
+    Path(f.name).replace(path)
+
+
+def _backup(folder: Path, target: Path) -> Path:
+    """Copy ``target`` to a new, unused ``folder/.backup/NAME.YYYYmmdd-HHMMSS-ffffff[-N]``."""
+    backups = folder / ".backup"
+    backups.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S") + f"-{time.time_ns() // 1000 % 1_000_000:06d}"
+    data = target.read_bytes()
+    for n in range(1000):
+        path = backups / f"{target.name}.{stamp}{f'-{n}' if n else ''}"
+        try:
+            with open(path, "xb") as fh:
+                fh.write(data)
+            return path
+        except FileExistsError:
+            continue
+    raise EditedDataError(f"{backups}: no free backup name for {target.name}", [target.name])
+
+
 def regenerate(folder: str | Path | None = None, *, check: bool = False,
-               raw_from: str | Path | None = None) -> list[str]:
+               raw_from: str | Path | None = None, force: bool = False) -> list[str]:
     """Rewrite every generated file of ``data/`` (``make data``), or compare (``check``).
+
+    A file that differs from what the code makes is rewritten when it is what an earlier run
+    wrote (its SHA-256 is in :data:`MANIFEST`) or missing. One changed by hand (or not in the
+    manifest) is refused, and nothing is written, unless ``force``: then it is first copied to
+    ``folder/.backup/NAME.YYYYmmdd-HHMMSS-ffffff``. The manifest is brought up to date.
 
     Parameters
     ----------
@@ -465,39 +535,71 @@ def regenerate(folder: str | Path | None = None, *, check: bool = False,
         Write nothing; return the names of the files that are missing or differ.
     raw_from : str or path-like, optional
         Folder holding the real file's original (default: ``folder``).
+    force : bool, optional
+        Overwrite hand-edited files too (after a backup copy).
 
     Returns
     -------
     list of str
         ``check``: names of missing or differing files (empty: all up to date). Otherwise
         the names of the files whose bytes changed (written atomically).
+
+    Raises
+    ------
+    EditedDataError
+        A file to be rewritten was changed by hand and ``force`` is False (the message and
+        ``names`` list them; nothing was written).
     """
     folder = Path(folder if folder is not None else DATA_DIR)
     raw = Path(raw_from) if raw_from is not None else folder
-    changed = []
-    for name, make in _files(raw).items():
-        new = make()
+    made = {name: make() for name, make in _files(raw).items()}
+    changed, edited = [], []
+    manifest = _read_manifest(folder)
+    for name, new in made.items():
         target = folder / name
         old = target.read_bytes() if target.is_file() else None
         if old == new:
             continue
         changed.append(name)
-        if not check:
-            folder.mkdir(parents=True, exist_ok=True)
-            with tempfile.NamedTemporaryFile(dir=folder, prefix=f".{name}.", delete=False) as f:
-                f.write(new)
-            Path(f.name).replace(target)
+        if old is not None and manifest.get(name) != _sha256(old):
+            edited.append(name)
+    if check:
+        return changed
+    if edited and not force:
+        raise EditedDataError(
+            f"{folder}: {', '.join(edited)} differ(s) from what labkit last generated (changed "
+            f"by hand, or not recorded in {MANIFEST}); refusing to overwrite. Move the "
+            f"file(s) away, or pass --force (force=True) to replace them after a backup copy "
+            f"in {folder / '.backup'}", edited)
+    if changed:
+        folder.mkdir(parents=True, exist_ok=True)
+    for name in changed:
+        target = folder / name
+        if name in edited:
+            _backup(folder, target)
+        _write_atomic(target, made[name])
+    text = "".join(f"{_sha256(made[name])}  {name}\n" for name in sorted(made))
+    manifest_path = folder / MANIFEST
+    if folder.is_dir() and (not manifest_path.is_file()
+                            or manifest_path.read_text(encoding="utf-8") != text):
+        _write_atomic(manifest_path, text.encode("utf-8"))
     return changed
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``python -m labkit.datasets [--check] [--folder DIR]``."""
+    """Command line: ``python -m labkit.datasets [--check] [--force] [--folder DIR]``."""
     ap = argparse.ArgumentParser(prog="python -m labkit.datasets", description=__doc__.split(
         "\n")[0])
     ap.add_argument("--check", action="store_true", help="write nothing; exit 1 if stale")
     ap.add_argument("--folder", default=None, help="data folder (default: data/)")
+    ap.add_argument("--force", action="store_true",
+                    help="also replace files changed by hand (after a copy in .backup/)")
     args = ap.parse_args(argv)
-    changed = regenerate(args.folder, check=args.check)
+    try:
+        changed = regenerate(args.folder, check=args.check, force=args.force)
+    except EditedDataError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.check:
         for name in changed:
             print(f"stale: {name}")

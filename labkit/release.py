@@ -198,7 +198,7 @@ def release(
         a fresh generation.
     force : bool
         Replace student notebooks that were edited after generation (a backup is copied to
-        ``dst/.backup/NAME-YYYYmmdd-HHMMSS.ipynb`` first).
+        ``dst/.backup/NAME-YYYYmmdd-HHMMSS-ffffff.ipynb`` first, never over an earlier backup).
 
     Returns
     -------
@@ -241,14 +241,29 @@ def release(
                         "with --force to replace it after a backup copy in "
                         f"{dst / '.backup'}"
                     )
-                backup = dst / ".backup" / f"{target.stem}-{time.strftime('%Y%m%d-%H%M%S')}.ipynb"
-                backup.parent.mkdir(parents=True, exist_ok=True)
+                backup = _backup_path(dst / ".backup", target.stem, ".ipynb")
                 shutil.copy2(target, backup)
         dst.mkdir(parents=True, exist_ok=True)
         tmp = target.with_suffix(".ipynb.tmp")
         tmp.write_text(text, encoding="utf-8")
         tmp.replace(target)
     return changed
+
+
+def _backup_path(folder: Path, stem: str, suffix: str) -> Path:
+    """A new, unused ``folder/STEM-YYYYmmdd-HHMMSS-ffffff[-N]SUFFIX`` (microseconds, and a
+    counter if even that is taken), so two forced runs within a second keep both backups;
+    the file is created empty, exclusively, to claim the name."""
+    folder.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S") + f"-{time.time_ns() // 1000 % 1_000_000:06d}"
+    for n in range(1000):
+        path = folder / f"{stem}-{stamp}{f'-{n}' if n else ''}{suffix}"
+        try:
+            path.open("xb").close()
+            return path
+        except FileExistsError:
+            continue
+    raise ReleaseError(f"{folder}: cannot find a free backup name for {stem}{suffix}")
 
 
 def main(argv: list[str] | None = None) -> int:

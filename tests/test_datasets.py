@@ -32,8 +32,14 @@ def test_make_data_regenerates_every_file_bit_for_bit(tmp_path):
     victim = tmp_path / datasets.names("identification")[4]
     victim.write_bytes(victim.read_bytes().replace(b"\n0.01,", b"\n0.0100,", 1))
     assert datasets.regenerate(tmp_path, raw_from=DATA, check=True) == [victim.name]
-    assert datasets.regenerate(tmp_path, raw_from=DATA) == [victim.name]
+    edited = victim.read_bytes()
+    # ... but a rewrite refuses a file changed by hand, unless forced (after a backup)
+    with pytest.raises(datasets.EditedDataError, match=victim.name) as info:
+        datasets.regenerate(tmp_path, raw_from=DATA)
+    assert info.value.names == [victim.name] and victim.read_bytes() == edited
+    assert datasets.regenerate(tmp_path, raw_from=DATA, force=True) == [victim.name]
     assert victim.read_bytes() == (DATA / victim.name).read_bytes()
+    assert [p.read_bytes() for p in (tmp_path / ".backup").iterdir()] == [edited]
 
 
 def test_check_mode_of_the_command_line(tmp_path, capsys):
@@ -335,3 +341,48 @@ def test_two_mass_closed_form_recovers_the_parameters():
         fitting.two_mass_closed_form(**(k | {"omega_a": k["omega_b"], "omega_b": k["omega_a"]}))
     with pytest.raises(fitting.FitError, match="m0 must be positive"):
         fitting.two_mass_closed_form(**(k | {"m0": 0.0}))
+
+
+# ---------------------------------------------------------- protection of hand-edited files
+
+
+def _tiny_data(tmp_path, monkeypatch):
+    """A two-file data folder made by a stand-in generator whose output can be changed."""
+    out = {"a.csv": b"one\n", "b.csv": b"two\n"}
+    monkeypatch.setattr(datasets, "_files", lambda raw: {k: (lambda k=k: out[k]) for k in out})
+    assert datasets.regenerate(tmp_path) == ["a.csv", "b.csv"]
+    return out
+
+
+def test_out_of_date_files_are_rewritten_but_hand_edits_are_refused(tmp_path, monkeypatch,
+                                                                    capsys):
+    out = _tiny_data(tmp_path, monkeypatch)
+    assert (tmp_path / datasets.MANIFEST).read_text().splitlines() == [
+        f"{datasets._sha256(b'one' + bytes([10]))}  a.csv",
+        f"{datasets._sha256(b'two' + bytes([10]))}  b.csv"]
+    # the code changed: a file as generated is simply rewritten (no force, no backup)
+    out["a.csv"] = b"one, revised\n"
+    assert datasets.regenerate(tmp_path) == ["a.csv"]
+    assert (tmp_path / "a.csv").read_bytes() == b"one, revised\n"
+    assert not (tmp_path / ".backup").exists()
+    # a hand edit is refused, by the command line too (exit 2, the file named, nothing written)
+    (tmp_path / "b.csv").write_bytes(b"two, by hand\n")
+    out["a.csv"] = b"one, third\n"
+    assert datasets.main(["--folder", str(tmp_path)]) == 2
+    assert "b.csv" in capsys.readouterr().err
+    assert (tmp_path / "b.csv").read_bytes() == b"two, by hand\n"
+    assert (tmp_path / "a.csv").read_bytes() == b"one, revised\n"  # all or nothing
+    # two forced runs within the same second keep both backups
+    assert datasets.main(["--folder", str(tmp_path), "--force"]) == 0
+    (tmp_path / "b.csv").write_bytes(b"two, by hand again\n")
+    assert datasets.regenerate(tmp_path, force=True) == ["b.csv"]
+    backups = sorted(p.read_bytes() for p in (tmp_path / ".backup").iterdir())
+    assert backups == [b"two, by hand\n", b"two, by hand again\n"]
+    assert datasets.regenerate(tmp_path) == []
+
+
+def test_the_shipped_data_folder_records_what_was_generated():
+    manifest = datasets._read_manifest(DATA)
+    assert sorted(manifest) == sorted(datasets.names() + [datasets.IDENTIFIED_JSON])
+    for name, digest in manifest.items():
+        assert datasets._sha256((DATA / name).read_bytes()) == digest, name
