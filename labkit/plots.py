@@ -23,6 +23,7 @@ __all__ += [
     "pole_map",
     "response_axes",
     "closed_loop_response",
+    "response_legend",
     "evaluation_response",
     "region_of_attraction",
     "robustness_poles",
@@ -30,6 +31,9 @@ __all__ += [
 
 #: Colours of the response traces (arm, pendulum, voltage) and of the saturation band.
 DESIGN_COLORS = {"arm": "C0", "pendulum": "C3", "voltage": "C2", "saturation": "0.92"}
+#: One colour for a model's traces on all three axes when it is compared with a measurement
+#: (one legend entry then means the same on every panel).
+MODEL_COLOR = "C0"
 
 
 def pole_map(ax, poles, *, open_loop=None, bandwidth=None, label="closed loop"):
@@ -44,7 +48,8 @@ def pole_map(ax, poles, *, open_loop=None, bandwidth=None, label="closed loop"):
         Open-loop poles, 1/s (handout eq. (24)-(25), :func:`labkit.model.open_loop_poles`).
     bandwidth : float, optional
         Draw the half circle ``|s| = bandwidth`` (rad/s) in the left half plane: poles outside
-        it are faster than the rig can follow (:data:`labkit.design.RIG_BANDWIDTH`).
+        it are faster than the rig can follow (:data:`labkit.design.RIG_BANDWIDTH`). With
+        axis limits inside it the circle is off scale: say so (the explorer does).
     label : str, optional
         Legend label of the closed-loop poles.
 
@@ -139,8 +144,33 @@ def closed_loop_response(axes, t, theta1, phi, u, *, u_max=None, label=None, **l
     return {"arm": arm, "pendulum": pend, "voltage": volt}
 
 
+def response_legend(axes, **legend_kw):
+    """One legend for a set of :func:`response_axes`, above the top axes (off the traces).
+
+    Give the lines one colour per data set (e.g. :data:`MODEL_COLOR` for the model, black for
+    the rig) so that the entries hold on every panel.
+
+    Parameters
+    ----------
+    axes : sequence of 3 Axes
+    **legend_kw
+        Passed to ``Axes.legend``.
+
+    Returns
+    -------
+    matplotlib.legend.Legend
+    """
+    kw = {"loc": "lower right", "bbox_to_anchor": (1.0, 1.0), "ncol": 3, "fontsize": "small",
+          "frameon": False, "borderaxespad": 0.1} | legend_kw
+    return axes[0].legend(**kw)
+
+
 def evaluation_response(axes, evaluation, *, demand=False):
     """Every run of a :class:`labkit.design.Evaluation` (one per initial tilt).
+
+    A run that falls (``fall_time`` in :attr:`~labkit.design.Evaluation.runs`) is drawn up to
+    the fall only, with a dotted vertical line there: afterwards the arm runs off by hundreds
+    of radians and the demand grows without meaning, which would flatten the other runs.
 
     Parameters
     ----------
@@ -159,13 +189,21 @@ def evaluation_response(axes, evaluation, *, demand=False):
 
     res = evaluation.response
     out = []
-    for i, tilt in enumerate(evaluation.runs.index):
+    for i, (tilt, run) in enumerate(evaluation.runs.iterrows()):
+        fall = run.get("fall_time", np.nan)
+        keep = slice(None) if np.isnan(fall) else res.t <= fall
+        label = f"phi0 = {tilt:.3g} rad"
+        if not np.isnan(fall):
+            label += f", falls at {fall:.2f} s"
         phi = np.pi - np.mod(np.pi - (res.x[i, :, 1] - np.pi), 2 * np.pi)
         u = evaluation.u_demand[i] if demand else res.u[i]
-        out.append(closed_loop_response(
-            axes, res.t, res.x[i, :, 0], phi, u, u_max=evaluation.u_max if i == 0 else None,
-            label=f"phi0 = {tilt:.3g} rad", color=f"C{i}",
-        ))
+        lines = closed_loop_response(
+            axes, res.t[keep], res.x[i, keep, 0], phi[keep], u[keep],
+            u_max=evaluation.u_max if i == 0 else None, label=label, color=f"C{i}",
+        )
+        if not np.isnan(fall):
+            lines["fall"] = [ax.axvline(fall, color=f"C{i}", ls=":", lw=1.2) for ax in axes]
+        out.append(lines)
     axes[0].legend(loc="upper right", fontsize="small")
     return out
 
@@ -183,15 +221,17 @@ def region_of_attraction(ax, roa, *, theta1_index=0):
     Returns
     -------
     dict
-        ``mesh`` (the QuadMesh), ``max_tilt`` (the two vertical lines at +-max_tilt).
+        ``mesh`` (the QuadMesh), ``max_tilt`` (a one-element list: the segment
+        ``-max_tilt .. +max_tilt`` on ``phi_dot = 0``, where that from-rest figure holds).
     """
     from matplotlib.colors import ListedColormap
 
     rec = roa.recovered[theta1_index]
     mesh = ax.pcolormesh(roa.phi, roa.phi_dot, rec.astype(float), shading="nearest",
                          cmap=ListedColormap(["#f2c6c2", "#b9dfb3"]), vmin=0, vmax=1)
-    lines = [ax.axvline(s * roa.max_tilt, color="k", ls="--", lw=1.0) for s in (-1, 1)]
-    lines[0].set_label(f"largest recovered tilt from rest: {roa.max_tilt:.3f} rad")
+    m = roa.max_tilt
+    lines = ax.plot([-m, m], [0.0, 0.0], color="k", lw=1.5, marker="|", ms=14, mew=1.5,
+                    label=f"largest recovered tilt from rest (phi_dot0 = 0): +-{m:.3f} rad")
     ax.set_xlabel("initial tilt phi0 (rad)")
     ax.set_ylabel("initial rate phi_dot0 (rad/s)")
     ax.set_title(f"recovered (green), theta1(0) = {roa.theta1[theta1_index]:.3g} rad")

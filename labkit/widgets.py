@@ -223,31 +223,44 @@ def readout_html(result: ExplorerResult, *, measured_note: str = "") -> str:
     gains = " &nbsp; ".join(
         f"<code>{name} = {fmt(value, 4)}</code>" for name, value in ev.gains.items()
     )
-    zeta = ", ".join(f"{z:.2f}" for z in _pairs(ev.poles, ev.damping))
+    if result.requested is not None:
+        # pole mode: the request (design.place verified eig(A - B K) against it); repeated
+        # poles of the request come out of eig split by rounding, which says nothing
+        poles = np.asarray(result.requested, dtype=complex)
+        what = "closed-loop poles</b> (requested; placed and verified)"
+    else:
+        poles, what = ev.poles, "closed-loop poles</b>"
+    zeta = ", ".join(_damping_text(s) for s in poles if s.imag >= -1e-12)
     rows = [
         f"<b>rig gains</b> (V/rad, V s/rad; handout eq. (17)): {gains}",
-        f"<b>closed-loop poles</b>: {fmt_poles(ev.poles, 3)} &nbsp; damping ratios {zeta}",
+        f"<b>{what}: {fmt_poles(poles, 3)} &nbsp; damping ratios {zeta}",
     ]
-    tilt = f"{result.values['tilt_deg']:.1f} deg"
+    tilt = f"from a tilt of {result.tilt:.3f} rad"
     if run["stabilized"]:
         rows.append(
-            f"<b>from {tilt}</b>: settles in {run['settling_time']:.2f} s; arm peak "
+            f"<b>{tilt}</b>: settles in {run['settling_time']:.2f} s; arm peak "
             f"{run['arm_peak']:.3f} rad, overshoot {run['arm_overshoot']:.3f} rad; pendulum "
             f"overshoot {run['pendulum_overshoot']:.3f} rad; peak voltage "
             f"{run['peak_voltage']:.2f} V; saturated {run['saturation_time']:.3f} s"
         )
     else:
-        rows.append(f"<b>from {tilt}</b>: <span style='color:#b00'>does not recover</span> "
-                    f"(peak voltage {run['peak_voltage']:.2f} V)")
+        fall = ("" if math.isnan(run["fall_time"])
+                else f"; falls after {run['fall_time']:.2f} s")
+        rows.append(f"<b>{tilt}</b>: <span style='color:#b00'>does not recover</span>{fall} "
+                    f"(asks for {run['initial_voltage']:.2f} V at release, at most "
+                    f"{run['peak_voltage']:.2f} V before {'the fall' if fall else 'the end'})")
     rows += [f"<span style='color:#b00'>warning: {html.escape(w)}</span>" for w in ev.warnings]
     if measured_note:
         rows.append(html.escape(measured_note))
     return "<br>".join(rows)
 
 
-def _pairs(poles, values):
-    """One value per real pole or conjugate pair (the pair's upper member)."""
-    return [v for s, v in zip(poles, values, strict=True) if s.imag >= -1e-12]
+def _damping_text(s: complex) -> str:
+    """Damping ratio of one pole for the readout: "-" at 0, marked when unstable."""
+    if abs(s) < 1e-9:
+        return "- (pole at 0)"
+    z = float(design.damping_ratios(s))
+    return f"{z:.2f}" + (" (unstable)" if s.real > 0 else "")
 
 
 def run_on_rig(rig_url: str, gains: Mapping[str, float], tilt: float, duration: float):
@@ -303,6 +316,11 @@ def _snap(need: float, present: float) -> float:
 
 def _wrap(a):
     return np.pi - np.mod(np.pi - a, 2 * np.pi)
+
+
+def _gain_span(k: float) -> float:
+    """Half-range of a gain slider around 0 for the gain ``k`` (V/rad or V s/rad)."""
+    return 4.0 * max(abs(k), 1e-3) if math.isfinite(k) else 1.0
 
 
 # ------------------------------------------------------------------------------ the widget
@@ -401,24 +419,30 @@ class Explorer:
         slider = {"continuous_update": True, "readout_format": ".2f",
                   "style": {"description_width": "8.5em"},
                   "layout": w.Layout(width="24em")}
+        zeta_tip = ("damping ratio of the pair s^2 + 2 zeta omega_n s + omega_n^2; above 1 the "
+                    "pair is two real poles, -omega_n (zeta -+ sqrt(zeta^2 - 1))")
+        omega_tip = ("natural frequency of the pair, rad/s; with zeta > 1 the faster real pole "
+                     "is at -omega_n (zeta + sqrt(zeta^2 - 1)), beyond omega_n")
         self.sliders = {
             "zeta1": w.FloatSlider(values["zeta1"], min=0.1, max=2.0, step=0.05,
-                                   description="zeta1", **slider),
+                                   description="zeta1", tooltip=zeta_tip, **slider),
             "omega1": w.FloatSlider(values["omega1"], min=1.0, max=60.0, step=0.5,
-                                    description="omega1 (rad/s)", **slider),
+                                    description="omega1 (rad/s)", tooltip=omega_tip, **slider),
             "zeta2": w.FloatSlider(values["zeta2"], min=0.1, max=2.0, step=0.05,
-                                   description="zeta2", **slider),
+                                   description="zeta2", tooltip=zeta_tip, **slider),
             "omega2": w.FloatSlider(values["omega2"], min=1.0, max=60.0, step=0.5,
-                                    description="omega2 (rad/s)", **slider),
+                                    description="omega2 (rad/s)", tooltip=omega_tip, **slider),
         }
         for name in design.GAIN_NAMES:
             k = float(values[name])
-            span = 4.0 * max(abs(k), 1e-3)
+            span = _gain_span(k)
             self.sliders[name] = w.FloatSlider(
                 k, min=-span, max=span, step=span / 400, description=_GAIN_LABELS[name],
                 **(slider | {"readout_format": ".3f"}))
+        # degrees on the slider (0.05 deg steps: 5.75 deg is 0.1004 rad); the readout in rad
         self.sliders["tilt_deg"] = w.FloatSlider(
-            values["tilt_deg"], min=0.5, max=60.0, step=0.5, description="tilt (deg)", **slider)
+            values["tilt_deg"], min=0.5, max=60.0, step=0.05, description="tilt (deg)",
+            tooltip="initial tilt from upright, degrees (the readout gives it in rad)", **slider)
         self.mode = w.ToggleButtons(options=[("pole pairs", "poles"), ("rig gains", "gains")],
                                     value=values.get("mode", "poles"),
                                     tooltips=["sliders zeta, omega drive the design",
@@ -440,6 +464,7 @@ class Explorer:
                            w.VBox([self.sliders["tilt_deg"], self.mode, self.button])])
         figure_widget = self.figure.canvas if canvas == "ipympl" else w.HTML()
         self.widget = w.VBox([controls, self.readout, figure_widget])
+        self._mode_seen = self.mode.value
         self.result = self.update()
 
     # ------------------------------------------------------------------ figure
@@ -458,11 +483,16 @@ class Explorer:
         self._pole_ax.legend(loc="upper left", fontsize="small")
         empty = np.zeros(0)
         self._model = plots.closed_loop_response(self._axes, empty, empty, empty, empty,
-                                                 u_max=self.settings.u_max, label="model")
+                                                 u_max=self.settings.u_max, label="model",
+                                                 color=plots.MODEL_COLOR)
         self._meas = plots.closed_loop_response(self._axes, empty, empty, empty, empty,
                                                 label="rig", ls="--", lw=1.1, color="k",
                                                 alpha=0.7)
-        self._axes[0].legend(loc="upper right", fontsize="small")
+        plots.response_legend(self._axes)
+        bw = self.settings.bandwidth
+        self._offscale = self._pole_ax.text(
+            0.02, 0.04, f"<- |s| = {bw:g} rad/s circle: off scale",
+            transform=self._pole_ax.transAxes, fontsize="small", color="0.35", visible=False)
         self._axes[2].set_xlim(0.0, self.settings.t_final)
         u = self.settings.u_max
         self._axes[2].set_ylim(-1.3 * u, 1.3 * u)
@@ -500,6 +530,7 @@ class Explorer:
         want = {"arm": (-a, a), "pendulum": (-b, b), "poles": (-r, right, -0.8 * r, 0.8 * r)}
         changed = want != self._limits
         if changed:
+            self._offscale.set_visible(r < self.settings.bandwidth)
             self._axes[0].set_ylim(*want["arm"])
             self._axes[1].set_ylim(*want["pendulum"])
             self._pole_ax.set_xlim(*want["poles"][:2])
@@ -533,7 +564,27 @@ class Explorer:
     def _on_change(self, change):
         if self._syncing:
             return
-        self.update()
+        try:
+            self.update()
+        except Exception as exc:  # an observe callback's error is lost in the log console
+            self._show_failure(exc)
+
+    def _show_failure(self, exc: Exception):
+        """Show why an update failed in the readout and clear the lines (never raises)."""
+        msg = f"{type(exc).__name__}: {exc}"
+        try:
+            self.result = ExplorerResult(self.values(), None, None, msg)
+        except Exception:  # pragma: no cover - values() reads plain slider floats
+            pass
+        self.readout.value = ("<b>no design:</b> <span style='color:#b00'>"
+                              f"{html.escape(msg)}</span>")
+        try:
+            for line in (*self._model.values(), *self._meas.values(), self._poles_line):
+                line.set_data([], [])
+            self.measured = None
+            self._redraw()
+        except Exception:  # pragma: no cover - keep the readout even if drawing fails
+            pass
 
     def update(self) -> ExplorerResult:
         """Recompute from the slider values and redraw (what every slider move calls)."""
@@ -547,15 +598,21 @@ class Explorer:
             self.sliders[name].disabled = pole_mode
         if pole_mode and result.gains is not None:
             self._sync_gains(result.gains)
+        elif not pole_mode and self._mode_seen == "poles":
+            self._respan_gains()  # entering gain mode: ranges around the present gains
+        self._mode_seen = values["mode"]
         self.measured = None
         for line in self._meas.values():
             line.set_data([], [])
         ev = result.evaluation
         if ev is not None:
             res = ev.response
-            self._model["arm"].set_data(res.t, res.x[0, :, 0])
-            self._model["pendulum"].set_data(res.t, _wrap(res.x[0, :, 1] - np.pi))
-            self._model["voltage"].set_data(res.t, res.u[0])
+            fall = ev.runs["fall_time"].iloc[0]  # a fallen run is drawn up to the fall only
+            k = res.t.size if math.isnan(fall) else int(np.searchsorted(res.t, fall)) + 1
+            t, x = res.t[:k], res.x[0, :k]
+            self._model["arm"].set_data(t, x[:, 0])
+            self._model["pendulum"].set_data(t, _wrap(x[:, 1] - np.pi))
+            self._model["voltage"].set_data(t, res.u[0, :k])
             self._poles_line.set_data(ev.poles.real, ev.poles.imag)
         else:
             for line in (*self._model.values(), self._poles_line):
@@ -575,6 +632,22 @@ class Explorer:
                     s.min, s.max = -span, span
                     s.step = span / 400
                 s.value = k
+        finally:
+            self._syncing = False
+
+    def _respan_gains(self):
+        """Each gain slider to +-4 |k| around 0 with 400 steps (a visit to fast poles in pole
+        mode widened the ranges, which would leave the slow design's gains a few steps)."""
+        self._syncing = True
+        try:
+            for name in design.GAIN_NAMES:
+                s = self.sliders[name]
+                span = _gain_span(float(s.value))
+                if span < s.max:  # shrinking: min first keeps min <= max at every step
+                    s.min, s.max = -span, span
+                else:
+                    s.max, s.min = span, -span
+                s.step = span / 400
         finally:
             self._syncing = False
 

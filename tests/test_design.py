@@ -877,3 +877,27 @@ def test_saturation_warning_points_the_right_way(class_rig_up):
     run = {"initial_voltage": 4.0, "saturation_start": 0.5, "arm_at_saturation": 0.3,
            "arm_peak": 0.3}
     assert design.saturation_cause(run, [-5.0] * 4, u_max=10.0)[0] == "tilt"
+
+
+def test_design_figures_stop_at_the_fall_and_mark_the_from_rest_tilt(class_rig_up):
+    from matplotlib.figure import Figure
+
+    from labkit import plots
+
+    p, A, B = class_rig_up
+    K = design.place(A, B, design.poles_from_specs([0.7, 0.7], [10.0, 40.0]))  # design C
+    ev = design.evaluate(p, K, input="voltage", tilts=[0.1, 0.2])
+    fig = Figure()
+    axes = plots.response_axes(fig)
+    lines = plots.evaluation_response(axes, ev, demand=True)
+    fall = ev.runs["fall_time"].iloc[1]
+    assert np.isnan(ev.runs["fall_time"].iloc[0]) and "fall" not in lines[0]
+    assert lines[1]["arm"].get_xdata().max() <= fall  # not the -470 rad afterwards
+    assert np.max(np.abs(lines[1]["arm"].get_ydata())) < 5.0
+    assert "falls at" in lines[1]["arm"].get_label() and len(lines[1]["fall"]) == 3
+    roa = design.region_of_attraction(p, K, input="voltage", phi=np.linspace(-0.4, 0.4, 5),
+                                      phi_dot=np.linspace(-2.0, 2.0, 3), t_final=1.0)
+    art = plots.region_of_attraction(fig.add_subplot(), roa)
+    (mark,) = art["max_tilt"]
+    np.testing.assert_allclose(mark.get_ydata(), [0.0, 0.0])  # on phi_dot = 0 only
+    np.testing.assert_allclose(mark.get_xdata(), [-roa.max_tilt, roa.max_tilt])

@@ -159,3 +159,76 @@ def test_ipympl_canvas_keeps_the_global_backend():
         "assert plt.get_fignums() == []\n"
     )
     subprocess.run([sys.executable, "-W", "error", "-c", code], check=True, timeout=120)
+
+
+# ------------------------------------------------------------------ review_03 findings
+
+
+def test_gain_sliders_respan_when_entering_gain_mode(ex):
+    ex.sliders["omega1"].value = 60.0
+    ex.sliders["omega2"].value = 60.0  # widens the (disabled) gain sliders a lot
+    wide = ex.sliders["Kp1"].max
+    ex.sliders["omega1"].value = 6.0
+    ex.sliders["omega2"].value = 12.0
+    ex.mode.value = "gains"
+    for name in design.GAIN_NAMES:
+        s = ex.sliders[name]
+        k = ex.result.gains[name]
+        assert s.value == pytest.approx(k, rel=1e-12)  # the design is kept
+        assert s.max == pytest.approx(4 * abs(k)) and s.min == pytest.approx(-4 * abs(k))
+        assert s.step == pytest.approx(s.max / 400)
+    assert ex.sliders["Kp1"].max < wide / 10
+    # moving a gain in gain mode does not re-span
+    ex.sliders["Kp2"].value = 1.1 * ex.sliders["Kp2"].value
+    assert ex.sliders["Kp2"].max == pytest.approx(4 * abs(ex.result.gains["Kp2"]) / 1.1)
+
+
+def test_callbacks_never_raise_into_the_ui(ex):
+    ex.mode.value = "gains"
+    ex.sliders["Kp1"].value = float("nan")  # from Python: traitlets accepts it
+    assert ex.result.evaluation is None and "finite" in ex.result.error
+    assert "no design" in ex.readout.value and "finite" in ex.readout.value
+    assert ex.run_on_rig() is None  # no design to run
+    ex.sliders["Kp1"].value = -1.0  # and it recovers
+    assert ex.result.evaluation is not None
+
+
+def test_readout_units_poles_and_damping(ex):
+    ex.sliders["tilt_deg"].value = 10.0
+    text = ex.readout.value
+    assert f"from a tilt of {math.radians(10):.3f} rad" in text and "deg" not in text
+    # pole mode: the requested poles, not eig's rounding split of a 4-fold pole
+    for name, v in (("zeta1", 1.0), ("zeta2", 1.0), ("omega1", 12.0), ("omega2", 12.0)):
+        ex.sliders[name].value = v
+    row = [r for r in ex.readout.value.split("<br>") if "closed-loop poles" in r][0]
+    assert "requested" in row and "j" not in row.split("damping")[0]
+    assert row.count("-12.000") == 4 and row.endswith("1.00, 1.00, 1.00, 1.00")
+    # gain mode with zero gains: "-" for the poles at 0, the unstable one marked, no nan
+    ex.mode.value = "gains"
+    for name in design.GAIN_NAMES:
+        ex.sliders[name].value = 0.0
+    row = [r for r in ex.readout.value.split("<br>") if "closed-loop poles" in r][0]
+    assert "nan" not in row and "- (pole at 0)" in row and "(unstable)" in row
+
+
+def test_readout_of_a_fall_gives_voltages_before_the_fall(ex):
+    ex.sliders["omega1"].value = 1.0
+    ex.sliders["omega2"].value = 1.0
+    run = ex.result.evaluation.runs.iloc[0]
+    assert not run["stabilized"] and run["fall_time"] < ex.settings.t_final
+    assert run["peak_voltage"] < 1e3  # not the millions of volts after the fall
+    assert "falls after" in ex.readout.value and "at release" in ex.readout.value
+    assert "slower poles" not in ex.readout.value  # too slow, not too fast
+    # and the response is drawn up to the fall only (not the arm's hundreds of rad afterwards)
+    assert ex._model["arm"].get_xdata().max() <= run["fall_time"] + 1e-12
+    assert np.max(np.abs(ex._model["arm"].get_ydata())) < 10.0
+
+
+def test_model_lines_share_one_colour_and_the_circle_is_marked_off_scale(ex):
+    from matplotlib.colors import to_rgba
+
+    colours = {to_rgba(line.get_color()) for line in ex._model.values()}
+    assert len(colours) == 1
+    assert ex._offscale.get_visible()  # design A: axes at about +-15 1/s, circle at 50
+    ex.sliders["omega2"].value = 45.0
+    assert not ex._offscale.get_visible()
