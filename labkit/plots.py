@@ -269,7 +269,8 @@ def robustness_poles(ax, rob, *, max_points=2000):
 # ------------------------------------------------------------- system identification (issue 5)
 
 
-def oscillation_fit(ax, t, y, fit, *, label: str = "data", unit: str = "rad", every: int = 1):
+def oscillation_fit(ax, t, y, fit, *, label: str = "data", unit: str = "rad", every: int = 1,
+                    legend: str | None = "upper right"):
     """A recorded decay against its fitted second-order response (handout eq. (21)).
 
     Parameters
@@ -286,6 +287,9 @@ def oscillation_fit(ax, t, y, fit, *, label: str = "data", unit: str = "rad", ev
         Unit of ``y`` for the axis label.
     every : int, optional
         Plot every ``every``-th sample as a dot (the fit is drawn at every sample).
+    legend : str or None, optional
+        Legend location (matplotlib ``loc``), or None for no legend (e.g. in a grid of panels
+        that shares one figure legend; the fitted numbers are then in the line's label).
 
     Returns
     -------
@@ -301,7 +305,8 @@ def oscillation_fit(ax, t, y, fit, *, label: str = "data", unit: str = "rad", ev
                    label=f"fit: omega_d = {fit.omega_d.n:.3f} rad/s, sigma = {fit.sigma.n:.3f} 1/s")
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"angle ({unit})")
-    ax.legend(loc="upper right", fontsize="small")
+    if legend is not None:
+        ax.legend(loc=legend, fontsize="small")
     return dots + line
 
 
@@ -328,17 +333,19 @@ def identification_lines(axes, ident):
     pts = ident.points
     artists = []
     specs = (
-        (ident.frequency_line, "Kp_over_omega2", "Kp1 / omega_n^2 (V s^2/rad)", "l1^2/Km"),
-        (ident.damping_line, "inv_2sigma", "1 / (2 sigma) (s)", "l1^2/b1"),
+        (ident.frequency_line, "Kp_over_omega2", "Kp1 / omega_n^2 (V s^2/rad)", "l1^2/Km",
+         "frequencies"),
+        (ident.damping_line, "inv_2sigma", "1 / (2 sigma) (s)", "l1^2/b1", "decay rates"),
     )
-    for ax, (line, col, ylabel, slope_name) in zip(axes, specs, strict=True):
+    for ax, (line, col, ylabel, slope_name, source) in zip(axes, specs, strict=True):
         for kp, group in pts.groupby("Kp1"):
             artists.append(ax.errorbar(group["m0_eq"], group[col], yerr=group[f"{col}_err"],
                                        fmt="o", ms=4, capsize=2, label=f"Kp1 = {kp:g} V/rad"))
         x0 = line.x_intercept.n
         xs = np.array([min(x0, 0.0), float(pts["m0_eq"].max()) * 1.05])
         artists += ax.plot(xs, line.slope.n * xs + line.intercept.n, "-", color="0.3", lw=1,
-                           label=f"line: slope {slope_name}, crosses 0 at -m1 = {x0:.4f} kg")
+                           label=f"line: slope {slope_name}, crosses 0 at {x0:.4f} kg\n"
+                                 f"(-m1 from the {source} alone)")
         artists.append(ax.axhline(0.0, color="0.7", lw=0.8))
         artists.append(ax.axvline(0.0, color="0.7", lw=0.8))
         ax.set_xlabel("m0 r0^2 / l1^2 (kg)")
@@ -362,16 +369,28 @@ def decay_envelope(axes, turning_points, *, unit: str = "rad"):
         Columns ``t`` (s) and ``amplitude`` (``unit``), e.g.
         :attr:`labkit.fitting.PendulumDamping.turning_points`.
     unit : str, optional
-        Unit of the amplitudes.
+        Unit to draw the amplitudes in: ``"rad"`` (as given) or ``"deg"`` (converted).
 
     Returns
     -------
     list of matplotlib artists
     """
+    import numpy as np
+    from matplotlib import ticker
+
+    if unit not in ("rad", "deg"):
+        raise ValueError(f"decay_envelope: unit must be 'rad' or 'deg', got {unit!r}")
+    amp = turning_points["amplitude"].to_numpy(dtype=float)
+    if unit == "deg":
+        amp = np.degrees(amp)
     artists = []
     for ax, scale in zip(axes, ("linear", "log"), strict=True):
-        artists += ax.plot(turning_points["t"], turning_points["amplitude"], "o-", ms=3, lw=0.8)
+        artists += ax.plot(turning_points["t"], amp, "o-", ms=3, lw=0.8)
         ax.set_yscale(scale)
+        if scale == "log":  # label 1-9 of each decade: a span under one decade gets many labels
+            ax.yaxis.set_major_locator(ticker.LogLocator(subs=np.arange(1.0, 10.0)))
+            ax.yaxis.set_major_formatter(ticker.FormatStrFormatter("%g"))
+            ax.yaxis.set_minor_formatter(ticker.NullFormatter())
         ax.set_xlabel("t (s)")
         ax.set_ylabel(f"amplitude ({unit}), {scale} scale")
     return artists
@@ -391,7 +410,7 @@ VERIFICATION_STYLES = {
 
 
 def prediction_overlay(axes, recording, predictions, *, channels=("theta1", "theta2"),
-                       title=None):
+                       title=None, xlabel="last", legend="upper right", measured_label=None):
     """A recording against its predictions (handout section 2.2), one axes per channel.
 
     Parameters
@@ -407,7 +426,19 @@ def prediction_overlay(axes, recording, predictions, *, channels=("theta1", "the
     channels : sequence of str, optional
         Columns to show (default the two angles).
     title : str, optional
-        Title of the first axes.
+        Title of the first axes, or of every axes when they are one row of a grid
+        (``xlabel`` not ``"last"``).
+    xlabel : {"last", "all", None}, optional
+        Which axes get the time label: the last (a column of panels), all (one row of a grid
+        whose panels are side by side: pass ``None`` for rows other than the bottom one).
+    legend : str or None, optional
+        Legend location (matplotlib ``loc``; ``"outside"`` puts it right of the axes), or None
+        (e.g. one figure legend for a grid). On the first axes only, unless ``measured_label``
+        makes the labels differ between them.
+    measured_label : dict of str to str, optional
+        Legend label of the measured dots per channel (default ``"measured"``), e.g.
+        ``{"theta2_dot": "from the angle (numerical derivative)"}`` for a rate that was not
+        measured.
 
     Returns
     -------
@@ -415,23 +446,36 @@ def prediction_overlay(axes, recording, predictions, *, channels=("theta1", "the
     """
     units = {"theta1": "rad", "theta2": "rad", "theta1_dot": "rad/s", "theta2_dot": "rad/s",
              "u": "V"}
+    if xlabel not in ("last", "all", None):
+        raise ValueError("prediction_overlay: xlabel must be 'last', 'all' or None, "
+                         f"got {xlabel!r}")
+    measured_label = measured_label or {}
     frame = recording.frame
     artists = []
     for ax, ch in zip(axes, channels, strict=True):
-        artists += ax.plot(frame["t"], frame[ch], label="measured",
+        artists += ax.plot(frame["t"], frame[ch], label=measured_label.get(ch, "measured"),
                            **VERIFICATION_STYLES["measured"])
         for i, (label, pred) in enumerate(predictions.items()):
             style = VERIFICATION_STYLES.get(label, {"color": f"C{i + 4}", "lw": 1.0})
             artists += ax.plot(pred["t"], pred[ch], label=label, **style)
         ax.set_ylabel(f"{ch} ({units.get(ch, '')})")
-    axes[-1].set_xlabel("t (s)")
-    axes[0].legend(loc="upper right", fontsize="small", markerscale=6)
-    if title is not None:
-        axes[0].set_title(title, fontsize="medium")
+        if xlabel == "all":
+            ax.set_xlabel("t (s)")
+        if title is not None and (xlabel != "last" or ax is axes[0]):
+            ax.set_title(title, fontsize="medium")
+    if xlabel == "last":
+        axes[-1].set_xlabel("t (s)")
+    if legend is not None:
+        where = ({"loc": "upper left", "bbox_to_anchor": (1.01, 1.0)} if legend == "outside"
+                 else {"loc": legend})
+        for ax in axes:  # each axes its own legend when the measured labels differ
+            ax.legend(fontsize="small", markerscale=6, **where)
+            if not measured_label:
+                break
     return artists
 
 
-def fit_versus_angle(ax, angles, fits, *, threshold=None, channel="theta2"):
+def fit_versus_angle(ax, angles, fits, *, threshold=None, channel="theta2", legend="lower left"):
     """Prediction fit (NRMSE %) against the initial angle: where a model stops being valid.
 
     Parameters
@@ -445,6 +489,8 @@ def fit_versus_angle(ax, angles, fits, *, threshold=None, channel="theta2"):
         Draw a horizontal line at this fit, %.
     channel : str, optional
         Name of the channel the fits are of, for the axis label.
+    legend : str or None, optional
+        Legend location (matplotlib ``loc``; ``"outside"`` puts it right of the axes), or None.
 
     Returns
     -------
@@ -460,7 +506,10 @@ def fit_versus_angle(ax, angles, fits, *, threshold=None, channel="theta2"):
                                   label=f"{threshold:g} % fit"))
     ax.set_xlabel("initial pendulum angle theta2(0) (rad)")
     ax.set_ylabel(f"fit of {channel} (NRMSE %)")
-    ax.legend(loc="lower left", fontsize="small")
+    if legend == "outside":
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    elif legend is not None:
+        ax.legend(loc=legend, fontsize="small")
     return artists
 
 

@@ -372,3 +372,69 @@ def test_linear_validity_limit_and_largest_discrepancy_checks():
         checks.largest_discrepancy("arm friction", gains)
     with pytest.raises(checks.AnswerError, match="one of"):
         checks.largest_discrepancy("gremlins", gains)
+
+
+# ------------------------------------------------- figures of notebooks 01 and 02 (review_12)
+
+
+def _figure(rows=1, cols=2):
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    return fig, fig.subplots(rows, cols, squeeze=False)
+
+
+def test_prediction_overlay_labels_titles_and_derived_rates():
+    from labkit import plots
+
+    rec = datasets.load(datasets.REAL_FREE_SWING)
+    pred = {"linear": rec.frame.copy(), "nonlinear": rec.frame.copy()}
+    fig, axes = _figure(2, 2)
+    plots.prediction_overlay(list(axes[0]), rec, pred, channels=("theta2", "theta2_dot"),
+                             title="run", xlabel=None, legend=None)
+    plots.prediction_overlay(list(axes[1]), rec, pred, channels=("theta2", "theta2_dot"),
+                             title="run", xlabel="all",
+                             measured_label={"theta2_dot": "derived from the angle"})
+    # a grid row: every panel titled; time only on the bottom row, on both columns
+    assert [ax.get_title() for ax in axes.ravel()] == ["run"] * 4
+    assert [ax.get_xlabel() for ax in axes.ravel()] == ["", "", "t (s)", "t (s)"]
+    assert axes[0, 0].get_legend() is None
+    labels = [t.get_text() for t in axes[1, 1].get_legend().get_texts()]
+    assert labels[0] == "derived from the angle"
+    assert [t.get_text() for t in axes[1, 0].get_legend().get_texts()][0] == "measured"
+    fig, axes = _figure(2, 1)  # a column: title on top, time at the bottom (as before)
+    plots.prediction_overlay(list(axes[:, 0]), rec, pred, title="col")
+    assert [ax.get_title() for ax in axes[:, 0]] == ["col", ""]
+    assert [ax.get_xlabel() for ax in axes[:, 0]] == ["", "t (s)"]
+
+
+def test_decay_envelope_in_degrees_with_labelled_log_ticks():
+    from labkit import plots
+
+    tp = pd.DataFrame({"t": np.arange(8) * 0.3, "amplitude": np.radians(np.linspace(95, 35, 8))})
+    fig, axes = _figure(1, 2)
+    plots.decay_envelope(list(axes[0]), tp, unit="deg")
+    ax_log = axes[0, 1]
+    assert np.allclose(ax_log.lines[0].get_ydata(), np.linspace(95, 35, 8))
+    fig.canvas.draw()
+    lo, hi = ax_log.get_ylim()
+    shown = [t.get_text() for t in ax_log.get_yticklabels() if lo <= t.get_position()[1] <= hi]
+    assert len([s for s in shown if s]) >= 4  # 40, 50, ..., 90 rather than two labels
+    assert "deg" in ax_log.get_ylabel()
+    with pytest.raises(ValueError, match="unit"):
+        plots.decay_envelope(list(axes[0]), tp, unit="grad")
+
+
+def test_identification_lines_say_where_m1_comes_from():
+    from labkit import plots
+
+    recs = datasets.load_group("identification")
+    ident = fitting.identify_arm(recs, l1=0.083)
+    fig, axes = _figure(1, 2)
+    plots.identification_lines(list(axes[0]), ident)
+    texts = [" ".join(t.get_text() for t in ax.get_legend().get_texts()) for ax in axes[0]]
+    assert "frequencies" in texts[0] and "decay rates" in texts[1]
+    fig, axes = _figure(1, 1)
+    fit = ident.fits[0]
+    plots.oscillation_fit(axes[0, 0], recs[0].t, recs[0].frame["theta1"], fit, legend=None)
+    assert axes[0, 0].get_legend() is None
