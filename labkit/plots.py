@@ -187,6 +187,8 @@ def evaluation_response(axes, evaluation, *, demand=False):
     """
     import numpy as np
 
+    from .model import wrap_angle
+
     res = evaluation.response
     out = []
     for i, (tilt, run) in enumerate(evaluation.runs.iterrows()):
@@ -195,7 +197,7 @@ def evaluation_response(axes, evaluation, *, demand=False):
         label = f"phi0 = {tilt:.3g} rad"
         if not np.isnan(fall):
             label += f", falls at {fall:.2f} s"
-        phi = np.pi - np.mod(np.pi - (res.x[i, :, 1] - np.pi), 2 * np.pi)
+        phi = wrap_angle(res.x[i, :, 1] - np.pi)
         u = evaluation.u_demand[i] if demand else res.u[i]
         lines = closed_loop_response(
             axes, res.t[keep], res.x[i, keep, 0], phi[keep], u[keep],

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from . import design, plots
-from .model import linearize, open_loop_poles
+from .model import linearize, open_loop_poles, wrap_angle
 from .params import PendulumParams
 from .report import fmt, fmt_poles
 
@@ -315,7 +315,8 @@ def _snap(need: float, present: float) -> float:
 
 
 def _wrap(a):
-    return np.pi - np.mod(np.pi - a, 2 * np.pi)
+    """``a`` wrapped to (-pi, pi], rad, as an array (:func:`labkit.model.wrap_angle`)."""
+    return np.asarray(wrap_angle(a))
 
 
 def _gain_span(k: float) -> float:
