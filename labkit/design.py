@@ -77,7 +77,7 @@ import pandas as pd
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
-from .model import linearize
+from .model import linearize, wrap_angle
 from .params import FIELDS, PendulumParams
 from .simulate import BatchResult, LinearFeedback, simulate_batch
 
@@ -1025,16 +1025,19 @@ def _run(p, x0s, t_final, fb, rate, u_max, every=1) -> BatchResult:
     return simulate_batch(p, x0s, t_final, fb, rate=rate, u_max=u_max, every=every)
 
 
-def _recovered(x: np.ndarray, max_abs_phi: np.ndarray, fb: LinearFeedback) -> np.ndarray:
-    """Recovered runs (see :data:`RECOVERY_TOL`) from final states ``x`` (n, 4)."""
+def _recovered(x: np.ndarray, max_abs_phi: np.ndarray) -> np.ndarray:
+    """Recovered runs (see :data:`RECOVERY_TOL`) from final states ``x`` (n, 4) and each run's
+    largest ``|phi|`` (rad, inf for a run that diverged): the one test of "balanced again"
+    behind :func:`closed_loop_metrics`, :func:`region_of_attraction` and :func:`robustness`."""
     with np.errstate(invalid="ignore"):
-        d = fb.deviation(np.where(np.isfinite(x), x, np.nan))
+        x = np.where(np.isfinite(x), x, np.nan)
+        phi = wrap_angle(x[:, 1] - np.pi)
         ok = (
             np.isfinite(x).all(axis=1)
             & (max_abs_phi < RECOVERY_TOL["fall"])
-            & (np.abs(d[:, 1]) <= RECOVERY_TOL["phi"])
-            & (np.abs(d[:, 2]) <= RECOVERY_TOL["rates"])
-            & (np.abs(d[:, 3]) <= RECOVERY_TOL["rates"])
+            & (np.abs(phi) <= RECOVERY_TOL["phi"])
+            & (np.abs(x[:, 2]) <= RECOVERY_TOL["rates"])
+            & (np.abs(x[:, 3]) <= RECOVERY_TOL["rates"])
         )
     return ok
 
@@ -1094,20 +1097,14 @@ def closed_loop_metrics(
     u_demand = np.asarray(u_demand, dtype=float)
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
     finite = bool(np.isfinite(x).all())
-    phi = np.pi - np.mod(np.pi - (x[:, 1] - np.pi), 2 * np.pi)
+    phi = wrap_angle(x[:, 1] - np.pi)
     th1 = x[:, 0]
     with np.errstate(invalid="ignore"):
         # the fall: the first sample past the horizontal (or a diverged, non-finite state)
         gone = ~np.isfinite(x).all(axis=1) | ~(np.abs(phi) < RECOVERY_TOL["fall"])
         k_fall = int(np.argmax(gone)) if gone.any() else t.size
         max_phi = float(np.nanmax(np.abs(phi))) if finite else math.inf
-        stabilized = bool(
-            finite
-            and max_phi < RECOVERY_TOL["fall"]
-            and abs(phi[-1]) <= RECOVERY_TOL["phi"]
-            and abs(x[-1, 2]) <= RECOVERY_TOL["rates"]
-            and abs(x[-1, 3]) <= RECOVERY_TOL["rates"]
-        )
+        stabilized = bool(_recovered(x[-1:], np.array([max_phi]))[0])
     if stabilized:
         settling = max(_settling_time(t, th1, settle), _settling_time(t, phi, settle))
         k = int(np.argmax(np.abs(th1)))
@@ -1532,9 +1529,9 @@ def region_of_attraction(
 def _roa_runs(p, x0s, t_final, fb, rate, u_max, every) -> np.ndarray:
     res = _run(p, x0s, t_final, fb, rate, u_max, every=every)
     with np.errstate(invalid="ignore"):
-        phi = np.abs(np.pi - np.mod(np.pi - (res.x[:, :, 1] - np.pi), 2 * np.pi))
+        phi = np.abs(wrap_angle(res.x[:, :, 1] - np.pi))
         max_phi = np.where(np.isfinite(phi).all(axis=1), np.max(phi, axis=1), np.inf)
-    return _recovered(res.final, max_phi, fb)
+    return _recovered(res.final, max_phi)
 
 
 @dataclass(frozen=True, eq=False)
@@ -1760,7 +1757,7 @@ def robustness(
                 continue
             x = df[["theta1", "theta2", "theta1_dot", "theta2_dot"]].to_numpy()
             phi = np.abs(fb.deviation(x)[:, 1])
-            recovered[i] = bool(_recovered(x[-1:], np.array([phi.max()]), fb)[0])
+            recovered[i] = bool(_recovered(x[-1:], np.array([phi.max()]))[0])
     stable = np.all(poles.real < 0, axis=1)
     spread = pd.DataFrame(
         {
