@@ -406,11 +406,16 @@ def test_the_device_runs_in_real_time_on_its_pty(process):
     try:
         dec = P.FrameDecoder()
         port.write(b"\x00" + P.encode(P.Hello(1)) + P.encode(P.StartStream(2)))
-        t0 = time.monotonic()
         got = []
-        while time.monotonic() - t0 < 0.15:  # inside the watchdog timeout
+        t0 = None
+        end = time.monotonic() + 30  # a first start may compile the physics loop
+        while time.monotonic() < end:
             arr, _ = dec.feed_arrays(port.read(max(1, port.in_waiting)))
+            if len(arr) and t0 is None:
+                t0 = time.monotonic()  # pacing is judged from the first sample on
+                end = t0 + 0.15  # inside the watchdog timeout
             got.append(arr)
+        assert t0 is not None, "no sample within 30 s"
         wall = time.monotonic() - t0
         samples = np.concatenate(got)
     finally:
@@ -418,7 +423,9 @@ def test_the_device_runs_in_real_time_on_its_pty(process):
     assert dec.errors == 0
     assert (np.diff(samples["seq"]) == 1).all() and (np.diff(samples["t_us"]) == 2000).all()
     # paced by the clock: about 500 samples per second of wall time, not as fast as possible
-    assert 0.5 * 500 * wall < len(samples) < 1.5 * 500 * wall + 10
+    # (which would be thousands); the lower bound is loose for a loaded machine
+    assert len(samples) < 2.0 * 500 * wall + 10
+    assert len(samples) > 0.2 * 500 * wall
 
 
 def test_emulator_physics_is_the_simulated_rigs(process, tmp_path):

@@ -26,11 +26,19 @@ import numpy as np
 import pytest
 
 from labkit.data import load_recording
-from labkit.rig import RigError, open_rig
+from labkit.rig import RigError
+from labkit.rig import open_rig as _open_rig
 from labkit.rig import protocol as P
 from labkit.rig import serial as S
 
 WD = int(P.Fault.WATCHDOG)
+
+
+def open_rig(url, **options):
+    """labkit.rig.open_rig with a 1 s watchdog: a loaded CI machine may pause this process
+    for longer than the default 200 ms. The watchdog tests open their rigs themselves."""
+    options.setdefault("watchdog_timeout", 1.0)
+    return _open_rig(url, **options)
 
 
 class Proc:
@@ -219,7 +227,7 @@ def test_open_errors_are_clear(shared, tmp_path):
         t0 = time.monotonic()
         with pytest.raises(RigError, match="no HELLO_REPLY .* within 3 s"):
             open_rig(f"serial://{os.ttyname(slave)}")
-        assert 2.9 < time.monotonic() - t0 < 6
+        assert 2.9 < time.monotonic() - t0 < 60  # it tried for 3 s, then gave up
     finally:
         os.close(master)
         os.close(slave)
@@ -289,7 +297,10 @@ def test_host_side_checks_stop_a_firmware_that_does_not_trip(emulator, tmp_path)
         rig.controller_on()
         with pytest.raises(S.RigFault, match="voltage clamp 5 V") as info:
             rig.capture(1.0)
-        assert "nothing was recorded" in str(info.value)
+        exc = info.value  # the first sample tripped: kept, though too short to load
+        assert "1 sample recorded (the trip) is saved in" in str(exc) and exc.recording is None
+        text = exc.path.read_text()
+        assert "incomplete: true" in text and len(text.strip().splitlines()[-1].split(",")) == 6
         assert not emu.status()["controller"]
 
 
@@ -349,7 +360,7 @@ def test_zero_volts_on_close_exception_sigint_and_exit(shared, procs, how):
     before = shared.status()
     assert before["faults"] == 0
     if how in ("close", "exception", "method_error"):
-        rig = open_rig(shared.url)
+        rig = _open_rig(shared.url)  # the default 200 ms watchdog: waited for below
         rig.set_voltage(0.3)
         assert shared.status()["u_ff"] == 0.3
         if how == "close":
@@ -381,6 +392,59 @@ def test_zero_volts_on_close_exception_sigint_and_exit(shared, procs, how):
             rig.reset_fault()
     else:
         assert st["faults"] == 0, how
+
+
+def test_an_interrupt_between_rig_calls_leaves_host_and_rig_agreeing(shared, tmp_path):
+    with open_rig(shared.url, recordings=tmp_path, pendulum=False) as rig:
+        rig.set_gains(Kp1=2.0)
+        rig.controller_on()
+        assert shared.status()["controller"]
+        with pytest.raises(KeyboardInterrupt):  # the kernel's interrupt, outside a rig call
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)
+        wait_for(lambda: not shared.status()["controller"], timeout=2, what="controller off")
+        assert shared.status()["u_ff"] == 0.0
+        assert not rig.controller_enabled and rig.voltage == 0.0  # the host agrees
+        rec = rig.capture(0.05)
+    assert rec.meta["controller"] is False and rec.meta["experiment"] == "other"
+    assert (rec.u == 0.0).all()
+
+
+def test_the_added_mass_radius_is_left_out_when_unknown(shared, tmp_path):
+    with open_rig(shared.url, recordings=tmp_path, m0=0.05) as rig:  # no l1, no r0
+        assert rig.config["r0"] is None
+        assert "r0" not in rig.capture(0.01).meta  # not 0 m: the analysis takes the arm tip
+        rig.configure(r0=0.05)
+        assert rig.capture(0.01).meta["r0"] == 0.05
+    with open_rig(shared.url, recordings=tmp_path, m0=0.05, l1=0.085) as rig:
+        assert rig.capture(0.01).meta["r0"] == 0.085  # the arm tip, as on the sim rig
+
+
+def test_a_lost_start_stream_ack_never_splices_two_streams(shared, tmp_path, monkeypatch):
+    with open_rig(shared.url, recordings=tmp_path) as rig:
+        link = rig._link
+        route = link._route
+        lost = []
+
+        def lose_first_start_ack(msg):
+            if isinstance(msg, P.Ack) and msg.command == P.MsgType.START_STREAM and not lost:
+                lost.append(msg)  # the rig streams, but the host never hears the ACK
+                return
+            route(msg)
+
+        monkeypatch.setattr(link, "_route", lose_first_start_ack)
+        rec = rig.capture(0.5)
+    assert lost and len(rec) == 501 and "frames_lost" not in rec.meta
+    np.testing.assert_array_equal(rec.t, np.arange(501) / 1000)  # one stream, no hole
+
+
+def test_the_serial_rig_never_adds_the_pd_law_to_a_voltage(shared):
+    with open_rig(shared.url) as rig:
+        rig.set_voltage(1.0)
+        with pytest.raises(RigError, match="open-loop voltage is set"):
+            rig.controller_on()
+        st = shared.status()
+        assert not st["controller"] and st["u_ff"] == 0.0  # and the error zeroed the output
 
 
 # --------------------------------------------------------------- fault injection

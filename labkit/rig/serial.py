@@ -459,7 +459,14 @@ class _Link:
         self.buffer = _SampleBuffer(buffer_samples)
         self._seq = 0
         self._seq_lock = threading.Lock()
-        self._write_lock = threading.RLock()
+        # not reentrant: a write from a signal handler must never land inside a half-written
+        # frame; emergency frames that cannot take it are handed to the keepalive thread
+        self._write_lock = threading.Lock()
+        self._emergency: bytes | None = None
+        self._wake = threading.Event()
+        #: set when the host zeroed the rig outside a rig method (SIGINT, exit): the
+        #: SerialRig resets its own state from it (controller off, 0 V)
+        self.zeroed = threading.Event()
         self._waiters: dict[int, _Waiter] = {}
         self._pings: dict[int, float] = {}
         self.rtt: collections.deque[float] = collections.deque(maxlen=100_000)
@@ -537,11 +544,26 @@ class _Link:
             waiter.event.set()
 
     def _keepalive(self) -> None:
-        while not self._stop.wait(P.KEEPALIVE_INTERVAL / 5):
+        tick = P.KEEPALIVE_INTERVAL / 5
+        prev = quiet_from = time.monotonic()
+        while not self._stop.is_set():
+            self._wake.wait(tick)
+            self._wake.clear()
+            if self._stop.is_set():
+                return
+            if self._emergency is not None:
+                self._send_emergency()
             now = time.monotonic()
-            if now - self.last_rx > LINK_TIMEOUT:
-                self._die(f"no byte from the rig for {now - self.last_rx:.1f} s (keepalive "
-                          "PINGs unanswered)")
+            if now - prev > 5 * tick:
+                # this thread itself did not run (a stretch of Python holding the GIL, a
+                # stalled process): the reader did not either, so silence is only judged
+                # from now on, after it has had its chance to drain what arrived
+                quiet_from = now
+            prev = now
+            silence = now - max(self.last_rx, quiet_from)
+            if silence > LINK_TIMEOUT and not self._bytes_waiting():
+                self._die(f"no byte from the rig for {silence:.1f} s (keepalive PINGs "
+                          "unanswered)")
                 return
             if now - self.last_tx >= P.KEEPALIVE_INTERVAL:
                 seq = self.next_seq()
@@ -552,6 +574,12 @@ class _Link:
                     self.write(P.encode(P.Ping(seq)))
                 except RigError:
                     return
+
+    def _bytes_waiting(self) -> bool:
+        try:
+            return bool(self.port.in_waiting)
+        except Exception:  # noqa: BLE001 - a failing port is the reader's to report
+            return False
 
     def start_keepalive(self) -> None:
         self._start(self._keepalive, "labkit-serial-keepalive")
@@ -568,19 +596,20 @@ class _Link:
             self._seq = (self._seq + 1) & 0xFFFF
             return self._seq
 
-    def write(self, data: bytes, *, timeout: float | None = None) -> None:
+    def write(self, data: bytes) -> None:
+        """Write whole frames (never interleaved with another thread's frames)."""
         if self.dead is not None or self.closed:
             raise self.disconnected()
-        if not self._write_lock.acquire(timeout=-1 if timeout is None else timeout):
-            return
+        with self._write_lock:
+            self._write_locked(data)
+
+    def _write_locked(self, data: bytes) -> None:
         try:
             self.port.write(data)
             self.last_tx = time.monotonic()
         except Exception as exc:  # noqa: BLE001 - any failure of the port ends the link
             self._die(f"writing to the port failed ({exc})")
             raise self.disconnected() from None
-        finally:
-            self._write_lock.release()
 
     def disconnected(self, *, path: Path | None = None, rows: int = 0,
                      recording: Recording | None = None, during: str = "") -> RigDisconnected:
@@ -595,25 +624,29 @@ class _Link:
         return RigDisconnected(text, port=self.port_name, reason=reason, path=path, rows=rows,
                                recording=recording)
 
+    def request_once(self, make: Callable[[int], P.Message]) -> P.Message | None:
+        """Send a command once; its reply, or None after :data:`REPLY_TIMEOUT`."""
+        seq = self.next_seq()
+        msg = make(seq)
+        waiter = _Waiter(msg.TYPE)
+        self._waiters[seq] = waiter
+        try:
+            self.write(P.encode(msg))
+            got = waiter.event.wait(P.REPLY_TIMEOUT)
+        finally:
+            self._waiters.pop(seq, None)
+        if self.dead is not None:
+            raise self.disconnected(during=f"waiting for the reply to {msg.TYPE.name}")
+        return waiter.reply if got else None
+
     def request(self, make: Callable[[int], P.Message], *,
                 attempts: int = COMMAND_ATTEMPTS) -> P.Message:
         """Send a command, wait for its reply; resend (new seq) when none comes."""
-        name = None
         for _ in range(attempts):
-            seq = self.next_seq()
-            msg = make(seq)
-            name = msg.TYPE.name
-            waiter = _Waiter(msg.TYPE)
-            self._waiters[seq] = waiter
-            try:
-                self.write(P.encode(msg))
-                got = waiter.event.wait(P.REPLY_TIMEOUT)
-            finally:
-                self._waiters.pop(seq, None)
-            if self.dead is not None:
-                raise self.disconnected(during=f"waiting for the reply to {name}")
-            if got and waiter.reply is not None:
-                return waiter.reply
+            reply = self.request_once(make)
+            if reply is not None:
+                return reply
+        name = make(0).TYPE.name
         self._die(f"no reply to {name} after {attempts} attempts of "
                   f"{P.REPLY_TIMEOUT * 1e3:.0f} ms")
         raise self.disconnected()
@@ -640,13 +673,35 @@ class _Link:
             f"docs/hardware.md)? Decoder counters: {self.decoder.stats()}")
 
     def emergency_zero(self) -> None:
-        """Controller off and 0 V without waiting for replies (signal handlers, exit)."""
+        """Controller off and 0 V without waiting for replies (signal handlers, exit).
+
+        The frames start with a lone 0x00, so a frame the interrupted code had half written
+        is dropped by the rig instead of swallowing them. If another write holds the port
+        (the code this signal interrupted, or the keepalive), the keepalive thread sends them
+        as soon as it is done. :attr:`zeroed` tells the rig object its state changed.
+        """
         if self.dead is not None or self.closed:
             return
-        frames = (P.encode(P.SetController(self.next_seq(), False))
-                  + P.encode(P.SetVoltage(self.next_seq(), 0.0)))
+        self.zeroed.set()
+        self._emergency = (b"\x00" + P.encode(P.SetController(self.next_seq(), False))
+                           + P.encode(P.SetVoltage(self.next_seq(), 0.0)))
+        if self._write_lock.acquire(blocking=False):
+            try:
+                self._send_emergency(locked=True)
+            finally:
+                self._write_lock.release()
+        else:
+            self._wake.set()
+
+    def _send_emergency(self, *, locked: bool = False) -> None:
+        frames, self._emergency = self._emergency, None
+        if frames is None or self.dead is not None or self.closed:
+            return
         try:
-            self.write(frames, timeout=0.2)
+            if locked:
+                self._write_locked(frames)
+            else:
+                self.write(frames)
         except RigError:
             pass
 
@@ -663,6 +718,7 @@ class _Link:
                 self.emergency_zero()
         self.closed = True
         self._stop.set()
+        self._wake.set()
         try:
             self.port.cancel_read()
         except Exception:  # noqa: BLE001, S110 - closing anyway
@@ -762,7 +818,10 @@ class SerialRig(Rig):
         info = self._connect()
         o = self._opts
         try:
-            r0 = o["r0"] if o["r0"] is not None else (o["l1"] or 0.0)
+            # the added mass's radius: as given, else the arm tip if l1 is known, else
+            # unknown (left out of the metadata; the analysis then takes the arm tip)
+            r0 = o["r0"] if o["r0"] is not None else o["l1"]
+            self._r0_known = r0 is not None
             super().__init__(rate=info.loop_rate / o["decimation"], pendulum=o["pendulum"],
                              m0=o["m0"], r0=r0, theta2_reference=o["theta2_reference"],
                              arm_held=o["arm_held"])
@@ -823,7 +882,37 @@ class SerialRig(Rig):
                                   "rig.reconnect()", port=self._port, reason="not connected")
         if link.dead is not None:
             raise link.disconnected()
+        self._sync_zeroed(link)
         return link
+
+    def _sync_zeroed(self, link: _Link | None) -> None:
+        # the link zeroed the rig behind our back (SIGINT between two rig calls): the
+        # controller is off and the output 0 V on the device, so here too
+        if link is not None and link.zeroed.is_set():
+            link.zeroed.clear()
+            self._on = False
+            self._voltage_source = 0.0
+
+    @property
+    def controller_enabled(self) -> bool:
+        """Whether the PD law is running (False after an interrupt zeroed the rig)."""
+        self._sync_zeroed(self._link)
+        return self._on
+
+    @property
+    def voltage(self) -> float:
+        """The open-loop output, V (0 after an interrupt zeroed the rig)."""
+        self._sync_zeroed(self._link)
+        return self._voltage_source
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """As :attr:`labkit.rig.Rig.config`; ``r0`` is None while unknown (no ``r0`` and
+        no ``l1`` option given)."""
+        cfg = dict(self._config)
+        if not self._r0_known:
+            cfg["r0"] = None
+        return cfg
 
     def _send(self, make: Callable[[int], P.Message], what: str) -> P.Message:
         reply = self._live().request(make)
@@ -1006,6 +1095,8 @@ class SerialRig(Rig):
         rig with the gains. The other items describe the hardware (metadata only)."""
         before = self._config["theta2_reference"]
         super().configure(**changes)
+        if changes.get("r0") is not None:
+            self._r0_known = True
         if self._link is not None and self._config["theta2_reference"] != before:
             self._send_gains()
 
@@ -1088,12 +1179,14 @@ class SerialRig(Rig):
         extra: dict[str, Any] = {}
         if o["l1"] is not None:
             extra["l1"] = o["l1"]
+        if self._r0_known:
+            extra["r0"] = cfg["r0"]
         if start is not None:
             extra["start"] = f"{start!r} (rad, rad/s; set by hand)"
         return make_meta(
             kind, rate=self._rate, pendulum=cfg["pendulum"], source=self._source(),
             controller=self._on, **self._gains, theta2_reference=cfg["theta2_reference"],
-            m0=cfg["m0"], r0=cfg["r0"], rig=self.name, trial=self._trial,
+            m0=cfg["m0"], rig=self.name, trial=self._trial,
             notes=notes + (" (arm held still)" if cfg["arm_held"] else ""),
             device=f"id {i.device_id}, firmware {i.firmware_version}, loop {i.loop_rate} Hz",
             limits=(f"clamp {o['voltage_clamp']:g} V, arm {o['arm_angle_limit']:g} rad, "
@@ -1160,23 +1253,44 @@ class SerialRig(Rig):
                 path=writer.path, rows=writer.rows, recording=recording,
                 during=f"{writer.rows / self._rate:.2f} s into a {duration:g} s capture",
             ) from exc
-        except RigFault:
+        except RigFault as exc:
+            if not writer.closed:  # refused at START_STREAM, or the stream stopped
+                _discard_if_empty(writer)
+                if writer.rows and exc.path is None:
+                    exc.path, exc.recording = writer.path, _load_partial(writer.path)
+                    exc.args = (f"{exc.args[0]}. The {writer.rows} samples received are "
+                                f"saved in {writer.path} (marked incomplete)",)
             raise
         except BaseException as exc:
-            writer.abort()
+            _discard_if_empty(writer)
             if hasattr(exc, "add_note") and writer.rows:
                 exc.add_note(f"labkit: the {writer.rows} samples recorded so far are saved in "
                              f"{writer.path} (marked incomplete)")
             raise
 
+    def _start_stream(self, link: _Link, dec: int) -> None:
+        """START_STREAM with nothing of an earlier stream left in the buffer.
+
+        START_STREAM restarts the rig's sample numbers (PROTOCOL.md section 6): when its ACK
+        is lost the rig may already be streaming, and a resent START_STREAM would splice two
+        streams. So every retry first stops the stream (STOP_STREAM's ACK comes after the
+        last SAMPLE) and empties the buffer.
+        """
+        for _ in range(COMMAND_ATTEMPTS):
+            link.request(lambda s: P.StopStream(s))
+            link.buffer.clear()
+            reply = link.request_once(lambda s: P.StartStream(s, dec))
+            if reply is not None:
+                _check_reply(reply, "START_STREAM")
+                return
+        link._die(f"no reply to START_STREAM after {COMMAND_ATTEMPTS} attempts")
+        raise link.disconnected()
+
     def _record(self, link: _Link, writer: RecordingWriter, steps: int) -> Recording:
         dec = self._opts["decimation"]
-        link.request(lambda s: P.StopStream(s))
-        link.buffer.clear()
         errors0 = link.decoder.errors
         dropped0 = link.buffer.dropped
-        reply = link.request(lambda s: P.StartStream(s, dec))
-        _check_reply(reply, "START_STREAM")
+        self._start_stream(link, dec)
         state = _StreamState(steps=steps, period_us=1e6 * dec / self._info.loop_rate)
         pendulum = self._config["pendulum"]
         limits = self._opts
@@ -1184,6 +1298,7 @@ class SerialRig(Rig):
         # a fallback only: the capture ends when a sample numbered >= steps arrives (also
         # one past the end, if the last ones were lost), or on silence (LINK_TIMEOUT)
         deadline = last_data + 2.0 * steps / self._rate + 2.0
+        prev = last_data
         try:
             while True:
                 time.sleep(_DRAIN_INTERVAL)
@@ -1192,10 +1307,13 @@ class SerialRig(Rig):
                     self._write_rows(writer, state, batch, pendulum, limits, check=False)
                     raise link.disconnected()
                 now = time.monotonic()
+                if now - prev > 10 * _DRAIN_INTERVAL:  # this loop itself stalled: judge
+                    last_data = max(last_data, now - _DRAIN_INTERVAL)  # silence from now
+                    deadline = max(deadline, now + 2.0)
+                prev = now
                 if not len(batch):
                     if now - last_data > LINK_TIMEOUT:
-                        link._die(f"no samples for {now - last_data:.1f} s during a capture")
-                        raise link.disconnected()
+                        self._stream_stopped(link, now - last_data)
                     if now > deadline:
                         break  # the last samples were lost on the wire
                     continue
@@ -1227,6 +1345,27 @@ class SerialRig(Rig):
             writer.update_meta(**changes)
         file = writer.close()
         return load_recording(file)
+
+    def _stream_stopped(self, link: _Link, silence: float) -> None:
+        """No samples for LINK_TIMEOUT: a lost link, or a rig that stopped its stream."""
+        reply = None
+        if link.dead is None:
+            try:
+                reply = link.request_once(lambda s: P.Ping(s)) or link.request_once(
+                    lambda s: P.Ping(s))
+            except RigDisconnected:
+                reply = None
+        if reply is None:
+            link._die(f"no samples for {silence:.1f} s during a capture")
+            raise link.disconnected()
+        self._on = False
+        self._voltage_source = 0.0
+        raise RigFault(
+            f"the rig answers but stopped sending samples {silence:.1f} s ago: its watchdog "
+            f"stops the stream and the motor when it hears nothing from the host for "
+            f"{self._opts['watchdog_timeout']:g} s (this Python process was too busy or "
+            "stalled). The controller is off; call rig.reset_fault() (it clears a latched "
+            "WATCHDOG) and capture again", faults=P.Fault(0))
 
     def _write_rows(self, writer: RecordingWriter, state: _StreamState, batch: np.ndarray,
                     pendulum: bool, limits: dict[str, Any], *, check: bool) -> str | None:
@@ -1294,11 +1433,16 @@ class SerialRig(Rig):
                        "trip: its firmware does not enforce the limits. The host switched the "
                        "controller off and sent 0 V; fix the firmware before going on")
             changes = {"faults": f"host trip: {what}"}
-        if writer.rows < 2:  # nothing to keep: a recording needs 2 rows
-            writer.abort()
-            writer.path.unlink(missing_ok=True)
+        if writer.rows == 0:  # pragma: no cover - the trip sample itself is always written
+            _discard_if_empty(writer)
             raise RigFault(message + " (nothing was recorded)", faults=flags,
                            host_trip=what if source == "host" else None)
+        if writer.rows == 1:  # kept, but one row is not a loadable Recording
+            writer.abort()
+            raise RigFault(f"{message}. The 1 sample recorded (the trip) is saved in "
+                           f"{writer.path} (marked incomplete; too short to load as a "
+                           "recording)", faults=flags,
+                           host_trip=what if source == "host" else None, path=writer.path)
         state.finish(tripped=True)
         if state.lost:
             changes.update(frames_lost=state.lost, gaps=state.gaps_text())
@@ -1399,6 +1543,14 @@ class _StreamState:
                  for s, n in self.gaps[:limit]]
         more = f", ... {len(self.gaps) - limit} more" if len(self.gaps) > limit else ""
         return f"{len(self.gaps)} gap(s): " + ", ".join(parts) + more
+
+
+def _discard_if_empty(writer: RecordingWriter) -> None:
+    """Abort the writer; delete its file if it holds no sample (only the header)."""
+    if not writer.closed:
+        writer.abort()
+    if writer.rows == 0:
+        writer.path.unlink(missing_ok=True)
 
 
 def _load_partial(path: Path) -> Recording | None:
