@@ -989,6 +989,50 @@ def _configured_rhs(x, u, c, out):  # pragma: no cover - compiled
     out[3] = (a * r2 - b * r1) / det
 
 
+__all__ += ["lumped_plant"]
+
+
+def lumped_plant(a0: float, jp: float, c12: float, gk: float, b1: float, b2: float,
+                 Km: float, *, coulomb: tuple[float, float] = (0.0, 0.0),
+                 pendulum: bool = True, arm_held: bool = False,
+                 name: str = "rotary pendulum") -> Plant:
+    """The rotary pendulum's equations of motion in lumped coefficients, as a :class:`Plant`.
+
+    Handout eq. (8)-(11) written with the arm inertia ``a0``, the pendulum inertia about its
+    joint ``jp``, the coupling ``c12`` and the gravity torque ``gk``, plus the damping, the
+    smoothed Coulomb friction ``Tc tanh(v / VELOCITY_EPS)`` of :func:`configured_plant` and
+    the motor ``tau = Km u`` (input ``u`` in V). The point-mass model is ``a0 = l1^2 (m1 +
+    m2)``, ``jp = m2 l2^2``, ``c12 = m2 l1 l2``, ``gk = m2 g l2`` (:func:`configured_plant`);
+    a rigid-rod pendulum (the simulated rig, :func:`labkit.rig.sim.true_plant`) has ``jp =
+    J_p``, ``c12 = m l_cm l1``, ``gk = m g l_cm``. One compiled right-hand side serves both.
+
+    Parameters
+    ----------
+    a0 : float
+        Arm inertia about the motor axis with the pendulum's mass at the arm tip (and any
+        added mass), kg m^2; without the pendulum, the arm's alone.
+    jp, c12, gk : float
+        kg m^2, kg m^2, N m (see above).
+    b1, b2 : float
+        Viscous damping of the arm and pendulum joints, N m s/rad.
+    Km : float
+        Torque per volt, N m/V.
+    coulomb : (float, float), optional
+        Coulomb friction torques of the two joints, N m.
+    pendulum, arm_held : bool, optional
+        The set-up, as for :func:`configured_plant`.
+    name : str, optional
+        The plant's name in messages.
+
+    Returns
+    -------
+    Plant
+    """
+    mode = _MODE_ARM_HELD if arm_held else (_MODE_FULL if pendulum else _MODE_NO_PENDULUM)
+    c = [a0, jp, c12, gk, b1, b2, Km, float(coulomb[0]), float(coulomb[1]), VELOCITY_EPS, mode]
+    return Plant(_configured_rhs, np.array(c), STATE_NAMES, name)
+
+
 def _check_setup_args(p, pendulum, m0, r0, arm_held, coulomb):
     if not isinstance(p, PendulumParams):
         raise TypeError(f"p must be a PendulumParams, got {type(p).__name__}")

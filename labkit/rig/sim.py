@@ -45,9 +45,10 @@ import pandas as pd
 
 from ..params import PendulumParams
 from ..simulate import (
+    VELOCITY_EPS,
     Plant,
     encoder_counts,
-    plant_rhs,
+    lumped_plant,
     rig_pd_law,
     saturate,
     simulate_plant,
@@ -245,53 +246,13 @@ def hidden_truth(student: str | None = None) -> tuple[RigTruth, PendulumParams]:
 
 # ------------------------------------------------------------------------ the true plant
 
-_MODE_FULL, _MODE_NO_PENDULUM, _MODE_ARM_HELD = 0.0, 1.0, 2.0
-
 #: Velocity scale of the smoothed Coulomb friction ``fc tanh(v / V_EPS)``, rad/s: far below
 #: what the encoders resolve (one count per sample is about 1.5 rad/s), and smooth enough for
 #: fixed-step RK4 at 2 kHz. The price is a slow creep (about 1e-3 rad/s) where a real joint
-#: would stick.
-V_EPS = 1e-3
+#: would stick. The same smoothing as the point-mass model's (one plant implementation,
+#: :func:`labkit.simulate.lumped_plant`).
+V_EPS = VELOCITY_EPS
 _SUBSTEPS = 4  # RK4 steps per 2 ms sample (0.5 ms): resolves the friction smoothing
-
-
-@plant_rhs
-def _true_rhs(x, u, c, out):  # pragma: no cover - compiled
-    # c = [a0, J_p, c12, gk, b1, b2, fc1, fc2, v_eps, Km, mode]; u in V (already saturated)
-    # Lagrange's equations of arm (inertia a0 with the rod's mass at the tip) and a thin-rod
-    # pendulum: like handout eq. (8)-(11) with m2 l2^2 -> J_p, m2 l1 l2 -> m_p l_cm l1 and
-    # m2 g l2 -> m_p g l_cm, plus Coulomb friction and the motor's back-EMF (inside b1).
-    a0, jp, c12, gk, b1, b2, fc1, fc2, veps, km, mode = (
-        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10])
-    th1d = x[2]
-    th2d = x[3]
-    f1 = b1 * th1d + fc1 * math.tanh(th1d / veps)
-    f2 = b2 * th2d + fc2 * math.tanh(th2d / veps)
-    tau = km * u
-    if mode == 1.0:  # pendulum removed: the arm alone (handout eq. (18) plus friction)
-        out[0] = th1d
-        out[1] = 0.0
-        out[2] = (tau - f1) / a0
-        out[3] = 0.0
-        return
-    s = math.sin(x[1])
-    co = math.cos(x[1])
-    if mode == 2.0:  # arm held still by hand: the pendulum alone
-        out[0] = 0.0
-        out[1] = th2d
-        out[2] = 0.0
-        out[3] = (-f2 - gk * s) / jp
-        return
-    a = a0 + jp * s * s
-    b = c12 * co
-    k = jp * co * s
-    r1 = tau - (k * th2d * th1d + (k * th1d - c12 * th2d * s) * th2d) - f1
-    r2 = k * th1d * th1d - f2 - gk * s
-    det = a * jp - b * b
-    out[0] = th1d
-    out[1] = th2d
-    out[2] = (jp * r1 - b * r2) / det
-    out[3] = (a * r2 - b * r1) / det
 
 
 def true_plant(
@@ -310,13 +271,16 @@ def true_plant(
     arm_held : bool
         The arm held still by hand: only the pendulum moves.
     """
+    # Lagrange's equations of the arm (inertia a0 with the rod's mass at the tip) and a
+    # thin-rod pendulum: handout eq. (8)-(11) with m2 l2^2 -> J_p, m2 l1 l2 -> m_p l_cm l1
+    # and m2 g l2 -> m_p g l_cm, plus Coulomb friction and the back-EMF (inside b1)
     a0 = truth.J_arm + m0 * r0**2
     if pendulum:
         a0 += truth.m_p * truth.l1**2
-    mode = _MODE_ARM_HELD if arm_held else (_MODE_FULL if pendulum else _MODE_NO_PENDULUM)
-    c = [a0, truth.J_p, truth.m_p * truth.l_cm * truth.l1, truth.m_p * truth.g * truth.l_cm,
-         truth.b1 + truth.b_emf, truth.b2, truth.fc1, truth.fc2, V_EPS, truth.Km, mode]
-    return Plant(_true_rhs, np.array(c), name="simulated rig (true plant)")
+    return lumped_plant(
+        a0, truth.J_p, truth.m_p * truth.l_cm * truth.l1, truth.m_p * truth.g * truth.l_cm,
+        truth.b1 + truth.b_emf, truth.b2, truth.Km, coulomb=(truth.fc1, truth.fc2),
+        pendulum=pendulum, arm_held=arm_held, name="simulated rig (true plant)")
 
 
 # ----------------------------------------------------------------------------- options
