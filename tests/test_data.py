@@ -676,3 +676,46 @@ def test_error_messages_always_name_the_file():
             parse_recording(text, name=NAME)
         assert str(info.value).startswith(NAME + ":")
         assert re.match(re.escape(NAME) + r": (line \d+: )?\S", str(info.value))
+
+
+# ------------------------------------------------------------------ review fixes (area B)
+
+
+def test_a_recording_changed_after_it_was_made_is_not_saved(tmp_path):
+    rec = rec_for(True, m0=0.05)
+    rec.meta["m0"] = "50 g"  # meta is a plain dict: it can be changed
+    with pytest.raises(RecordingError, match=r"no longer valid.*m0 must be a real number"):
+        format_recording(rec)
+    with pytest.raises(RecordingError, match="m0"):
+        save_recording(rec, tmp_path / "a.csv")
+    assert not (tmp_path / "a.csv").exists()
+    rec.meta["m0"] = 0.05
+    rec.frame.loc[3, "t"] = 0.0  # time no longer increases
+    with pytest.raises(RecordingError, match="row 3: time must strictly increase"):
+        save_recording(rec, tmp_path / "a.csv", overwrite=True)
+    assert os.listdir(tmp_path) == []
+    # an int in the meta is written as the float it would be on construction
+    rec = rec_for(True)
+    rec.meta["m0"] = 0
+    path = save_recording(rec, tmp_path / "b.csv")
+    assert load_recording(path).meta["m0"] == 0.0
+
+
+def test_atomic_writes_get_the_permissions_of_a_normal_save(tmp_path):
+    old = os.umask(0o022)
+    try:
+        save_recording(rec_for(True), tmp_path / "plain.csv")
+        over = save_recording(rec_for(True), tmp_path / "over.csv")
+        save_recording(rec_for(True, seed=1), over, overwrite=True)
+        save_recording(rec_for(True), tmp_path / "fresh.csv", overwrite=True)
+        with RecordingWriter(tmp_path / "w.csv", meta_for(True)) as w:
+            w.append([0.0, 0, 0, 0, 0, 0])
+            w.append([0.002, 0, 0, 0, 0, 0])
+        kept = save_recording(rec_for(True), tmp_path / "kept.csv")
+        os.chmod(kept, 0o640)
+        save_recording(rec_for(True, seed=2), kept, overwrite=True)
+    finally:
+        os.umask(old)
+    mode = {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()}
+    assert mode == {"plain.csv": 0o644, "over.csv": 0o644, "fresh.csv": 0o644,
+                    "w.csv": 0o644, "kept.csv": 0o640}

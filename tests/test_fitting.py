@@ -485,3 +485,131 @@ def test_pendulum_bad_input():
         F.pendulum_damping(t, np.cos(20 * t), M2, L2, method="fast")
     with pytest.raises(FitError, match="over or near the top"):
         F.pendulum_damping(t, 3.05 * np.cos(20 * t), M2, L2)
+
+
+# ------------------------------------------------------------------ review fixes (area B)
+
+
+def arm_pair_pd(Kp, Kd, m0, r0=L1):
+    """(omega_n, sigma) under u = -(Kp th1 + Kd th1_dot): sigma = (b1 + Km Kd) / (2 J)."""
+    J = TRUTH["m1"] * L1**2 + m0 * r0**2
+    return math.sqrt(TRUTH["Km"] * Kp / J), (TRUTH["b1"] + TRUTH["Km"] * Kd) / (2 * J)
+
+
+def test_a_derivative_gain_is_modelled_so_b1_is_not_biased():
+    runs = [(2.0, 0.01, 0.0), (4.0, 0.0, 0.0), (2.0, 0.01, 0.05), (4.0, 0.005, 0.05)]
+    w, s = zip(*(arm_pair_pd(*r) for r in runs), strict=True)
+    Kp, Kd, m0 = zip(*runs, strict=True)
+    res = F.identify_arm_from_values(w, s, Kp, m0, [L1] * 4, L1, Kd1=Kd)
+    for k, v in TRUTH.items():
+        assert getattr(res, k).n == pytest.approx(v, rel=1e-8), k
+    # ignoring Kd1 puts (part of) Km Kd1 into b1: 30 % too high here
+    naive = F.identify_arm_from_values(w, s, Kp, m0, [L1] * 4, L1)
+    assert naive.b1.n > 1.2 * TRUTH["b1"]
+    # and identify_arm reads Kd1 from the metadata
+    recs = []
+    for i, (kp, kd, m) in enumerate(runs):
+        rec = arm_recording(kp, m, seed=10 + i)
+        wn, sigma = arm_pair_pd(kp, kd, m)
+        wd = math.sqrt(wn**2 - sigma**2)
+        t = rec.t
+        tt = np.maximum(t - 0.3, 0.0)
+        th = math.radians(45) * np.exp(-sigma * tt) * (np.cos(wd * tt)
+                                                       + sigma / wd * np.sin(wd * tt))
+        th = quantize(th + np.random.default_rng(i).normal(0, 2e-3, t.size), Q2048)
+        frame = rec.frame.assign(theta1=th)
+        recs.append(Recording(frame, {**rec.meta, "Kd1": kd, "controller": True}))
+    got = F.identify_arm(recs, L1)
+    assert abs(got.b1.n - TRUTH["b1"]) < 3 * got.b1.s
+    with pytest.raises(FitError, match=r"Kd1\[1\] = -0.01: must be >= 0"):
+        F.identify_arm_from_values(w, s, Kp, m0, [L1] * 4, L1, Kd1=[0, -0.01, 0, 0])
+
+
+def test_identify_arm_refuses_runs_its_model_does_not_describe():
+    rec = arm_recording(2.0, 0.0, seed=0)
+    other = arm_recording(2.0, 0.05, seed=1)
+    frame = rec.frame.assign(theta2=0.0, theta2_dot=0.0)
+    attached = Recording(frame, {**rec.meta, "pendulum": True})
+    for bad, reason in [
+        (attached, "pendulum attached"),
+        (Recording(rec.frame, {**rec.meta, "controller": False}), "controller off"),
+        (Recording(rec.frame, {**rec.meta, "Kp2": 1.5}), r"pendulum gains \{'Kp2': 1.5\}"),
+        (Recording(rec.frame, {**rec.meta, "Kd2": 0.1}), "Kp2 = Kd2 = 0"),
+    ]:
+        with pytest.raises(FitError, match=rf"recordings\[1\].*{reason}"):
+            F.identify_arm([other, bad], L1)
+    # explicit zeros and controller on are fine
+    ok = Recording(rec.frame, {**rec.meta, "Kp2": 0.0, "Kd2": 0.0, "Kd1": 0.0,
+                               "controller": True})
+    assert F.identify_arm([other, ok], L1).m1.n > 0
+
+
+def test_missing_r0_means_the_arm_tip_in_both_functions():
+    runs = [(2.0, 0.0), (2.0, 0.05)]
+    w, s = zip(*(arm_pair(*r) for r in runs), strict=True)
+    a = F.identify_arm_from_values(w, s, [2.0, 2.0], [0.0, 0.05], [None, None], L1)
+    b = F.identify_arm_from_values(w, s, [2.0, 2.0], [0.0, 0.05], [L1, L1], L1)
+    assert (a.m1.n, a.b1.n, a.Km.n) == (b.m1.n, b.b1.n, b.Km.n)
+    with pytest.raises(FitError, match=r"r0\[1\] = -0.1: must be >= 0 m \(or None"):
+        F.identify_arm_from_values(w, s, [2.0, 2.0], [0.0, 0.05], [L1, -0.1], L1)
+    with pytest.raises(FitError, match="l1 .* got 'long'"):
+        F.identify_arm_from_values(w, s, [2.0, 2.0], [0.0, 0.05], [L1, L1], "long")
+
+
+@pytest.mark.parametrize(("noise_std", "reason"), [
+    (-0.01, "> 0 in the unit of y"), (0.0, "0 would claim exact samples"),
+    (math.nan, "finite number"), ("0.01", "got '0.01' of type str"), (True, "of type bool"),
+])
+def test_a_bad_noise_std_is_refused_before_fitting(noise_std, reason):
+    t = np.linspace(0, 5, 1001)
+    with pytest.raises(FitError, match=reason):
+        F.fit_damped_oscillation(t, decay(t), noise_std=noise_std)
+    # checked up front: even on data that could not be fitted at all
+    with pytest.raises(FitError, match="noise_std"):
+        F.fit_damped_oscillation(t[:3], t[:3], noise_std=noise_std)
+
+
+def test_a_known_noise_std_sets_the_errors():
+    t = np.linspace(0, 5, 1001)
+    y = decay(t) + np.random.default_rng(0).normal(0, 0.01, t.size)
+    a = F.fit_damped_oscillation(t, y, noise_std=0.01)
+    b = F.fit_damped_oscillation(t, y, noise_std=np.float64(0.02))
+    assert b.sigma.s == pytest.approx(2 * a.sigma.s, rel=1e-9)
+    assert a.noise == 0.01
+
+
+@pytest.mark.parametrize("bad", [-1.0, math.nan, "2", None])
+def test_min_cycles_must_be_a_number_at_least_zero(bad):
+    t = np.linspace(0, 5, 1001)
+    with pytest.raises(FitError, match="min_cycles"):
+        F.fit_damped_oscillation(t, decay(t), min_cycles=bad)
+    with pytest.raises(FitError, match=r"min_cycles .* got -2.0$"):
+        F.fit_damped_oscillation(t, decay(t), min_cycles=np.float64(-2.0))
+
+
+def test_undetermined_parameters_get_infinite_variance_not_zero():
+    rng = np.random.default_rng(1)
+    jac = rng.normal(size=(50, 3))
+    full = F._covariance(jac, 0.5)
+    np.testing.assert_allclose(full, 0.5 * np.linalg.inv(jac.T @ jac), rtol=1e-10)
+    # the third parameter has no effect on the model: the data cannot determine it
+    dead = np.column_stack([jac[:, :2], np.zeros(50)])
+    cov = F._covariance(dead, 0.5)
+    assert cov[2, 2] == math.inf and np.isnan(cov[2, :2]).all() and np.isnan(cov[:2, 2]).all()
+    np.testing.assert_allclose(cov[:2, :2], 0.5 * np.linalg.inv(jac[:, :2].T @ jac[:, :2]),
+                               rtol=1e-10)
+    # two columns that move together: neither is determined on its own
+    twin = np.column_stack([jac[:, 0], jac[:, 0], jac[:, 2]])
+    cov = F._covariance(twin, 1.0)
+    assert (np.diag(cov)[:2] == math.inf).all() and np.isfinite(cov[2, 2])
+    u = F._correlated(np.array([1.0, 2.0, 3.0]), cov)
+    assert u[0].s == math.inf and u[1].s == math.inf and math.isfinite(u[2].s)
+
+
+def test_messages_show_plain_numbers():
+    t = np.array([0.0, 1.0, 5.0, 5.0] + list(np.arange(6.0, 12.0)))
+    with pytest.raises(FitError, match=r"t\[2\] = 5.0 s, t\[3\] = 5.0 s") as info:
+        F.fit_damped_oscillation(t, np.sin(t))
+    assert "np.float64" not in str(info.value)
+    with pytest.raises(FitError, match="equals 0.5; nothing") as info:
+        F.fit_damped_oscillation(np.arange(20.0), np.full(20, 0.5))

@@ -109,3 +109,24 @@ def test_with_validates_and_rejects_unknown():
         p.with_(m2=0.0)
     with pytest.raises(ValueError, match=r"unknown parameter\(s\) mass"):
         p.with_(mass=1.0)
+
+
+# ------------------------------------------------------------------ review fixes (area B)
+
+
+def test_zero_dimensional_arrays_are_numbers():
+    import numpy as np
+
+    p = example_params().with_(m2=np.array(0.02), b1=np.array(0))
+    assert p.m2 == 0.02 and type(p.m2) is float and p.b1 == 0.0
+    with pytest.raises(ValueError, match=r"m2 .* must be > 0 kg, got -0.02"):
+        example_params().with_(m2=np.array(-0.02))
+    with pytest.raises(ValueError, match="got array"):
+        example_params().with_(m2=np.array([0.02]))
+
+
+def test_a_number_with_an_uncertainty_is_refused_with_the_fix():
+    from uncertainties import ufloat
+
+    with pytest.raises(ValueError, match=r"m2 .* pass its nominal value, m2=x\.n"):
+        example_params().with_(m2=ufloat(0.02, 0.001))

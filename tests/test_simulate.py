@@ -230,3 +230,70 @@ def test_divergence_and_wrong_plants_are_reported():
         simulate_batch(P, np.zeros((3, 4)), 1.0, lambda t, X: np.zeros(2))
     with pytest.raises(ValueError, match="4 states"):
         LinearFeedback([1.0, 2.0], about="up")
+
+
+# ------------------------------------------------------------------ review fixes (area B)
+
+
+def test_two_threads_each_get_their_own_python_controller():
+    import threading
+    import time
+
+    barrier = threading.Barrier(2)
+    results = {}
+
+    def run(name, level):
+        def ctrl(t, x):
+            if t == 0.0:
+                barrier.wait(timeout=30)  # both runs are inside the engine now
+            time.sleep(0)  # hand the GIL over often
+            return level
+
+        results[name] = simulate(P, [0.0, 0.1, 0.0, 0.0], 0.2, ctrl)["u"].to_numpy()
+
+    threads = [threading.Thread(target=run, args=(n, v)) for n, v in (("a", 1.0), ("b", -2.0))]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(timeout=60)
+    assert set(np.unique(results["a"])) == {1.0}
+    assert set(np.unique(results["b"])) == {-2.0}
+
+
+def test_a_batch_refuses_a_plain_gain_array_like_a_single_run():
+    K = upright_gains()
+    X0 = np.array([[0.0, math.pi + 0.1, 0.0, 0.0]])
+    with pytest.raises(TypeError, match=r"plain gain array.*LinearFeedback\(K, about='up'\)"):
+        simulate_batch(P, X0, 0.1, K)
+    with pytest.raises(TypeError, match="LinearFeedback"):
+        simulate(P, X0[0], 0.1, K)
+
+
+def test_a_controller_returning_none_is_named():
+    def ctrl(t, x):
+        pass  # forgot the return
+
+    def python_plant(x, u):
+        return model.dynamics(P, x, P.Km * u)
+
+    with pytest.raises(ValueError, match=r"returned None at t = 0 s .*`return u`"):
+        simulate(P, [0.0, 0.1, 0.0, 0.0], 0.1, ctrl)  # compiled plant
+    with pytest.raises(ValueError, match=r"returned None at t = 0 s .*`return u`"):
+        simulate_plant(python_plant, [0.0, 0.1, 0.0, 0.0], 0.1, ctrl)
+
+
+def test_timing_messages_show_plain_numbers():
+    with pytest.raises(ValueError, match=r"t_final = 0.0011 s .* rate = 500.0 Hz") as info:
+        simulate(P, [0.0, 0.1, 0.0, 0.0], np.float64(0.0011))
+    assert "np.float64" not in str(info.value)
+
+
+def test_compiled_wrap_is_model_wrap_angle_bit_for_bit():
+    from labkit.simulate import wrap_angle_nb
+
+    rng = np.random.default_rng(7)
+    angles = np.concatenate([rng.uniform(-50, 50, 2000), [0.0, -0.0, math.pi, -math.pi,
+                             3 * math.pi, -3 * math.pi, 2 * math.pi, 1e-300, 7.5e6]])
+    got = np.array([wrap_angle_nb(a) for a in angles])
+    np.testing.assert_array_equal(got, model.wrap_angle(angles))
+    assert wrap_angle_nb(-math.pi) == math.pi  # (-pi, pi]

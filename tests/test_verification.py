@@ -438,3 +438,29 @@ def test_identification_lines_say_where_m1_comes_from():
     fit = ident.fits[0]
     plots.oscillation_fit(axes[0, 0], recs[0].t, recs[0].frame["theta1"], fit, legend=None)
     assert axes[0, 0].get_legend() is None
+
+
+# ------------------------------------------------------------------ review fixes (area B)
+
+
+def test_a_recorded_input_is_held_on_its_time_stamps_across_a_frame_gap():
+    def u(t, x):
+        return 1.0 if t < 1.0 else -1.5
+
+    df = simulate(P, [0.0, 0.1, 0.0, 0.0], 2.0, u)
+    gap = df.drop(index=range(200, 215)).reset_index(drop=True)  # 30 ms of frames lost
+    rec = make_recording(gap, experiment="open_loop")
+    assert recording_setup(rec).input == "recorded"
+    pred = predict_recording(P, rec, x0=[0.0, 0.1, 0.0, 0.0])
+    # the input is constant over the gap, so holding it reproduces the run exactly; replaying
+    # by row number would switch 15 samples (30 ms) early
+    np.testing.assert_allclose(pred["u"].to_numpy(), gap["u"].to_numpy(), atol=0)
+    np.testing.assert_allclose(pred[STATE].to_numpy(), gap[STATE].to_numpy(), atol=1e-9)
+    # time-stamp jitter below half a sample changes nothing
+    from labkit.simulate import _held_input
+
+    t = gap["t"].to_numpy()
+    jitter = t + np.random.default_rng(0).uniform(-9e-4, 9e-4, t.size) * (np.arange(t.size) > 0)
+    held = _held_input(t, gap["u"].to_numpy(), 500.0, 1000)
+    np.testing.assert_array_equal(_held_input(jitter, gap["u"].to_numpy(), 500.0, 1000), held)
+    np.testing.assert_array_equal(held, df["u"].to_numpy())
