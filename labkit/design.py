@@ -950,16 +950,23 @@ def state_feedback(
 # --------------------------------------------------------------------------------------------
 # 6. closed-loop evaluation on the nonlinear model
 
+def _rig_default(option: str) -> float:
+    # the simulated rig's option defaults are the one place these numbers are written
+    from .rig.sim import SIM_OPTIONS
+
+    return SIM_OPTIONS[option][1]
+
+
 #: The rig's amplifier saturation, V (the simulated rig's ``u_max`` default, from the QUBE-Servo
 #: 2's +-10 V recommended input, GUIDE.md section 5; the handout's "saturation" limit).
-RIG_U_MAX = 10.0
+RIG_U_MAX = float(_rig_default("u_max"))
 #: The rig's control loop and sample rate, Hz (the simulated rig's ``rate`` default).
-RIG_RATE = 500.0
+RIG_RATE = float(_rig_default("rate"))
 #: Bandwidth the rig's loop can follow, rad/s: the cut-off of its filtered-derivative velocity
 #: estimate ``wc s / (s + wc)`` (the simulated rig's ``velocity_filter`` default, Quanser's
 #: 50 rad/s). Closed-loop poles beyond it ask for rates the controller cannot measure (the
 #: handout's "bandwidth limitation", section 2.3); the 500 Hz sampling (3142 rad/s) is far above.
-RIG_BANDWIDTH = 50.0
+RIG_BANDWIDTH = float(_rig_default("velocity_filter"))
 
 #: A run counts as recovered (balanced again) when the pendulum never passed the horizontal
 #: (``|phi| < pi/2`` at every stored sample) and at the end ``|phi| <= 0.02`` rad and both rates

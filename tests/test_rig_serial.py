@@ -394,14 +394,18 @@ def test_zero_volts_on_close_exception_sigint_and_exit(shared, procs, how):
         assert st["faults"] == 0, how
 
 
+def _interrupt_me():
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(5)
+
+
 def test_an_interrupt_between_rig_calls_leaves_host_and_rig_agreeing(shared, tmp_path):
     with open_rig(shared.url, recordings=tmp_path, pendulum=False) as rig:
         rig.set_gains(Kp1=2.0)
         rig.controller_on()
         assert shared.status()["controller"]
         with pytest.raises(KeyboardInterrupt):  # the kernel's interrupt, outside a rig call
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(5)
+            _interrupt_me()
         wait_for(lambda: not shared.status()["controller"], timeout=2, what="controller off")
         assert shared.status()["u_ff"] == 0.0
         assert not rig.controller_enabled and rig.voltage == 0.0  # the host agrees

@@ -443,4 +443,14 @@ def open_rig(url: str = "sim://", **options: Any) -> Rig:
     return BACKENDS[scheme](parts.netloc + parts.path, **from_url, **options)
 
 
-from .sim import equivalent_params, hidden_truth, rig_truth  # noqa: E402  (needs Rig above)
+_FROM_SIM = ("equivalent_params", "hidden_truth", "rig_truth")
+
+
+def __getattr__(name: str) -> Any:
+    # the simulated rig's helpers, imported on first use: the real rig's driver (serial://)
+    # then runs without the simulation code (numba) loaded
+    if name in _FROM_SIM:
+        from . import sim
+
+        return getattr(sim, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -88,15 +88,8 @@ __all__ = [
 #: Firmware build number the emulator reports in HELLO_REPLY.
 FIRMWARE_VERSION = 1
 
-#: The firmware's safe default limits, restored on every HELLO (PROTOCOL.md section 7):
-#: arm angle (rad), arm speed and pendulum speed (rad/s). The pendulum falling from upright
-#: reaches about 21 rad/s on the nominal rig, the arm at the 5 V clamp about 17 rad/s when
-#: it reaches the angle limit: normal experiments stay well inside.
-DEFAULT_LIMITS: dict[str, float] = {
-    "arm_angle_limit": 2.5,
-    "arm_speed_limit": 30.0,
-    "pendulum_speed_limit": 40.0,
-}
+#: The firmware's safe default limits (PROTOCOL.md section 7), from the protocol module.
+DEFAULT_LIMITS = P.DEFAULT_LIMITS
 
 _TWO_PI = 2.0 * math.pi
 _HOST_COMMANDS = frozenset(t for t in P.MsgType if not t & 0x80)

@@ -46,6 +46,7 @@ __all__ = [
     "DEFAULT_WATCHDOG_TIMEOUT",
     "HELLO_RETRY_INTERVAL",
     "HELLO_TIMEOUT",
+    "DEFAULT_LIMITS",
     "KEEPALIVE_INTERVAL",
     "LATCHING_FAULTS",
     "MAX_BODY_LEN",
@@ -108,6 +109,17 @@ REPLY_TIMEOUT = 0.1
 #: The host resends HELLO this often (s) until a reply or ``HELLO_TIMEOUT`` (s) has passed.
 HELLO_RETRY_INTERVAL = 0.25
 HELLO_TIMEOUT = 3.0
+
+#: The firmware's safe default limits, restored on every HELLO (PROTOCOL.md section 7):
+#: arm angle (rad), arm speed and pendulum speed (rad/s), as the emulator's firmware has
+#: them. The pendulum falling from upright reaches about 21 rad/s on the nominal rig, the
+#: arm at the 5 V clamp about 17 rad/s when it reaches the angle limit: normal experiments
+#: stay well inside.
+DEFAULT_LIMITS: dict[str, float] = {
+    "arm_angle_limit": 2.5,
+    "arm_speed_limit": 30.0,
+    "pendulum_speed_limit": 40.0,
+}
 
 
 # --------------------------------------------------------------------------------------

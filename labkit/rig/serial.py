@@ -71,8 +71,8 @@ import serial  # pyserial
 from ..data import Recording, RecordingError, RecordingWriter, load_recording, make_meta
 from . import Rig, RigError
 from . import protocol as P
-from .emulator import DEFAULT_LIMITS
-from .sim import SIM_OPTIONS
+from .options import SETUP_OPTIONS
+from .protocol import DEFAULT_LIMITS
 
 try:  # POSIX: our own lock file names the holder; Windows ports are exclusive anyway
     import fcntl
@@ -236,11 +236,11 @@ SERIAL_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
     "baudrate": (_number(int, 0, None, "baud"), 1_000_000,
                  "UART baud rate (ignored by USB CDC and pseudo-terminals)"),
     "l1": (_optional_length, None, "arm length motor axis to pendulum joint, m (metadata)"),
-    "pendulum": SIM_OPTIONS["pendulum"],
-    "m0": SIM_OPTIONS["m0"],
+    "pendulum": SETUP_OPTIONS["pendulum"],
+    "m0": SETUP_OPTIONS["m0"],
     "r0": (_optional_length, None, "radius of the added mass, m (default: l1 if given)"),
-    "theta2_reference": SIM_OPTIONS["theta2_reference"],
-    "arm_held": SIM_OPTIONS["arm_held"],
+    "theta2_reference": SETUP_OPTIONS["theta2_reference"],
+    "arm_held": SETUP_OPTIONS["arm_held"],
 }
 
 

@@ -55,7 +55,10 @@ from ..simulate import (
     velocity_filter_coefficients,
     velocity_filter_step,
 )
-from . import Rig  # defined in the package before it imports this module
+from . import Rig
+from .options import SETUP_OPTIONS
+from .options import to_number as _to_number
+from .options import to_optional_length as _to_optional_length
 
 __all__ = [
     "NOMINAL",
@@ -286,59 +289,8 @@ def true_plant(
 # ----------------------------------------------------------------------------- options
 
 
-def _to_bool(value: Any, name: str) -> bool:
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, str) and value.strip().lower() in ("1", "true", "yes", "on"):
-        return True
-    if isinstance(value, str) and value.strip().lower() in ("0", "false", "no", "off"):
-        return False
-    raise ValueError(f"option {name} must be true or false, got {value!r}")
-
-
-def _to_number(kind: type, low: float | None, strict: bool, unit: str):
-    def convert(value: Any, name: str):
-        text = value
-        if isinstance(value, str):
-            try:
-                value = kind(value.strip())
-            except ValueError:
-                raise ValueError(
-                    f"option {name} must be {'an integer' if kind is int else 'a number'}"
-                    f"{' in ' + unit if unit else ''}, got {text!r}"
-                ) from None
-        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-            raise ValueError(f"option {name} must be a number{' in ' + unit if unit else ''}, "
-                             f"got {text!r}")
-        if kind is int and float(value) != int(value):
-            raise ValueError(f"option {name} must be an integer, got {text!r}")
-        value = kind(value)
-        if not math.isfinite(value) or (low is not None and (value <= low if strict
-                                                               else value < low)):
-            bound = f"{'>' if strict else '>='} {low:g}" if low is not None else "finite"
-            raise ValueError(f"option {name} must be {bound}{' ' + unit if unit else ''}, "
-                             f"got {text!r}")
-        return value
-    return convert
-
-
 def _to_student(value: Any, name: str) -> str | None:
     return _check_student(value)
-
-
-def _to_reference(value: Any, name: str) -> str:
-    if value not in ("down", "up"):
-        raise ValueError(
-            f"option {name} must be 'down' (theta2 measured from hanging) or 'up' (from "
-            f"upright) for the PD law, got {value!r}"
-        )
-    return value
-
-
-def _to_optional_length(value: Any, name: str) -> float | None:
-    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "none")):
-        return None
-    return _to_number(float, 0.0, False, "m")(value, name)
 
 
 #: Options of the simulated rig: name -> (converter, default, description).
@@ -353,11 +305,11 @@ SIM_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
                         "cut-off wc of the velocity estimate wc s/(s + wc), rad/s"),
     "delay": (_to_number(int, 0, False, "samples"), 1, "loop delay, samples"),
     "u_max": (_to_number(float, 0, True, "V"), 10.0, "amplifier saturation, V"),
-    "pendulum": (_to_bool, True, "pendulum attached"),
-    "m0": (_to_number(float, 0, False, "kg"), 0.0, "added mass on the arm, kg"),
+    "pendulum": SETUP_OPTIONS["pendulum"],
+    "m0": SETUP_OPTIONS["m0"],
     "r0": (_to_optional_length, None, "radius of the added mass, m (default: the arm tip)"),
-    "theta2_reference": (_to_reference, "down", "'down' or 'up': zero of theta2 in the PD law"),
-    "arm_held": (_to_bool, False, "the arm is held still by hand (pendulum free swing)"),
+    "theta2_reference": SETUP_OPTIONS["theta2_reference"],
+    "arm_held": SETUP_OPTIONS["arm_held"],
 }
 
 

@@ -1,0 +1,81 @@
+"""Option converters shared by the rig back ends (text from a URL query, or Python values).
+
+Each converter is ``convert(value, name) -> value`` and raises ValueError naming the option
+and what would be right. :data:`SETUP_OPTIONS` are the set-up options every back end takes
+(they mean the same on the simulated and the real rig).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SETUP_OPTIONS", "to_bool", "to_number", "to_optional_length", "to_reference"]
+
+
+def to_bool(value: Any, name: str) -> bool:
+    """Option ``name`` as a bool: True/False, or text 1/0, true/false, yes/no, on/off."""
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, str) and value.strip().lower() in ("1", "true", "yes", "on"):
+        return True
+    if isinstance(value, str) and value.strip().lower() in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(f"option {name} must be true or false, got {value!r}")
+
+
+def to_number(kind: type, low: float | None, strict: bool, unit: str):
+    """A converter to ``kind`` (int or float), finite, above ``low`` (``> low`` if
+    ``strict``, else ``>=``; None: no bound); ``unit`` is named in the messages."""
+    def convert(value: Any, name: str):
+        text = value
+        if isinstance(value, str):
+            try:
+                value = kind(value.strip())
+            except ValueError:
+                raise ValueError(
+                    f"option {name} must be {'an integer' if kind is int else 'a number'}"
+                    f"{' in ' + unit if unit else ''}, got {text!r}"
+                ) from None
+        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+            raise ValueError(f"option {name} must be a number{' in ' + unit if unit else ''}, "
+                             f"got {text!r}")
+        if kind is int and float(value) != int(value):
+            raise ValueError(f"option {name} must be an integer, got {text!r}")
+        value = kind(value)
+        if not math.isfinite(value) or (low is not None and (value <= low if strict
+                                                               else value < low)):
+            bound = f"{'>' if strict else '>='} {low:g}" if low is not None else "finite"
+            raise ValueError(f"option {name} must be {bound}{' ' + unit if unit else ''}, "
+                             f"got {text!r}")
+        return value
+    return convert
+
+
+def to_reference(value: Any, name: str) -> str:
+    """Option ``name`` as a theta2 reference of the PD law: ``"down"`` or ``"up"``."""
+    if value not in ("down", "up"):
+        raise ValueError(
+            f"option {name} must be 'down' (theta2 measured from hanging) or 'up' (from "
+            f"upright) for the PD law, got {value!r}"
+        )
+    return value
+
+
+def to_optional_length(value: Any, name: str) -> float | None:
+    """Option ``name`` as a length >= 0 in m, or None (None, empty or "none": unknown)."""
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "none")):
+        return None
+    return to_number(float, 0.0, False, "m")(value, name)
+
+
+#: Set-up options of every back end: name -> (converter, default, description).
+SETUP_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
+    "pendulum": (to_bool, True, "pendulum attached"),
+    "m0": (to_number(float, 0, False, "kg"), 0.0, "added mass on the arm, kg"),
+    "theta2_reference": (to_reference, "down", "'down' or 'up': zero of theta2 in the PD law"),
+    "arm_held": (to_bool, False, "the arm is held still by hand (pendulum free swing)"),
+}
