@@ -514,3 +514,12 @@ def test_a_killed_kernel_leaves_a_valid_partial_recording(shared, procs, tmp_pat
     rec = load_recording(file, allow_incomplete=True)
     assert rec.incomplete and 1.2 - 0.5 < rec.duration < 10.0  # flushed at least every 0.5 s
     assert isinstance(file, Path) and "incomplete: true" in file.read_text()
+
+
+def test_the_hardware_driver_loads_no_simulation_code():
+    code = ("import sys; import labkit.rig.serial; "
+            "print(sorted(m for m in ('numba', 'labkit.simulate', 'labkit.rig.sim', "
+            "'labkit.rig.emulator') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=60)
+    assert out.stdout.strip() == "[]"

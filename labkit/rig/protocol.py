@@ -614,8 +614,8 @@ class SetGains(Message):
     """Host -> device: gains of the rig PD law, handout eq. (17).
 
     ``u_pd = -(kp1 theta1 + kp2 phi + kd1 theta1_dot + kd2 theta2_dot)`` in V, where
-    ``phi = theta2`` (``theta2_reference="down"``) or ``phi = wrap(theta2 - pi)``
-    (``"up"``), wrapped to (-pi, pi].
+    ``phi = wrap(theta2)`` (``theta2_reference="down"``) or ``phi = wrap(theta2 - pi)``
+    (``"up"``), wrapped to (-pi, pi] (:func:`labkit.simulate.rig_pd_law`).
 
     Attributes
     ----------
@@ -646,7 +646,8 @@ class SetController(Message):
     seq : int
         Command id (u16).
     enabled : bool
-        True: ``u = u_ff + u_pd``; False: ``u = u_ff`` (u8 0 or 1).
+        True: ``u = u_pd``; False: ``u = u_ff`` (u8 0 or 1). On is refused (NAK BAD_STATE)
+        while ``u_ff != 0``: the output is never their sum.
     """
 
     seq: int
@@ -655,7 +656,8 @@ class SetController(Message):
 
 @_message(MsgType.SET_VOLTAGE, _seq16(), _Field("voltage", "h", "fixed", "V", scale=1000))
 class SetVoltage(Message):
-    """Host -> device: the feed-forward (open-loop) voltage ``u_ff``.
+    """Host -> device: the open-loop voltage ``u_ff`` (the output while the controller is off;
+    a nonzero value is refused with NAK BAD_STATE while the controller is on).
 
     Attributes
     ----------
