@@ -1,5 +1,5 @@
 """Monte Carlo accuracy of :func:`labkit.fitting.fit_damped_oscillation` against the Cramer-Rao
-bound, with the logarithmic decrement alongside (GUIDE.md section 3).
+bound, with the logarithmic decrement alongside (docs/sources.md).
 
 Simulated decays ``A exp(-sigma t) cos(omega_d t + phase) + offset`` plus white Gaussian noise at
 three levels, quantized like a 4096 counts/rev encoder. For each level:

@@ -1,7 +1,7 @@
 """labkit: courseware for the rotary inverted (Furuta) pendulum lab.
 
 The package does the numerical work the lab handout asks for; the notebooks in ``notebooks/``
-compose its public functions. See GUIDE.md for the architecture.
+compose its public functions. See README.md for how the pieces fit.
 """
 
 from importlib.metadata import PackageNotFoundError, version

@@ -344,7 +344,7 @@ def identify_class_rig(
       eq. (19), (22); viscous damping as in the handout's model, so ``b1`` lumps the arm's
       Coulomb friction and the loop delay at these amplitudes);
     - ``m2, l2``: a uniform rod's equivalent point mass, 3/4 of the weighed mass at 2/3 of
-      the measured length (GUIDE section 2); ``l1`` measured. Their standard errors are the
+      the measured length (docs/conventions.md); ``l1`` measured. Their standard errors are the
       rounding of the ruler (1 mm) and the scale (0.1 g), ``resolution / sqrt(12)``;
     - ``b2``: :func:`labkit.fitting.identify_pendulum_damping` on the free swing, the viscous
       part of the best-supported friction model (``PendulumDamping.best_b2``).

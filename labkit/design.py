@@ -1,6 +1,6 @@
 """Controller design for the rotary pendulum: pole placement, LQR, rig gains, feedback laws.
 
-Conventions (GUIDE.md section 2, binding): the state is ``x = [theta1, theta2, theta1_dot,
+Conventions (docs/conventions.md, binding): the state is ``x = [theta1, theta2, theta1_dot,
 theta2_dot]`` in rad and rad/s; about the upright, :func:`labkit.model.linearize` gives A, B in
 the deviation ``phi = theta2 - pi`` (measured in the same sense as theta2), and every gain here
 acts on that deviation. The control law is ``u = -K x`` (handout eq. (26)). A gain designed with
@@ -35,7 +35,7 @@ Numerics of :func:`place` (single input)
 python-control's ``place`` (SciPy's ``place_poles``) refuses a pole repeated more than
 ``rank(B)`` times (so any repeated pole for one input) and can return wrong, huge gains for
 nearly repeated poles; ``acker`` inverts the controllability matrix, whose condition number grows
-quickly with n, and returns a 1-D array (GUIDE.md section 3). Here the pair (A, b) is first
+quickly with n, and returns a 1-D array (docs/sources.md). Here the pair (A, b) is first
 brought to controller-Hessenberg form by orthogonal transformations only,
 ``Q^T A Q = H`` (upper Hessenberg) and ``Q^T b = beta e1`` (a Householder reflection, then
 :func:`scipy.linalg.hessenberg`). In those coordinates the controllability matrix is upper
@@ -808,7 +808,7 @@ def rig_gains(K, Km) -> dict[str, float]:
     ``K_tau = Km [Kp1, Kp2, Kd1, Kd2]`` (eq. (27)).
 
     Signs of a stabilizing upright design with labkit's model (angles in the same sense as
-    theta2, GUIDE.md section 2): ``Kp2 > 0`` and ``Kd2 > 0`` (when the pendulum leans to
+    theta2, docs/conventions.md): ``Kp2 > 0`` and ``Kd2 > 0`` (when the pendulum leans to
     ``phi > 0`` the arm is driven with negative torque, which swings the pendulum back: B[3] > 0),
     and ``Kp1 < 0`` always: the constant coefficient of eq. (29) is ``det(B K - A)``, which is
     ``Kp1 Km det([B, -A[:, 1:]])`` because theta1 does not appear in A, and stability needs it
@@ -958,7 +958,7 @@ def _rig_default(option: str) -> float:
 
 
 #: The rig's amplifier saturation, V (the simulated rig's ``u_max`` default, from the QUBE-Servo
-#: 2's +-10 V recommended input, GUIDE.md section 5; the handout's "saturation" limit).
+#: 2's +-10 V recommended input, docs/sources.md; the handout's "saturation" limit).
 RIG_U_MAX = float(_rig_default("u_max"))
 #: The rig's control loop and sample rate, Hz (the simulated rig's ``rate`` default).
 RIG_RATE = float(_rig_default("rate"))

@@ -10,7 +10,7 @@ with thin recording-level wrappers on top:
   included), started from a matrix-pencil guess, analytic Jacobian; every parameter an
   ``uncertainties`` ufloat carrying its correlations.
 * :func:`log_decrement` -- the by-hand method (peak-to-peak ratios), for comparison. It is
-  biased low in damping on noisy samples (GUIDE.md section 3); the fit is not.
+  biased low in damping on noisy samples (docs/sources.md); the fit is not.
 * :func:`fit_friction_models` -- viscous (exponential envelope), Coulomb (linear envelope) and
   combined decay models of a linear oscillator, fitted to the whole record and compared by AIC
   and F-tests ("the only way to determine what type of friction is present is through
@@ -625,8 +625,9 @@ def log_decrement(t: Any, y: Any) -> LogDecrement:
     ``delta = ln(h_0 / h_N) / N`` over the ``N`` periods between the first and last maximum;
     ``sigma = delta / T_d`` and ``omega_d = 2 pi / T_d`` with ``T_d`` the mean period (handout
     eq. (20)-(21), ERRATA item 5). Peaks are the raw sample extremes, so noise inflates the small
-    late peaks more than the early ones and the damping comes out biased low (GUIDE.md
-    section 3); :func:`fit_damped_oscillation` does not have that bias. Half cycles are found by
+    late peaks more than the early ones and on a noisy viscous decay the damping comes out
+    biased low; with dry friction the late peaks decay faster and it can read high instead
+    (docs/sources.md). :func:`fit_damped_oscillation` does not have the noise bias. Half cycles are found by
     crossings of the median with a noise-sized hysteresis band; peaks at the record's edges are
     not used.
 
@@ -1140,7 +1141,7 @@ def identify_arm_from_values(
     The frequency is therefore weighted far above the damping, deliberately: the frequency of a
     decay is its most repeatable number (it depends on the stiffness and the inertia only, and
     Coulomb friction or loop delay barely move it), while the decay rate is small and carries
-    whatever friction is not viscous, amplitude dependence and delay (GUIDE.md section 3,
+    whatever friction is not viscous, amplitude dependence and delay (docs/sources.md,
     ERRATA 10: "The frequency is the far more repeatable measurement"); its fit error
     understates that. So ``m1`` and ``Km`` come from the frequencies and ``b1`` from the
     dampings given ``m1``. When the residuals exceed their errors (chi2/dof > 1) the covariance

@@ -205,7 +205,7 @@ def example_params() -> PendulumParams:
 
     Mapped from the Quanser QUBE-Servo 2 catalogue (arm 0.085 m; pendulum rod 0.129 m,
     0.024 kg, which as an equivalent point mass is 3/4 of its mass at 2/3 of its length:
-    m2 = 0.018 kg, l2 = 0.086 m; Km = kt/Rm = 0.042/8.4 = 0.005 N m/V), see GUIDE.md
+    m2 = 0.018 kg, l2 = 0.086 m; Km = kt/Rm = 0.042/8.4 = 0.005 N m/V), see docs/sources.md
     section 5. m1 and the dampings are mid-range values of the kind identification gives.
     """
     return PendulumParams(

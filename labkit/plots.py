@@ -5,8 +5,8 @@ the artists it made, so a caller can update them in place (the slider explorer i
 :mod:`labkit.widgets` does) or restyle them. Nothing here computes a result: the numbers come
 from :mod:`labkit.fitting`, :mod:`labkit.design` and :mod:`labkit.simulate`, and a figure only
 shows them. Nothing here calls ``pyplot``: build figures with ``matplotlib.figure.Figure`` or
-``plt.subplots`` in the notebook, so one module never changes another's backend (GUIDE.md
-section 3).
+``plt.subplots`` in the notebook, so one module never changes another's backend
+(docs/sources.md).
 
 Units on every axis label: rad, rad/s, s, V, 1/s.
 """

@@ -21,7 +21,7 @@ Display (JupyterLab and nbval)
 ------------------------------
 The figure is a persistent ipympl canvas (``ipympl.backend_nbagg.Canvas``) made for this figure
 only: the kernel's global backend stays inline, so the notebook's other plots stay PNGs
-(importing ``ipympl`` switches the global backend, which is undone here; GUIDE.md section 3).
+(importing ``ipympl`` switches the global backend, which is undone here; docs/sources.md).
 A slider update changes the lines in place and blits them onto a cached background (the axes,
 ticks and labels are not redrawn), so the kernel pays a few milliseconds of drawing and one
 PNG diff instead of a full Agg draw (about 40-90 ms) or an inline re-render (about 90 ms); the

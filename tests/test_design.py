@@ -98,7 +98,7 @@ def test_place_agrees_with_python_control_for_distinct_poles(AB, name):
 
 def test_place_right_where_scipy_place_poles_is_silently_wrong(AB):
     A, B = AB
-    K_scipy = control.place(A, B, NEARLY)  # GUIDE.md section 3: no error, wrong gain
+    K_scipy = control.place(A, B, NEARLY)  # docs/sources.md: no error, wrong gain
     with pytest.raises(PlacementError, match="miss the request"):
         design.verify_placement(A, B, K_scipy, NEARLY)
     K = design.place(A, B, NEARLY)

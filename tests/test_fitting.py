@@ -119,7 +119,7 @@ def test_log_decrement_biased_low_on_noise_while_fit_is_not():
         y = decay(t, sigma=0.3) + rng.normal(0, 0.03, t.size)
         ld.append(F.log_decrement(t, y).sigma)
         nls.append(F.fit_damped_oscillation(t, y).sigma.n)
-    assert np.mean(ld) < 0.9 * 0.3  # GUIDE.md section 3: biased low in damping
+    assert np.mean(ld) < 0.9 * 0.3  # docs/sources.md: biased low in damping
     assert np.mean(nls) == pytest.approx(0.3, rel=0.02)
 
 

@@ -94,7 +94,7 @@ def test_equivalent_point_mass_parameters():
     assert p.b1 == pytest.approx(t.b1 + t.kt**2 / t.Rm)  # back-EMF adds kt ke / Rm
     assert p.Km == pytest.approx(t.kt / t.Rm)
     assert p.b2 == t.b2 and p.l1 == t.l1
-    # plausible benchtop numbers (GUIDE section 5)
+    # plausible benchtop numbers (docs/sources.md)
     assert 0.014 < p.m1 < 0.038 and p.Km == pytest.approx(0.005)
     assert p.b1 - t.b1 == pytest.approx(2.1e-4, rel=0.01)
     truth, params = hidden_truth("jdoe")

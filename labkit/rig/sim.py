@@ -14,7 +14,7 @@ id with SHA-256 (never Python's ``hash()``, which changes between runs), each wi
 of the nominal value, so the same id always gives the same rig. TAs call
 :func:`hidden_truth` to see a student's truth and its equivalent point-mass parameters.
 
-Nominal parameters and where they come from (GUIDE.md section 5):
+Nominal parameters and where they come from (docs/sources.md):
 
 - Quanser QUBE-Servo 2 catalogue: motor armature resistance ``Rm = 8.4 ohm``, torque and
   back-EMF constants ``kt = km = 0.042`` (N m/A, V s/rad), rotary arm 0.085 m and 0.095 kg,
@@ -25,11 +25,11 @@ Nominal parameters and where they come from (GUIDE.md section 5):
   (``m L^2 / 3 = 2.29e-4 kg m^2``), the pendulum as a uniform thin rod hinged at one end
   (``J_p = m L^2 / 3``, centre of mass at ``L / 2``). The equivalent point mass is then
   ``m2 = (m l_cm)^2 / J_p = 0.018 kg`` at ``l2 = J_p / (m l_cm) = 0.086 m`` and the effective
-  arm mass ``m1 = J_arm / l1^2 = 0.032 kg`` (within GUIDE's 0.014-0.038 kg).
+  arm mass ``m1 = J_arm / l1^2 = 0.032 kg`` (within the 0.014-0.038 kg of docs/sources.md).
 - Friction: Quanser's published equivalent viscous values are ``Dr = 2.7e-4`` and
   ``Dp = 5e-5`` N m s/rad (a value that lumps Coulomb and viscous friction); here they are
   split into a viscous part and a Coulomb part of similar effect at typical amplitudes. Back-EMF
-  adds ``kt ke / Rm = 2.1e-4`` N m s/rad to the arm's damping (GUIDE section 5).
+  adds ``kt ke / Rm = 2.1e-4`` N m s/rad to the arm's damping (docs/sources.md).
 """
 
 from __future__ import annotations
@@ -201,7 +201,7 @@ def equivalent_params(truth: RigTruth) -> PendulumParams:
 
     - ``m1 = J_arm / l1^2`` (arm, hub and rotor inertia as a point mass at the arm tip),
     - ``m2 = (m_p l_cm)^2 / J_p`` at ``l2 = J_p / (m_p l_cm)``: the point mass with the rod's
-      inertia about its joint and its gravity torque (GUIDE section 2),
+      inertia about its joint and its gravity torque (docs/conventions.md),
     - ``b1 = b1_viscous + kt ke / Rm`` (back-EMF acts as damping under voltage drive),
       ``b2 = b2_viscous``, and ``Km = kt / Rm``.
 
