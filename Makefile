@@ -35,6 +35,7 @@ lab: $(STAMP)
 	$(VENV)/bin/jupyter lab --ServerApp.root_dir=notebooks $(ROOT_FLAG)
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check --no-cache labkit tests benchmarks solutions notebooks
 	$(PY) -m pytest -p no:cacheprovider
 	$(PY) -m pytest -p no:cacheprovider --nbval --nbval-sanitize-with tests/nbval_sanitize.cfg solutions
 	$(PY) -m pytest -p no:cacheprovider --nbval-lax notebooks
@@ -46,7 +47,7 @@ notebooks: $(STAMP)
 	$(PY) -m labkit.release solutions notebooks
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check labkit tests benchmarks solutions
+	$(VENV)/bin/ruff check --no-cache labkit tests benchmarks solutions notebooks
 
 lock: $(STAMP)
 	$(PY) -m pip freeze --exclude-editable --exclude labkit > constraints.txt

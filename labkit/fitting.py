@@ -103,7 +103,9 @@ def _as_series(t: Any, y: Any, what: str = "y") -> tuple[np.ndarray, np.ndarray]
         )
     ptp = float(np.ptp(y))
     if ptp <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
-        raise FitError(f"constant signal: every {what} sample equals {float(y[0])!r}; nothing oscillates")
+        raise FitError(
+            f"constant signal: every {what} sample equals {float(y[0])!r}; nothing oscillates"
+        )
     if np.unique(y).size < 4:
         raise FitError(
             f"constant signal (within quantization): {what} takes only {np.unique(y).size} "
@@ -627,9 +629,9 @@ def log_decrement(t: Any, y: Any) -> LogDecrement:
     eq. (20)-(21), ERRATA item 5). Peaks are the raw sample extremes, so noise inflates the small
     late peaks more than the early ones and on a noisy viscous decay the damping comes out
     biased low; with dry friction the late peaks decay faster and it can read high instead
-    (docs/sources.md). :func:`fit_damped_oscillation` does not have the noise bias. Half cycles are found by
-    crossings of the median with a noise-sized hysteresis band; peaks at the record's edges are
-    not used.
+    (docs/sources.md). :func:`fit_damped_oscillation` does not have the noise bias. Half cycles
+    are found by crossings of the median with a noise-sized hysteresis band; peaks at the
+    record's edges are not used.
 
     Parameters
     ----------
