@@ -27,9 +27,10 @@ def to_bool(value: Any, name: str) -> bool:
     raise ValueError(f"option {name} must be true or false, got {value!r}")
 
 
-def to_number(kind: type, low: float | None, strict: bool, unit: str):
+def to_number(kind: type, low: float | None, strict: bool, unit: str, *, high: float | None = None):
     """A converter to ``kind`` (int or float), finite, above ``low`` (``> low`` if
-    ``strict``, else ``>=``; None: no bound); ``unit`` is named in the messages."""
+    ``strict``, else ``>=``; None: no bound) and at most ``high`` (None: no bound); ``unit``
+    is named in the messages."""
     def convert(value: Any, name: str):
         text = value
         if isinstance(value, str):
@@ -46,9 +47,10 @@ def to_number(kind: type, low: float | None, strict: bool, unit: str):
         if kind is int and float(value) != int(value):
             raise ValueError(f"option {name} must be an integer, got {text!r}")
         value = kind(value)
-        if not math.isfinite(value) or (low is not None and (value <= low if strict
-                                                               else value < low)):
+        too_low = low is not None and (value <= low if strict else value < low)
+        if not math.isfinite(value) or too_low or (high is not None and value > high):
             bound = f"{'>' if strict else '>='} {low:g}" if low is not None else "finite"
+            bound += f" and <= {high:g}" if high is not None else ""
             raise ValueError(f"option {name} must be {bound}{' ' + unit if unit else ''}, "
                              f"got {text!r}")
         return value

@@ -71,7 +71,7 @@ import serial  # pyserial
 from ..data import Recording, RecordingError, RecordingWriter, load_recording, make_meta
 from . import Rig, RigError
 from . import protocol as P
-from .options import SETUP_OPTIONS
+from .options import SETUP_OPTIONS, to_number, to_optional_length
 from .protocol import DEFAULT_LIMITS
 
 try:  # POSIX: our own lock file names the holder; Windows ports are exclusive anyway
@@ -178,37 +178,10 @@ class PortBusy(RigError):
 # ----------------------------------------------------------------------------- options
 
 
-def _number(kind: type, low: float, high: float | None, unit: str, *, strict: bool = True):
-    def convert(value: Any, name: str):
-        text = value
-        if isinstance(value, str):
-            try:
-                value = kind(value.strip())
-            except ValueError:
-                value = None
-        if isinstance(value, bool) or not isinstance(value, Real) or (
-                kind is int and float(value) != int(value)) or not math.isfinite(value):
-            raise ValueError(f"option {name} must be {'an integer' if kind is int else 'a number'}"
-                             f"{' in ' + unit if unit else ''}, got {text!r}")
-        value = kind(value)
-        if (value <= low if strict else value < low) or (high is not None and value > high):
-            bound = f"{'>' if strict else '>='} {low:g}" + (f" and <= {high:g}" if high else "")
-            raise ValueError(f"option {name} must be {bound}{' ' + unit if unit else ''}, "
-                             f"got {text!r}")
-        return value
-    return convert
-
-
 def _folder(value: Any, name: str) -> Path:
     if not isinstance(value, str | os.PathLike) or not str(value).strip():
         raise ValueError(f"option {name} must be a folder path, got {value!r}")
     return Path(value)
-
-
-def _optional_length(value: Any, name: str) -> float | None:
-    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "none")):
-        return None
-    return _number(float, 0.0, None, "m")(value, name)
 
 
 _WD_LOW, _WD_HIGH = P.WATCHDOG_RANGE
@@ -217,28 +190,28 @@ _WD_LOW, _WD_HIGH = P.WATCHDOG_RANGE
 #: (``pendulum``, ``m0``, ``r0``, ``theta2_reference``, ``arm_held``) mean what they mean
 #: for the simulated rig and only describe the hardware in the metadata.
 SERIAL_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
-    "voltage_clamp": (_number(float, 0.0, None, "V"), P.DEFAULT_VOLTAGE_CLAMP,
+    "voltage_clamp": (to_number(float, 0.0, True, "V"), P.DEFAULT_VOLTAGE_CLAMP,
                       "output clamp |u| <= clamp, V (up to the rig's max_voltage)"),
-    "arm_angle_limit": (_number(float, 0.0, None, "rad"), DEFAULT_LIMITS["arm_angle_limit"],
+    "arm_angle_limit": (to_number(float, 0.0, True, "rad"), DEFAULT_LIMITS["arm_angle_limit"],
                         "trip when |theta1| exceeds it, rad"),
-    "arm_speed_limit": (_number(float, 0.0, None, "rad/s"), DEFAULT_LIMITS["arm_speed_limit"],
+    "arm_speed_limit": (to_number(float, 0.0, True, "rad/s"), DEFAULT_LIMITS["arm_speed_limit"],
                         "trip when |theta1_dot| exceeds it, rad/s"),
-    "pendulum_speed_limit": (_number(float, 0.0, None, "rad/s"),
+    "pendulum_speed_limit": (to_number(float, 0.0, True, "rad/s"),
                              DEFAULT_LIMITS["pendulum_speed_limit"],
                              "trip when |theta2_dot| exceeds it, rad/s"),
-    "watchdog_timeout": (_number(float, _WD_LOW, _WD_HIGH, "s", strict=False),
+    "watchdog_timeout": (to_number(float, _WD_LOW, False, "s", high=_WD_HIGH),
                          P.DEFAULT_WATCHDOG_TIMEOUT,
                          f"motor off after this long without a frame, s ({_WD_LOW:g}-"
                          f"{_WD_HIGH:g})"),
-    "decimation": (_number(int, 1, 65535, "", strict=False), 1,
+    "decimation": (to_number(int, 1, False, "", high=65535), 1,
                    "record every n-th loop sample (rate = loop rate / n)"),
     "recordings": (_folder, "recordings", "folder of the capture files (default ./recordings)"),
-    "baudrate": (_number(int, 0, None, "baud"), 1_000_000,
+    "baudrate": (to_number(int, 0, True, "baud"), 1_000_000,
                  "UART baud rate (ignored by USB CDC and pseudo-terminals)"),
-    "l1": (_optional_length, None, "arm length motor axis to pendulum joint, m (metadata)"),
+    "l1": (to_optional_length, None, "arm length motor axis to pendulum joint, m (metadata)"),
     "pendulum": SETUP_OPTIONS["pendulum"],
     "m0": SETUP_OPTIONS["m0"],
-    "r0": (_optional_length, None, "radius of the added mass, m (default: l1 if given)"),
+    "r0": (to_optional_length, None, "radius of the added mass, m (default: l1 if given)"),
     "theta2_reference": SETUP_OPTIONS["theta2_reference"],
     "arm_held": SETUP_OPTIONS["arm_held"],
 }
