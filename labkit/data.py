@@ -129,6 +129,7 @@ __all__ = [
     "EXPERIMENTS",
     "FORMAT_ID",
     "FREE_SWING_TXT_HEADER",
+    "GAIN_NAMES",
     "META_UNITS",
     "REQUIRED_META",
     "Recording",
@@ -176,6 +177,10 @@ META_UNITS: dict[str, str] = {
     "l1": "m",
     "rate": "Hz",
 }
+
+#: The gains of the rig's PD law, handout eq. (17), in the order of the state they multiply;
+#: their units are in :data:`META_UNITS`.
+GAIN_NAMES: tuple[str, ...] = ("Kp1", "Kp2", "Kd1", "Kd2")
 
 #: Keys every recording must have.
 REQUIRED_META: tuple[str, ...] = ("experiment", "rate", "pendulum", "source")

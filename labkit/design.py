@@ -77,6 +77,8 @@ import pandas as pd
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
+from .data import GAIN_NAMES as _RECORDED_GAINS
+from .data import META_UNITS
 from .model import linearize, wrap_angle
 from .params import FIELDS, PendulumParams
 from .simulate import BatchResult, LinearFeedback, simulate_batch
@@ -117,8 +119,8 @@ __all__ = [
 #: Default relative tolerance of :func:`verify_placement` (see the module docstring).
 DEFAULT_RTOL = 1e-6
 #: Rig gain names in the order of the state (handout eq. (17), (27)).
-GAIN_NAMES: tuple[str, ...] = ("Kp1", "Kp2", "Kd1", "Kd2")
-_GAIN_UNITS = {"Kp1": "V/rad", "Kp2": "V/rad", "Kd1": "V s/rad", "Kd2": "V s/rad"}
+GAIN_NAMES: tuple[str, ...] = _RECORDED_GAINS  # the recording format's (labkit.data)
+_GAIN_UNITS = {name: META_UNITS[name] for name in GAIN_NAMES}
 # A pole whose imaginary part is below this fraction of the largest pole magnitude is real, and
 # two poles closer than this (relative) are each other's conjugates.
 _CONJ_RTOL = 1e-9

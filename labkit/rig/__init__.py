@@ -35,7 +35,7 @@ from urllib.parse import parse_qsl, urlsplit
 
 import pandas as pd
 
-from ..data import Recording, make_meta
+from ..data import GAIN_NAMES, META_UNITS, Recording, make_meta
 
 __all__ = [
     "Rig",
@@ -47,8 +47,8 @@ __all__ = [
     "equivalent_params",
 ]
 
-_GAINS = ("Kp1", "Kp2", "Kd1", "Kd2")
-_GAIN_UNITS = {"Kp1": "V/rad", "Kp2": "V/rad", "Kd1": "V s/rad", "Kd2": "V s/rad"}
+_GAINS = GAIN_NAMES
+_GAIN_UNITS = {name: META_UNITS[name] for name in GAIN_NAMES}
 
 
 class RigError(RuntimeError):
