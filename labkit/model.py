@@ -272,3 +272,37 @@ def wrap_angle(angle):
     a = np.asarray(angle, dtype=float)
     w = np.pi - np.mod(np.pi - a, 2 * np.pi)
     return w if w.ndim else float(w)
+
+
+def arm_inertia(m1, l1, m0=0.0, r0=None):
+    """Moment of inertia of the arm with an added mass, ``J = m1 l1^2 + m0 r0^2`` in kg m^2
+    (handout eq. (22), docs/errata.md item 10); ``r0=None`` means the arm tip (``r0 = l1``).
+
+    Plain arithmetic: floats, NumPy arrays (broadcast) and ufloats all work."""
+    r = l1 if r0 is None else r0
+    return m1 * l1**2 + m0 * r**2
+
+
+def arm_oscillator(m1, b1, Km, l1, Kp1, *, m0=0.0, r0=None, Kd1=0.0):
+    """The arm as a damped oscillator: handout eq. (19) and (22), docs/errata.md items 5, 6, 10.
+
+    With the pendulum removed and the PD law ``tau = -Km (Kp1 theta1 + Kd1 theta1_dot)`` the arm
+    obeys ``J theta1'' + (b1 + Km Kd1) theta1' + Km Kp1 theta1 = 0`` with
+    ``J = m1 l1^2 + m0 r0^2`` (:func:`arm_inertia`). This is the one numeric home of that
+    relation; the symbolic twin is :func:`labkit.derivation.arm_oscillator`.
+
+    Parameters
+    ----------
+    m1 : float or array
+        Effective arm mass, kg.  ``b1`` N m s/rad, ``Km`` N m/V, ``l1`` m, ``Kp1`` V/rad,
+        ``m0`` kg, ``r0`` m (None: the arm tip), ``Kd1`` V s/rad.
+
+    Returns
+    -------
+    omega_n_sq : float or array
+        ``Km Kp1 / J``, the squared natural frequency in rad^2/s^2.
+    sigma : float or array
+        ``(b1 + Km Kd1) / (2 J)``, the decay rate in 1/s (the handout's "zeta", erratum 5).
+    """
+    J = arm_inertia(m1, l1, m0, r0)
+    return Km * Kp1 / J, (b1 + Km * Kd1) / (2 * J)
