@@ -310,6 +310,10 @@ def _chromium_args(chromium: str, profile: str) -> list[str]:
         "--no-first-run",
         "--no-default-browser-check",
         "--disable-extensions",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--no-pings",
         f"--user-data-dir={profile}",
         # offline by construction: any request that is not a file or data URL fails
         "--proxy-server=127.0.0.1:9",

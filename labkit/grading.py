@@ -30,10 +30,12 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import os
 import re
 import shutil
 import tempfile
+import warnings
 from collections import Counter
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
@@ -128,8 +130,18 @@ def read_notebook(path: str | os.PathLike):
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise GradingError(f"{path}: cannot be read as a notebook ({exc})") from None
+    try:  # plain JSON first: quick, and a clear message for a file that is no notebook
+        raw = json.loads(text)
+    except ValueError as exc:
+        raise GradingError(f"{path}: not a Jupyter notebook (not JSON: {exc})") from None
+    if not isinstance(raw, dict) or "cells" not in raw or "nbformat" not in raw:
+        raise GradingError(
+            f"{path}: not a Jupyter notebook (JSON without 'cells' and 'nbformat')"
+        )
     try:
-        nb = _nbformat().reads(text, as_version=4)
+        with warnings.catch_warnings():  # e.g. nbformat's MissingIDFieldWarning: not ours to fix
+            warnings.simplefilter("ignore")
+            nb = _nbformat().reads(text, as_version=4)
     except Exception as exc:  # nbformat raises several types for a broken file
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise GradingError(
