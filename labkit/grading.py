@@ -207,13 +207,17 @@ def classify_check_outputs(outputs) -> tuple[str, str]:
     """
     if not outputs:
         return "not run", "the check cell has no output (not executed: a time-out?)"
-    for output in outputs:
-        if output.get("output_type") == "error":
-            name = output.get("ename", "Error")
-            value = _ANSI.sub("", str(output.get("evalue", ""))).strip()
-            if name in _WRONG:
-                return "wrong", value or f"{name} (no message)"
-            return "error", f"{name}: {value}" if value else name
+    errors = [o for o in outputs if o.get("output_type") == "error"]
+    # a time-out gives the kernel's KeyboardInterrupt and nbclient's CellTimeoutError
+    errors.sort(key=lambda o: o.get("ename") != "CellTimeoutError")
+    if errors:
+        name = errors[0].get("ename", "Error")
+        value = _ANSI.sub("", str(errors[0].get("evalue", ""))).strip()
+        if name in _WRONG:
+            return "wrong", value or f"{name} (no message)"
+        if name == "KeyboardInterrupt":
+            return "error", "KeyboardInterrupt: the cell was interrupted (a time-out?)"
+        return "error", f"{name}: {value}" if value else name
     marks: list[tuple[str, str]] = []
     for output in outputs:
         for line in _ANSI.sub("", _output_text(output)).splitlines():
@@ -285,7 +289,8 @@ def execute_notebook(nb, *, cwd: str | os.PathLike, timeout: float = 300.0, env=
     cwd : path-like
         The kernel's working directory (the notebook's folder, or a copy of it).
     timeout : float
-        Seconds per cell; a cell that takes longer is stopped and reported, the rest run.
+        Seconds per cell; a cell that takes longer is interrupted and gets a
+        ``CellTimeoutError`` output, and the cells after it still run.
     env : dict, optional
         The kernel's environment (default: this process's).
 
@@ -294,16 +299,38 @@ def execute_notebook(nb, *, cwd: str | os.PathLike, timeout: float = 300.0, env=
     nbformat.NotebookNode
     """
     from nbclient import NotebookClient
+    from nbclient.exceptions import DeadKernelError
+    from nbformat.v4 import new_output
+
+    def record_timeout(cell, cell_index, execute_reply):
+        # nbclient reports a time-out in the reply only; put it in the cell for summarize()
+        content = (execute_reply or {}).get("content", {})
+        if content.get("ename") == "CellTimeoutError":
+            cell.outputs.append(
+                new_output(
+                    "error", ename=content["ename"], evalue=content["evalue"], traceback=[]
+                )
+            )
 
     client = NotebookClient(
         nb,
+        on_cell_executed=record_timeout,
         timeout=timeout,
+        interrupt_on_timeout=True,
+        error_on_timeout={
+            "ename": "CellTimeoutError",
+            "evalue": f"the cell ran longer than {timeout:g} s and was stopped",
+            "traceback": [],
+        },
         allow_errors=True,
         store_widget_state=True,
         kernel_name=nb.metadata.get("kernelspec", {}).get("name", "python3"),
         resources={"metadata": {"path": str(cwd)}},
     )
-    client.execute(env=dict(os.environ if env is None else env))
+    try:
+        client.execute(env=dict(os.environ if env is None else env))
+    except DeadKernelError:
+        pass  # the kernel died (memory, a crash): the cells after it stay "not run"
     return nb
 
 

@@ -225,3 +225,20 @@ def test_one_wrong_answer_does_not_hide_the_rest(tmp_path):
     assert {r.student for r in results} == {"jdoe"}  # from the nbgrader layout
     assert path.read_bytes() == before  # executed in a copy
     assert sorted(p.name for p in folder.iterdir()) == [name]
+
+
+@pytest.mark.slow
+def test_a_cell_that_hangs_is_stopped_and_the_checks_after_it_still_run(tmp_path):
+    hang = _grade(new_code_cell("import time\ntime.sleep(600)"), "ex1-check", points=2)
+    after = _grade(new_code_cell("print('[ok] b: fine')"), "ex2-check", points=1)
+    nb = _notebook(hang, after)
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    path = tmp_path / "slow.ipynb"
+    nbformat.write(nb, path)
+    results = grading.grade_summary([path], timeout=20)
+    assert [(r.exercise, r.status) for r in results] == [
+        ("ex1-check", "error"),
+        ("ex2-check", "ok"),
+    ]
+    assert "longer than 20 s" in results[0].message
