@@ -80,6 +80,10 @@ _TEMPLATE = """{%- extends 'index.html.j2' -%}
 <style>
 .labkit-widget { border-left: 3px solid #ccc; padding-left: 0.5em; margin: 0.2em 0; }
 .labkit-widget-note { color: #666; font-style: italic; }
+@media print {  /* long code lines wrap on paper instead of being cut off */
+  pre, .jp-InputArea-editor pre { white-space: pre-wrap !important; overflow-wrap: anywhere; }
+  .jp-Cell { break-inside: avoid-page; }
+}
 </style>
 {% endblock extra_css %}
 """
@@ -428,12 +432,12 @@ def report(
     want_pdf = pdf if pdf is not None else chromium is not None
     if pdf and chromium is None:
         raise ExportError(_NO_CHROMIUM)
+    if source.resolve() in (html_path.resolve(), pdf_path.resolve()):
+        raise ExportError(f"{html_path}: would overwrite the notebook itself")
     targets = [html_path] + ([pdf_path] if want_pdf else [])
     for target in targets:
         if target.exists() and not force:
             raise ExportError(f"{target} exists already; pass --force to replace it")
-    if html_path.resolve() == source.resolve():
-        raise ExportError(f"{html_path}: would overwrite the notebook itself")
     if execute:
         with tempfile.TemporaryDirectory(prefix="lkr-") as scratch:
             work = Path(scratch) / "nb"
