@@ -249,7 +249,8 @@ def snapshot_widget_figures(nb, *, cwd, timeout: float = 300.0, env=None):
         kernel_name=nb.metadata.get("kernelspec", {}).get("name", "python3"),
         resources={"metadata": {"path": str(cwd)}},
     )
-    with client.setup_kernel(env=dict(os.environ if env is None else env)):
+    environment = dict(os.environ if env is None else env)
+    with client.setup_kernel(env=environment, stderr=subprocess.DEVNULL):
         for index, cell in enumerate(nb.cells):
             client.execute_cell(cell, index)
         extra = new_code_cell(_SNAPSHOT_CODE)

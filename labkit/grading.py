@@ -34,6 +34,7 @@ import json
 import os
 import re
 import shutil
+import subprocess
 import tempfile
 import warnings
 from collections import Counter
@@ -328,7 +329,9 @@ def execute_notebook(nb, *, cwd: str | os.PathLike, timeout: float = 300.0, env=
         resources={"metadata": {"path": str(cwd)}},
     )
     try:
-        client.execute(env=dict(os.environ if env is None else env))
+        # the kernel process's own log (a warning about local TCP) is noise on a TA's screen;
+        # what the cells print reaches the notebook, not this stream
+        client.execute(env=dict(os.environ if env is None else env), stderr=subprocess.DEVNULL)
     except DeadKernelError:
         pass  # the kernel died (memory, a crash): the cells after it stay "not run"
     return nb
