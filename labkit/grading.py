@@ -11,8 +11,9 @@ todo      the check printed ``[todo] ...``: the placeholder ``...`` is still the
 wrong     the check raised :class:`labkit.checks.AnswerError` (or another AssertionError):
           the message says what is wrong
 error     the check cell raised another exception (often a name an earlier cell failed
-          to define)
-not run   the check cell has no output (execution stopped before it: a time-out)
+          to define), or ran past the time limit (``CellTimeoutError``)
+not run   the check cell has no output (the kernel died before it, or the notebook was
+          summarized with ``--no-execute`` without having been run)
 written   a written answer (nbgrader "manually graded answer" cell) that has text
 blank     a written answer still holding the stub
 ========  ===============================================================================
@@ -207,7 +208,7 @@ def classify_check_outputs(outputs) -> tuple[str, str]:
         without any output; ``error`` when it printed but no marked line.
     """
     if not outputs:
-        return "not run", "the check cell has no output (not executed: a time-out?)"
+        return "not run", "the check cell has no output (it was not executed)"
     errors = [o for o in outputs if o.get("output_type") == "error"]
     # a time-out gives the kernel's KeyboardInterrupt and nbclient's CellTimeoutError
     errors.sort(key=lambda o: o.get("ename") != "CellTimeoutError")
@@ -286,7 +287,7 @@ def execute_notebook(nb, *, cwd: str | os.PathLike, timeout: float = 300.0, env=
     Parameters
     ----------
     nb : nbformat.NotebookNode
-        Changed in place (outputs).
+        Changed in place: its stored outputs are cleared, then replaced by this run's.
     cwd : path-like
         The kernel's working directory (the notebook's folder, or a copy of it).
     timeout : float
@@ -313,6 +314,9 @@ def execute_notebook(nb, *, cwd: str | os.PathLike, timeout: float = 300.0, env=
                 )
             )
 
+    for cell in nb.cells:  # outputs stored by the student never pass for this run's
+        if cell.cell_type == "code":
+            cell.outputs, cell.execution_count = [], None
     client = NotebookClient(
         nb,
         on_cell_executed=record_timeout,

@@ -242,3 +242,22 @@ def test_a_cell_that_hangs_is_stopped_and_the_checks_after_it_still_run(tmp_path
         ("ex2-check", "ok"),
     ]
     assert "longer than 20 s" in results[0].message
+
+
+@pytest.mark.slow
+def test_stored_outputs_never_pass_for_the_run_and_a_dead_kernel_leaves_not_run(tmp_path):
+    crash = _grade(new_code_cell("import os\nos._exit(1)"), "ex1-check", points=2)
+    crash.outputs = [_stream("[ok] a: typed in by hand\n")]
+    later = _grade(new_code_cell("print('[ok] b: fine')"), "ex2-check", points=1)
+    later.outputs = [_stream("[ok] b: stored from an earlier run\n")]
+    nb = _notebook(crash, later)
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    path = tmp_path / "crash.ipynb"
+    nbformat.write(nb, path)
+    assert [r.status for r in grading.grade_summary([path], execute=False)] == ["ok", "ok"]
+    results = grading.grade_summary([path], timeout=60)
+    assert [(r.exercise, r.status) for r in results] == [
+        ("ex1-check", "not run"),
+        ("ex2-check", "not run"),
+    ]
