@@ -211,3 +211,176 @@ def example_params() -> PendulumParams:
     return PendulumParams(
         m1=0.025, m2=0.018, l1=0.085, l2=0.086, b1=4.0e-4, b2=3.0e-6, Km=0.005, g=9.81
     )
+
+
+# ============================================================================================
+# The double rotary pendulum (handout section 4): the arm with a two-link pendulum on it.
+# Kept apart from PendulumParams above (its own fields, units and checks); used by
+# labkit.systems.double.
+
+__all__ += ["DoublePendulumParams", "DOUBLE_UNITS", "DOUBLE_FIELDS", "example_double_params"]
+
+#: Unit of every field of :class:`DoublePendulumParams`, in the order of the constructor.
+DOUBLE_UNITS: dict[str, str] = {
+    "m1": "kg",
+    "m2": "kg",
+    "m3": "kg",
+    "l1": "m",
+    "l2": "m",
+    "L2": "m",
+    "l3": "m",
+    "b1": "N m s/rad",
+    "b2": "N m s/rad",
+    "b3": "N m s/rad",
+    "Km": "N m/V",
+    "g": "m/s^2",
+}
+DOUBLE_FIELDS: tuple[str, ...] = tuple(DOUBLE_UNITS)
+
+_DOUBLE_MEANING = {
+    "m1": "effective point mass at the arm tip (arm, hub and rotor inertia over l1^2)",
+    "m2": "point mass on the first pendulum link",
+    "m3": "point mass on the second pendulum link",
+    "l1": "arm length, motor axis to the first pendulum joint",
+    "l2": "first joint to the point mass m2",
+    "L2": "first joint to the second joint (length of the first link)",
+    "l3": "second joint to the point mass m3",
+    "b1": "viscous damping of the arm joint",
+    "b2": "viscous damping of the first pendulum joint",
+    "b3": "viscous damping of the second pendulum joint",
+    "Km": "gain from computer output (V) to motor torque",
+    "g": "gravitational acceleration",
+}
+_DOUBLE_DAMPINGS = {"b1", "b2", "b3"}  # >= 0; everything else > 0
+
+
+def _check_double_field(name: str, value: Any) -> float:
+    unit = DOUBLE_UNITS[name]
+    what = f"DoublePendulumParams.{name} ({_DOUBLE_MEANING[name]})"
+    if _is_scalar_array(value):
+        value = value[()]
+    if isinstance(value, bool) or not isinstance(value, Real):
+        hint = ""
+        if hasattr(value, "nominal_value") and hasattr(value, "std_dev"):
+            hint = f"; pass the nominal value, {name}=x.n"
+        raise ValueError(
+            f"{what} must be a real number in {unit}, got {value!r} of type "
+            f"{type(value).__name__}{hint}"
+        )
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{what} must be finite, got {value!r} {unit}")
+    if name in _DOUBLE_DAMPINGS:
+        if value < 0.0:
+            raise ValueError(
+                f"{what} must be >= 0 {unit} (a damping cannot be negative), got {value!r}"
+            )
+    elif value <= 0.0:
+        extra = (" (with m3 = 0 the point-mass model's mass matrix is singular: the second "
+                 "link has no inertia)") if name == "m3" else ""
+        raise ValueError(f"{what} must be > 0 {unit}, got {value!r}{extra}")
+    return value
+
+
+@dataclass(frozen=True, kw_only=True)
+class DoublePendulumParams:
+    """Parameters of the point-mass double rotary pendulum (handout section 4).
+
+    The handout's Figure 1 extended by a second link: the arm (effective point mass ``m1`` at
+    ``l1``) carries the first link on the joint ``theta2``; the first link carries a point mass
+    ``m2`` at ``l2`` and, at ``L2``, the second joint ``theta3`` with the second link, a point
+    mass ``m3`` at ``l3``. Conventions and equations: :mod:`labkit.systems.double`.
+
+    Parameters
+    ----------
+    m1 : float
+        Effective point mass at the arm tip, kg (arm, hub and rotor inertia over ``l1**2``).
+    m2, m3 : float
+        Point masses of the first and second link, kg (> 0: with ``m3 = 0`` the mass matrix
+        is singular).
+    l1 : float
+        Arm length, motor axis to the first pendulum joint, m.
+    l2 : float
+        First joint to ``m2``, m.
+    L2 : float
+        First joint to the second joint, m (the first link's length).
+    l3 : float
+        Second joint to ``m3``, m.
+    b1, b2, b3 : float
+        Viscous damping of the arm, first and second pendulum joints, N m s/rad; >= 0. ``b3``
+        acts on the relative rate ``theta3_dot`` (a joint torque, as eq. (7)).
+    Km : float
+        Gain from the computer output to the motor torque, N m/V (``tau = Km * u``).
+    g : float, optional
+        Gravitational acceleration, m/s^2 (default 9.81).
+
+    Raises
+    ------
+    ValueError
+        A mass, length, ``Km`` or ``g`` not > 0, a negative damping, or a value that is NaN,
+        infinite or not a real number; the message names the field, its meaning and unit.
+
+    Examples
+    --------
+    >>> p = example_double_params()
+    >>> p.with_(m3=0.02).m3
+    0.02
+    """
+
+    m1: float
+    m2: float
+    m3: float
+    l1: float
+    l2: float
+    L2: float
+    l3: float
+    b1: float
+    b2: float
+    b3: float
+    Km: float
+    g: float = 9.81
+
+    def __post_init__(self) -> None:
+        for name in DOUBLE_FIELDS:
+            object.__setattr__(self, name, _check_double_field(name, getattr(self, name)))
+
+    def with_(self, **changes: float) -> DoublePendulumParams:
+        """Return a copy with some fields changed (validated like the constructor)."""
+        unknown = set(changes) - set(DOUBLE_FIELDS)
+        if unknown:
+            raise ValueError(
+                f"unknown parameter(s) {', '.join(sorted(unknown))}; DoublePendulumParams has "
+                f"{', '.join(DOUBLE_FIELDS)}"
+            )
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, float]:
+        """The fields as a plain ``dict`` (SI units, see :data:`DOUBLE_UNITS`)."""
+        return {name: getattr(self, name) for name in DOUBLE_FIELDS}
+
+    def single(self) -> PendulumParams:
+        """The single pendulum that the arm and the first link form when ``m3 -> 0``.
+
+        Returns
+        -------
+        PendulumParams
+            ``m1, m2, l1, l2, b1, b2, Km, g`` of this set (the second link dropped).
+        """
+        return PendulumParams(m1=self.m1, m2=self.m2, l1=self.l1, l2=self.l2, b1=self.b1,
+                              b2=self.b2, Km=self.Km, g=self.g)
+
+
+def example_double_params() -> DoublePendulumParams:
+    """A plausible benchtop double pendulum, for examples and tests.
+
+    The point-mass equivalent (:func:`labkit.systems.double_rig.equivalent_params`) of the
+    nominal simulated double rig ``labkit.systems.double_rig.NOMINAL``, rounded: the QUBE-Servo
+    2 arm and motor (``Km = 0.042 / 8.4 = 0.005 N m/V``, back-EMF in ``b1``) with the QUBE's
+    0.129 m, 0.024 kg rod as the first link, a 10 g bearing and encoder hub at its tip, and a
+    0.20 m, 0.020 kg rod as the second link (docs/sources.md section 5 for the QUBE numbers; the
+    second link and the hub are a plausible build, not a catalogue part).
+    """
+    return DoublePendulumParams(
+        m1=0.0323, m2=0.0326, m3=0.015, l1=0.085, l2=0.1167, L2=0.129, l3=0.1333,
+        b1=3.6e-4, b2=1.0e-5, b3=1.0e-5, Km=0.005, g=9.81,
+    )
