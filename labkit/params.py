@@ -381,6 +381,6 @@ def example_double_params() -> DoublePendulumParams:
     second link and the hub are a plausible build, not a catalogue part).
     """
     return DoublePendulumParams(
-        m1=0.0323, m2=0.0326, m3=0.015, l1=0.085, l2=0.1167, L2=0.129, l3=0.1333,
+        m1=0.0396, m2=0.0317, m3=0.015, l1=0.085, l2=0.1099, L2=0.129, l3=0.1333,
         b1=3.6e-4, b2=1.0e-5, b3=1.0e-5, Km=0.005, g=9.81,
     )
