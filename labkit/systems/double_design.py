@@ -297,25 +297,24 @@ class RegionOfAttraction:
         return float(np.mean(self.recovered))
 
     def max_tilt(self, direction: tuple[float, float] = (1.0, 0.0)) -> float:
-        """Largest ``s`` (rad) such that every grid point ``s * direction`` (nearest grid
-        node, both signs) up to it recovers; ``(1, 0)``: both links tilted alike from vertical.
+        """Largest ``s`` (rad) such that every grid node on the line ``s' * direction`` with
+        ``|s'| <= s`` recovers (both signs), ``direction`` scaled to a largest component of 1;
+        ``(1, 0)``: both links tilted alike from vertical, ``(1, 1)``: the second link tilted
+        twice as far. 0 when the line's first nodes beside upright fail.
         """
         d = np.asarray(direction, dtype=float)
+        if d.shape != (2,) or not np.isfinite(d).all() or not np.abs(d).max() > 0:
+            raise ValueError(f"direction must be two finite numbers, not both 0; got {direction!r}")
         d = d / np.abs(d).max()
-        step = min(np.diff(self.phi2).min(initial=np.inf), np.diff(self.phi3).min(initial=np.inf))
-        reach = min(np.abs(self.phi2).max() / max(abs(d[0]), 1e-300),
-                    np.abs(self.phi3).max() / max(abs(d[1]), 1e-300))
-        best = 0.0
-        for s in np.arange(step, reach + step / 2, step):
-            ok = True
-            for sign in (1.0, -1.0):
-                i = int(np.argmin(np.abs(self.phi2 - sign * s * d[0])))
-                j = int(np.argmin(np.abs(self.phi3 - sign * s * d[1])))
-                ok &= bool(self.recovered[j, i])
-            if not ok:
-                break
-            best = float(s)
-        return best
+        P3, P2 = np.meshgrid(self.phi3, self.phi2, indexing="ij")
+        scale = max(np.abs(self.phi2).max(), np.abs(self.phi3).max(), 1e-12)
+        off_line = np.abs(P2 * d[1] - P3 * d[0]) > 1e-9 * scale
+        s = (P2 * d[0] + P3 * d[1]) / float(d @ d)
+        on = ~off_line & (np.abs(s) > 1e-12 * scale)
+        reach, ok = np.abs(s[on]), self.recovered[on]
+        first_fail = reach[~ok].min() if (~ok).any() else np.inf
+        inside = reach[reach < first_fail * (1 - 1e-9)]
+        return float(inside.max()) if inside.size else 0.0
 
 
 def region_of_attraction(p_or_plant, K, *, phi2=None, phi3=None, t_final: float = 5.0,
