@@ -79,7 +79,7 @@ def second_mass_position(r3) -> CheckResult:
             g, w = ev(got[i]), ev(want[i])
             if not math.isclose(g, w, rel_tol=1e-9, abs_tol=1e-12):
                 hint = ""
-                t3 = {**vals, "theta3": vals["theta3"] - vals["theta2"]}
+                t3 = {**vals, "theta3": vals["theta3"] + vals["theta2"]}
                 if math.isclose(ev(got[i], t3), w, rel_tol=1e-9, abs_tol=1e-12):
                     hint = (" (theta3 is the angle relative to the first link: the second link "
                             "hangs at theta2 + theta3)")
