@@ -36,9 +36,9 @@ lab: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check --no-cache labkit tests benchmarks solutions notebooks
-	$(PY) -m pytest -p no:cacheprovider
-	$(PY) -m pytest -p no:cacheprovider --nbval --nbval-sanitize-with tests/nbval_sanitize.cfg solutions
-	$(PY) -m pytest -p no:cacheprovider --nbval-lax notebooks
+	@# one run: unit tests, solutions/ (stored outputs compared, tests/nbval_sanitize.cfg) and
+	@# notebooks/ (run end to end), configured in conftest.py and pyproject.toml
+	$(PY) -m pytest -p no:cacheprovider --nbval
 
 bench: $(STAMP)
 	$(PY) -m benchmarks
