@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from dataclasses import dataclass
-from numbers import Real
 from typing import Any
 
-__all__ = ["PendulumParams", "FIELDS", "UNITS", "example_params"]
+from . import validate
+
+__all__ = ["PendulumParams", "FIELDS", "UNITS", "MAX_JSON_CHARS", "example_params"]
 
 #: Unit of every field, in the order of the constructor.
 UNITS: dict[str, str] = {
@@ -40,42 +40,18 @@ _MEANING = {
     "g": "gravitational acceleration",
 }
 _POSITIVE = {"m1", "m2", "l1", "l2", "Km", "g"}  # > 0; the dampings may be 0
-
-
-def _is_scalar_array(value: Any) -> bool:
-    """True for a 0-d NumPy array (without importing NumPy here)."""
-    return getattr(value, "shape", None) == () and getattr(value, "ndim", None) == 0 and (
-        hasattr(value, "dtype") and not isinstance(value, Real))
+#: Longest JSON text :meth:`PendulumParams.from_json` reads, characters (a parameter set
+#: written by :meth:`PendulumParams.to_json` is about 300).
+MAX_JSON_CHARS = 100_000
 
 
 def _check_field(name: str, value: Any) -> float:
-    unit = UNITS[name]
-    if _is_scalar_array(value):  # a 0-d array (e.g. np.array(0.02)) is one number
-        value = value[()]
-    if isinstance(value, bool) or not isinstance(value, Real):
-        hint = ""
-        if hasattr(value, "nominal_value") and hasattr(value, "std_dev"):
-            hint = (f"; a number with an uncertainty is not a parameter value: pass its "
-                    f"nominal value, {name}=x.n (or x.nominal_value)")
-        raise ValueError(
-            f"PendulumParams.{name} ({_MEANING[name]}) must be a real number in {unit}, "
-            f"got {value!r} of type {type(value).__name__}{hint}"
-        )
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(
-            f"PendulumParams.{name} ({_MEANING[name]}) must be finite, got {value!r} {unit}"
-        )
-    if name in _POSITIVE and value <= 0.0:
-        raise ValueError(
-            f"PendulumParams.{name} ({_MEANING[name]}) must be > 0 {unit}, got {value!r}"
-        )
-    if name not in _POSITIVE and value < 0.0:
-        raise ValueError(
-            f"PendulumParams.{name} ({_MEANING[name]}) must be >= 0 {unit} "
-            f"(a damping cannot be negative), got {value!r}"
-        )
-    return value
+    """One field as a float, through the shared validators (:mod:`labkit.validate`)."""
+    what = f"PendulumParams.{name} ({_MEANING[name]})"
+    if name in _POSITIVE:
+        return validate.positive(value, what, unit=UNITS[name])
+    return validate.real(value, what, unit=UNITS[name], low=0.0,
+                         hint=" (a damping cannot be negative)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -103,8 +79,10 @@ class PendulumParams:
     Raises
     ------
     ValueError
-        If a mass, length, ``Km`` or ``g`` is not > 0, a damping is negative, or any value is
-        NaN, infinite or not a real number. The message names the field and the value.
+        (:class:`labkit.validate.InputError`) If a mass, length, ``Km`` or ``g`` is not > 0, a
+        damping is negative, or any value is NaN, infinite, too large for a float or not a
+        real number (text, bool, complex, a number with an uncertainty, an array). The message
+        names the field, its unit and the value.
 
     Examples
     --------
@@ -151,24 +129,48 @@ class PendulumParams:
 
         Parameters
         ----------
-        text : str
-            A JSON object with the keys of :data:`FIELDS` (``g`` optional); a ``units`` entry,
-            if present, must match :data:`UNITS`.
+        text : str or bytes
+            At most :data:`MAX_JSON_CHARS` characters: a JSON object with the keys of
+            :data:`FIELDS` (``g`` optional); a ``units`` entry, if present, must match
+            :data:`UNITS`.
         source : str, optional
             What to call the text in error messages (for example a file name).
 
         Raises
         ------
         ValueError
-            Malformed JSON, a missing or unknown key, a unit other than SI, or a value the
-            constructor refuses; the message names the source and the key.
+            Not text (e.g. a dict), too long, malformed or too deeply nested JSON, a missing or
+            unknown key, a unit other than SI, or a value the constructor refuses (text, an
+            integer too large for a float, ...); the message names the source and the key.
         """
+        if isinstance(text, dict):
+            raise ValueError(f"{source}: from_json takes JSON text (a str), got a dict; for a "
+                             "dict of parameters use PendulumParams(**d)")
+        if isinstance(text, bytes | bytearray):
+            try:
+                text = bytes(text).decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise ValueError(f"{source}: not UTF-8 text ({exc.reason} at byte "
+                                 f"{exc.start})") from None
+        if not isinstance(text, str):
+            raise ValueError(f"{source}: from_json takes JSON text (a str), got "
+                             f"{validate.describe(text)}")
+        if len(text) > MAX_JSON_CHARS:
+            raise ValueError(f"{source}: {len(text)} characters is far too long for a parameter "
+                             f"set (at most {MAX_JSON_CHARS}; to_json writes about 300)")
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ValueError(f"{source}: not valid JSON ({exc})") from None
+        except RecursionError:
+            raise ValueError(f"{source}: not a parameter set: the JSON is nested too deeply "
+                             "(expected one object of numbers)") from None
+        except ValueError:  # an integer of more digits than Python converts (4300)
+            raise ValueError(f"{source}: not a parameter set: a number in it has thousands of "
+                             "digits") from None
         if not isinstance(data, dict):
-            raise ValueError(f"{source}: expected a JSON object of parameters, got {data!r}")
+            raise ValueError(f"{source}: expected a JSON object of parameters, got "
+                             f"{validate.describe(data)}")
         units = data.pop("units", None)
         if units is not None:
             if not isinstance(units, dict):
