@@ -1,0 +1,52 @@
+"""Self-checks that the student notebooks call after each exercise.
+
+Each check takes the student's answer and returns a :class:`CheckResult`:
+
+- an unanswered exercise (``...`` or ``None``, the placeholders the notebooks use) gives a
+  result that says so and is falsy, without raising, so that "Run All" on a fresh notebook
+  runs every cell;
+- a correct answer gives a truthy result that says so;
+- a wrong answer raises :class:`AnswerError` (an ``AssertionError``) whose message says what
+  is wrong without giving the answer away: which entry, the value it should have at random
+  test values of the parameters, a sign slip, dropped damping, a rounded coefficient, the
+  wrong equilibrium. In a notebook only the message is shown, not a traceback;
+- an input of the wrong kind (text, a dict, NaN, complex numbers, the wrong shape or length,
+  for the answer or for the notebook's data passed in) is also an :class:`AnswerError` whose
+  message names the argument and says what would be right: never a raw exception. A text
+  answer is never run as code.
+
+Symbolic answers are compared by evaluating both sides at several random parameter sets
+(seeded, so the messages are reproducible), with symbols matched by name: a student's own
+``sp.symbols("m1")`` works as well as the ones from :func:`labkit.derivation.symbols`.
+
+One module per notebook: :mod:`.prelab` (00), :mod:`.identification` (01),
+:mod:`.verification` (02), :mod:`.design` (03), on a shared core (:mod:`._core`) and the
+shared validators of :mod:`labkit.validate`. Every check is importable from here
+(``from labkit import checks; checks.matched_gain(...)``).
+"""
+
+from ._core import AnswerError, CheckResult
+from .design import matched_gain, voltage_limited_poles
+from .identification import closed_form_identification, friction_model, least_sensitive_m1
+from .prelab import arm_identification, down_linearization, pendulum_damping
+from .verification import largest_discrepancy, linear_validity_limit, prediction_linearization
+
+__all__ = [
+    "AnswerError",
+    "CheckResult",
+    # notebook 00 (prelab)
+    "down_linearization",
+    "arm_identification",
+    "pendulum_damping",
+    # notebook 01 (system identification)
+    "closed_form_identification",
+    "least_sensitive_m1",
+    "friction_model",
+    # notebook 02 (model verification)
+    "prediction_linearization",
+    "linear_validity_limit",
+    "largest_discrepancy",
+    # notebook 03 (controller design)
+    "matched_gain",
+    "voltage_limited_poles",
+]
