@@ -304,8 +304,8 @@ def _nominal(value, what: str, array_hint: str = "") -> float:
         if isinstance(value, Real) and not isinstance(value, bool | np.bool_):
             try:
                 out = float(value)
-            except OverflowError:
-                out = np.inf
+            except OverflowError:  # an integer too large for a float: the validator says so
+                out = 0.0
             if not np.isfinite(out):
                 raise AnswerError(f"{what} is {out}: a division by zero or a negative square "
                                   "root?") from None

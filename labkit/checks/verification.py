@@ -116,10 +116,10 @@ def linear_validity_limit(answer, angles, fits, *, threshold: float) -> CheckRes
         or a sweep that does not bracket the limit, has NaN, or angles and fits of different
         lengths.
     """
+    threshold = validate.real(threshold, "threshold", unit="%")
     name = f"where the linear model stops reaching {threshold:g} % fit"
     if _unanswered(answer):
         return CheckResult(name, "unanswered", "not answered yet: set angle_limit")
-    threshold = validate.real(threshold, "threshold", unit="%")
     angles = validate.real_array(angles, "angles", shape=(None,), unit="rad", min_size=1)
     fits = validate.real_array(fits, "fits", shape=(None,), unit="%", min_size=1)
     if fits.size != angles.size:
