@@ -186,7 +186,8 @@ def count(value: Any, name: str, *, low: int = 0, high: int | None = None,
     out = int(value)
     if out < low or (high is not None and out > high):
         bound = f">= {low}" + (f" and <= {high}" if high is not None else "")
-        raise InputError(f"{name}{counted} must be {bound}, got {describe(out)}")
+        raise InputError(f"{name}{counted} must be {bound}, got "
+                         f"{out if abs(out) < 10**30 else describe(out)}")
     return out
 
 

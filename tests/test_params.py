@@ -3,6 +3,7 @@
 import json
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -130,3 +131,55 @@ def test_a_number_with_an_uncertainty_is_refused_with_the_fix():
 
     with pytest.raises(ValueError, match=r"m2 .* pass its nominal value, m2=x\.n"):
         example_params().with_(m2=ufloat(0.02, 0.001))
+
+
+# ------------------------------------------- issue 11: from_json and the shared validators
+
+
+def test_from_json_huge_integer_deep_nesting_and_non_text():
+    from labkit.params import MAX_JSON_CHARS
+
+    too_big = json.dumps({**GOOD, "m1": 10**400})
+    with pytest.raises(ValueError, match=r"rig\.json: PendulumParams\.m1 .* finite number in kg, "
+                                         r"got an integer of 401 digits"):
+        PendulumParams.from_json(too_big, source="rig.json")
+    with pytest.raises(ValueError, match=r"rig\.json: not a parameter set: a number in it has "
+                                         "thousands of digits"):
+        PendulumParams.from_json('{"m1": ' + "9" * 5000 + "}", source="rig.json")
+    with pytest.raises(ValueError, match=r"rig\.json: .* nested too deeply"):
+        PendulumParams.from_json("[" * 50_000 + "]" * 50_000, source="rig.json")
+    with pytest.raises(ValueError, match=r"rig\.json: from_json takes JSON text \(a str\), got a "
+                                         r"dict; .* PendulumParams\(\*\*d\)"):
+        PendulumParams.from_json(GOOD, source="rig.json")
+    with pytest.raises(ValueError, match=r"from_json takes JSON text \(a str\), got None"):
+        PendulumParams.from_json(None)
+    with pytest.raises(ValueError, match=rf"far too long .* \(at most {MAX_JSON_CHARS};"):
+        PendulumParams.from_json(" " * (MAX_JSON_CHARS + 1))
+    with pytest.raises(ValueError, match=r"not UTF-8 text"):
+        PendulumParams.from_json(b"\xff{}")
+    p = PendulumParams(**GOOD)
+    assert PendulumParams.from_json(p.to_json().encode()) == p
+
+
+@pytest.mark.parametrize(("value", "message"), [
+    (json.dumps({**GOOD, "m1": 1e400}), r"m1 .* finite number in kg, got inf"),
+    (json.dumps({**GOOD, "m1": "0.03"}), r"m1 .* real number in kg, got '0\.03'"),
+    (json.dumps({**GOOD, "b1": [1]}), r"b1 .* real number in N m s/rad, got \[1\]"),
+    (json.dumps({**GOOD, "b2": True}), r"b2 .* True/False"),
+    ('{"m1": NaN}', r"missing m2"),
+])
+def test_from_json_values_name_the_field_and_unit(value, message):
+    with pytest.raises(ValueError, match=message):
+        PendulumParams.from_json(value)
+
+
+def test_constructor_messages_through_the_shared_validators():
+    from labkit.validate import InputError
+
+    with pytest.raises(InputError, match=r"PendulumParams\.m1 .* got an integer of 401 digits"):
+        PendulumParams(**{**GOOD, "m1": 10**400})
+    with pytest.raises(InputError, match=r"PendulumParams\.Km .* complex"):
+        PendulumParams(**{**GOOD, "Km": 0.005 + 0j})
+    with pytest.raises(TypeError):  # InputError is a TypeError too
+        PendulumParams(**{**GOOD, "l1": "0.085"})
+    assert PendulumParams(**{**GOOD, "m1": np.array(3)}).m1 == 3.0
