@@ -236,6 +236,7 @@ def array(
     complex_ok: bool = False,
     finite: bool = True,
     min_size: int = 0,
+    max_abs: float | None = None,
 ) -> np.ndarray:
     """``value`` as a new NumPy array of real (``float64``) or complex numbers.
 
@@ -259,6 +260,9 @@ def array(
         Refuse NaN and infinite entries (default True).
     min_size : int, optional
         The fewest entries allowed.
+    max_abs : float, optional
+        The largest magnitude an entry may have (in ``unit``), for values whose plausible
+        size is known; default no bound.
 
     Returns
     -------
@@ -269,8 +273,8 @@ def array(
     ------
     InputError
         Text, bool, None, dicts, ragged lists, dates, numbers with uncertainties, symbols,
-        complex entries, non-finite entries, the wrong shape or too few entries; the message
-        names ``name`` (and the first bad entry).
+        complex entries, non-finite entries, the wrong shape, too few entries or entries
+        beyond ``max_abs``; the message names ``name`` (and the first bad entry).
     """
     kind = "complex" if complex_ok else "real"
     want = f"an array of {kind} numbers{_in_unit(unit)}"
@@ -333,13 +337,24 @@ def array(
             where = f"{name}[{', '.join(map(str, index))}]" if arr.ndim else name
             raise InputError(f"{name} must be finite: {where} is {arr[index].item()!r}"
                              f"{' (and ' + str(bad.size - 1) + ' more)' if bad.size > 1 else ''}")
+    if max_abs is not None and arr.size:
+        with np.errstate(all="ignore"):
+            big = np.flatnonzero(~(np.abs(arr.ravel()) <= max_abs))
+        if big.size:
+            index = np.unravel_index(int(big[0]), arr.shape) if arr.ndim else ()
+            where = f"{name}[{', '.join(map(str, index))}]" if arr.ndim else name
+            raise InputError(f"{name} must have entries of at most {max_abs:g}"
+                             f"{' ' + unit if unit else ''} in magnitude: {where} is "
+                             f"{arr[index].item()!r} (a unit slip?)")
     return arr
 
 
 def real_array(value: Any, name: str, *, shape: tuple[int | None, ...] | None = None,
-               unit: str = "", finite: bool = True, min_size: int = 0) -> np.ndarray:
+               unit: str = "", finite: bool = True, min_size: int = 0,
+               max_abs: float | None = None) -> np.ndarray:
     """``value`` as a new ``float64`` array; :func:`array` without complex entries."""
-    return array(value, name, shape=shape, unit=unit, finite=finite, min_size=min_size)
+    return array(value, name, shape=shape, unit=unit, finite=finite, min_size=min_size,
+                 max_abs=max_abs)
 
 
 def choice(value: Any, name: str, options: Iterable[str]) -> str:

@@ -245,6 +245,19 @@ def test_answers_with_huge_integers_or_complex_values_get_messages():
             "m1_cf does not follow")
 
 
+def test_implausible_magnitudes_are_refused_before_the_numerics_overflow():
+    for slip in (dict(m1=1e-300), dict(l2=1e-200), dict(g=1e300), dict(Km=1e-300)):
+        p = P.with_(**slip)
+        refused(lambda q=p: checks.voltage_limited_poles(POLES, q), "far from any benchtop")
+        refused(lambda q=p: checks.prediction_linearization(A_PRED, B_PRED, q), "a unit slip")
+        refused(lambda q=p: checks.matched_gain(K_UP, A_UP, B_UP, POLES, params=q),
+                "params = PendulumParams")
+    refused(lambda: checks.matched_gain(K_UP, A_UP * 1e150, B_UP, POLES),
+            r"A must have entries of at most 1e\+08 in magnitude: A\[0, 2\] is 1e\+150")
+    refused(lambda: checks.matched_gain(K_UP, A_UP, B_UP * 1e-300, POLES), "no entry above 1e-08")
+    refused(lambda: checks.matched_gain(K_UP, A_UP, B_UP, POLES * 1e50), "at most 1e\\+06 1/s")
+
+
 def test_bad_input_messages_render_without_traceback():
     try:
         checks.voltage_limited_poles(POLES, None)
@@ -295,6 +308,22 @@ anything = st.one_of(
           SimpleNamespace(best=None, delta_aic=None), A_PRED, B_PRED, A_DOWN, POLES,
           list(POLES) + [0], [-1.0] * 4, [1.0] * 4, [(0.7, 6.0)] * 2]),
 )
+
+
+# valid parameter sets of any magnitude (a unit slip gives grams or millimetres)
+extreme_params = st.builds(
+    lambda values: P.with_(**values),
+    st.dictionaries(st.sampled_from(["m1", "m2", "l1", "l2", "b1", "b2", "Km", "g"]),
+                    st.floats(min_value=1e-300, max_value=1e300), max_size=3))
+
+
+def scaled(arr):
+    """``arr`` times any factor from 1e-300 to 1e300 (infinite where it overflows)."""
+    def times(f):
+        with np.errstate(over="ignore"):
+            return arr * f
+    return st.floats(min_value=1e-300, max_value=1e300).map(times)
+
 
 
 def either(valid):
@@ -359,7 +388,7 @@ def test_friction_model_any_input(answer, selection):
 
 
 @settings(max_examples=150)
-@given(either(A_PRED), either(B_PRED), either(P))
+@given(either(A_PRED) | scaled(A_PRED), either(B_PRED), either(P) | extreme_params)
 def test_prediction_linearization_any_input(A, B, p):
     _answers_or_refuses(checks.prediction_linearization, A, B, p)
 
@@ -378,15 +407,16 @@ def test_largest_discrepancy_any_input(answer, gains):
 
 
 @settings(max_examples=100)
-@given(either(K_UP), either(A_UP), either(B_UP), either(POLES), either(None),
-       either(None) | pick([P]))
+@given(either(K_UP) | scaled(K_UP), either(A_UP) | scaled(A_UP), either(B_UP) | scaled(B_UP),
+       either(POLES) | scaled(POLES),
+       either(None), either(None) | pick([P]) | extreme_params)
 def test_matched_gain_any_input(K, A, B, poles, Km, params):
     _answers_or_refuses(checks.matched_gain, K, A, B, poles, Km=Km, params=params)
 
 
 @settings(max_examples=60)
 @given(either(POLES) | st.lists(st.complex_numbers(max_magnitude=60), min_size=4, max_size=4),
-       either(P), either(0.1), either(3.0), either(None))
+       either(P) | extreme_params, either(0.1), either(3.0), either(None))
 def test_voltage_limited_poles_any_input(poles, p, tilt, settling_max, u_max):
     _answers_or_refuses(checks.voltage_limited_poles, poles, p, tilt=tilt,
                         settling_max=settling_max, u_max=u_max)

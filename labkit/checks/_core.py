@@ -341,13 +341,39 @@ def checked(check: _F) -> _F:
     return run  # type: ignore[return-value]
 
 
+#: Largest entry of a linearization (SI units: 1/s^2, 1/s, 1/(kg m^2), rad/(V s^2)) that a
+#: check computes with; a benchtop pendulum's are about 1e-2 to 1e4.
+MODEL_MAX = 1e8
+
+
 def params_arg(value, what: str = "p") -> PendulumParams:
-    """``value`` if it is a :class:`~labkit.params.PendulumParams`, else an AnswerError."""
+    """``value`` if it is a :class:`~labkit.params.PendulumParams` of a plausible pendulum,
+    else an AnswerError.
+
+    Plausible: its upright linearization (torque and voltage input) has finite entries of at
+    most :data:`MODEL_MAX` in magnitude, so that the checks' numerics cannot overflow; a
+    parameter set beyond that is a unit slip (grams, millimetres) or a typo.
+    """
+    from ..model import linearize
+
     if isinstance(value, dict):
         raise AnswerError(f"{what} must be a PendulumParams (e.g. ident.params), got a dict: "
                           "PendulumParams(**d) builds one from it")
-    return validate.instance(value, what, PendulumParams,
-                             hint=" (the identified parameters, e.g. ident.params)")
+    p = validate.instance(value, what, PendulumParams,
+                          hint=" (the identified parameters, e.g. ident.params)")
+    try:
+        with np.errstate(over="raise", invalid="raise", divide="raise", under="ignore"):
+            mats = [*linearize(p, "up"), linearize(p, "up", input="voltage")[1]]
+        plausible = all(np.all(np.abs(m) <= MODEL_MAX) for m in mats)
+        plausible = plausible and float(np.max(np.abs(mats[2]))) >= 1.0 / MODEL_MAX
+    except (FloatingPointError, ZeroDivisionError, OverflowError):
+        plausible = False
+    if not plausible:
+        raise AnswerError(f"{what} = {p} gives a linear model with entries beyond "
+                          f"{MODEL_MAX:g} (or a voltage input below {1.0 / MODEL_MAX:g}) in SI "
+                          "units, far from any benchtop pendulum: a unit slip (SI: kg, m, "
+                          "N m s/rad, N m/V)? Use the identified parameters")
+    return p
 
 
 def real_matrix(value, shape: tuple[int, int], what: str) -> np.ndarray:

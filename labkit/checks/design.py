@@ -15,7 +15,15 @@ import numpy as np
 import sympy as sp
 
 from .. import validate
-from ._core import AnswerError, CheckResult, _one_line, _unanswered, checked, params_arg
+from ._core import (
+    MODEL_MAX,
+    AnswerError,
+    CheckResult,
+    _one_line,
+    _unanswered,
+    checked,
+    params_arg,
+)
 
 __all__ = ["matched_gain", "voltage_limited_poles"]
 
@@ -24,6 +32,7 @@ __all__ = ["matched_gain", "voltage_limited_poles"]
 _GAIN_RTOL = 1e-5  # relative, entry by entry: a gain printed to 6 significant figures passes
 _GAIN_ROUNDED = 5e-3  # relative, entry by entry: closer than this reads as rounding
 _K_NAMES = ("k1", "k2", "k3", "k4")
+_POLE_MAX = 1e6  # 1/s: a pole beyond this is no design for a sampled loop (a unit slip)
 
 
 def _numeric_gain(K, what: str) -> np.ndarray:
@@ -66,11 +75,14 @@ def _numeric_gain(K, what: str) -> np.ndarray:
 
 def _column(value, what: str) -> np.ndarray:
     """A 4x1 input matrix (also given flat or as a row) as a float array."""
-    arr = validate.real_array(value, what)
+    arr = validate.real_array(value, what, max_abs=MODEL_MAX)
     if arr.shape in ((4,), (1, 4)):
         arr = arr.reshape(4, 1)
     if arr.shape != (4, 1):
         raise AnswerError(f"{what} must have shape (4, 1), got shape {arr.shape}")
+    if float(np.max(np.abs(arr))) < 1.0 / MODEL_MAX:
+        raise AnswerError(f"{what} has no entry above {1.0 / MODEL_MAX:g} in magnitude: the "
+                          "input does not reach the model (use the B of the cells above)")
     return arr
 
 
@@ -85,9 +97,12 @@ def _place_or_none(A, B, poles):
     from .. import design
 
     try:
-        return design.place(A, B, poles)
-    except (design.PlacementError, ValueError, np.linalg.LinAlgError):
+        with np.errstate(over="raise", invalid="raise", divide="raise", under="ignore"):
+            K = design.place(A, B, poles)
+    except (design.PlacementError, ValueError, np.linalg.LinAlgError, FloatingPointError,
+            OverflowError, ZeroDivisionError):
         return None
+    return K if np.all(np.isfinite(K)) else None
 
 
 def _decay_rate_reading(poles: np.ndarray) -> np.ndarray | None:
@@ -123,9 +138,10 @@ def matched_gain(K, A, B, poles, *, Km: float | None = None, params=None) -> Che
     K : 4 numbers
         The student's gain for ``u = -K x`` (eq. (26)), in the units of B's input.
     A, B : array_like
-        The linearization it was designed on (shapes (4, 4) and (4, 1), real and finite).
+        The linearization it was designed on (shapes (4, 4) and (4, 1), real, finite, entries
+        at most 1e8 in magnitude).
     poles : array_like
-        The 4 chosen closed-loop poles, 1/s.
+        The 4 chosen closed-loop poles, 1/s (at most 1e6 in magnitude).
     Km : float, optional
         N m/V; lets the check recognize a gain in the other input's units (default
         ``params.Km`` when ``params`` is given).
@@ -152,9 +168,10 @@ def matched_gain(K, A, B, poles, *, Km: float | None = None, params=None) -> Che
     name = "K by matching the coefficients of the characteristic polynomial"
     if _unanswered(K):
         return CheckResult(name, "unanswered", "not answered yet: fill in K_matched")
-    A = validate.real_array(A, "A", shape=(4, 4))
+    A = validate.real_array(A, "A", shape=(4, 4), max_abs=MODEL_MAX)
     B = _column(B, "B")
-    poles = validate.array(poles, "poles", shape=(None,), unit="1/s", complex_ok=True)
+    poles = validate.array(poles, "poles", shape=(None,), unit="1/s", complex_ok=True,
+                           max_abs=_POLE_MAX)
     if poles.size != 4:
         raise AnswerError(f"poles must be 4 closed-loop poles (the model has 4 states), got "
                           f"{poles.size}")
