@@ -78,6 +78,8 @@ def _fmt_sample(sample: dict[str, float]) -> str:
 
 
 def _fmt_value(z: complex) -> str:
+    if not np.isfinite(z):
+        return "nan (no finite value)"
     return f"{z.real:.6g}" if abs(z.imag) <= 1e-12 * max(1.0, abs(z)) else f"{z:.6g}"
 
 
@@ -162,11 +164,12 @@ def _close(a: complex, b: complex, rtol: float = 1e-9) -> bool:
 
 
 def _contains_text(value, depth: int = 0) -> bool:
-    """Whether a (nested) list, tuple or object array holds text anywhere."""
+    """Whether a (nested) list, tuple or object array holds text anywhere (nesting deeper
+    than a matrix's counts as text: it is not looked into, and never parsed)."""
     if isinstance(value, str | bytes):
         return True
     if depth > 3:
-        return False
+        return True
     if isinstance(value, np.ndarray):
         return value.dtype.kind in "USO" and any(
             _contains_text(v, depth + 1) for v in value.ravel().tolist())
