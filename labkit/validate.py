@@ -14,13 +14,15 @@ turns anything matrix-like into one checked array. Each validator
   lets a NumPy warning or a raw library exception through.
 
 :class:`InputError` is both a ``ValueError`` and a ``TypeError``, so callers written for
-either keep working.
+either keep working; a module with an error type of its own (``FitError``, ``AnswerError``)
+validates inside ``with validate.raising(FitError):`` (or decorates its function with it).
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from numbers import Complex, Integral, Real
 from typing import Any
 
@@ -36,6 +38,7 @@ __all__ = [
     "real_array",
     "choice",
     "instance",
+    "raising",
 ]
 
 
@@ -382,3 +385,17 @@ def instance(value: Any, name: str, cls: type | tuple[type, ...], *, hint: str =
                  else cls.__name__)
         raise InputError(f"{name} must be a {names}{hint}, got {describe(value)}")
     return value
+
+
+@contextlib.contextmanager
+def raising(error: type[Exception]) -> Iterator[None]:
+    """Re-raise an :class:`InputError` of the block as ``error`` with the same message.
+
+    For a module whose callers catch its own exception type: ``with validate.raising(FitError):
+    n = validate.count(...)``. Also usable as a decorator (``@validate.raising(AnswerError)``).
+    Other exceptions pass unchanged.
+    """
+    try:
+        yield
+    except InputError as exc:
+        raise error(str(exc)) from None

@@ -181,3 +181,23 @@ def test_describe_is_short_and_never_raises():
     assert validate.describe(Broken()) == "a Broken"
     assert len(validate.describe(list(range(1000)))) < 120
     assert validate.describe(10**5000) == "an integer of more than 1000 digits"
+
+
+def test_raising_turns_input_errors_into_a_modules_own_error():
+    class FitError(ValueError):
+        pass
+
+    with pytest.raises(FitError, match=r"^n \(the number of cycles\) must be a whole number"):
+        with validate.raising(FitError):
+            validate.count(1.5, "n", what="cycles")
+
+    @validate.raising(FitError)
+    def fit(x):
+        return validate.positive(x, "x", unit="s")
+
+    assert fit(2) == 2.0
+    with pytest.raises(FitError, match="x must be > 0 s"):
+        fit(-1)
+    with pytest.raises(KeyError):  # other errors pass unchanged
+        with validate.raising(FitError):
+            raise KeyError("k")

@@ -333,15 +333,7 @@ def checked(check: _F) -> _F:
     """Decorator of every public check: an input the shared validators refuse
     (:class:`labkit.validate.InputError`) reaches the student as an :class:`AnswerError` with
     the same message, shown without a traceback."""
-
-    @functools.wraps(check)
-    def run(*args, **kwargs):
-        try:
-            return check(*args, **kwargs)
-        except validate.InputError as exc:
-            raise AnswerError(str(exc)) from None
-
-    return run  # type: ignore[return-value]
+    return functools.wraps(check)(validate.raising(AnswerError)(check))  # type: ignore[return-value]
 
 
 #: Largest entry of a linearization (SI units: 1/s^2, 1/s, 1/(kg m^2), rad/(V s^2)) that a
