@@ -257,31 +257,15 @@ _DOUBLE_DAMPINGS = {"b1", "b2", "b3"}  # >= 0; everything else > 0
 
 
 def _check_double_field(name: str, value: Any) -> float:
+    """One field as a float, through the shared validators (:mod:`labkit.validate`)."""
     unit = DOUBLE_UNITS[name]
     what = f"DoublePendulumParams.{name} ({_DOUBLE_MEANING[name]})"
-    if _is_scalar_array(value):
-        value = value[()]
-    if isinstance(value, bool) or not isinstance(value, Real):
-        hint = ""
-        if hasattr(value, "nominal_value") and hasattr(value, "std_dev"):
-            hint = f"; pass the nominal value, {name}=x.n"
-        raise ValueError(
-            f"{what} must be a real number in {unit}, got {value!r} of type "
-            f"{type(value).__name__}{hint}"
-        )
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{what} must be finite, got {value!r} {unit}")
     if name in _DOUBLE_DAMPINGS:
-        if value < 0.0:
-            raise ValueError(
-                f"{what} must be >= 0 {unit} (a damping cannot be negative), got {value!r}"
-            )
-    elif value <= 0.0:
-        extra = (" (with m3 = 0 the point-mass model's mass matrix is singular: the second "
-                 "link has no inertia)") if name == "m3" else ""
-        raise ValueError(f"{what} must be > 0 {unit}, got {value!r}{extra}")
-    return value
+        return validate.real(value, what, unit=unit, low=0.0,
+                             hint=" (a damping cannot be negative)")
+    hint = (" (with m3 = 0 the point-mass model's mass matrix is singular: the second link "
+            "has no inertia)") if name == "m3" else ""
+    return validate.positive(value, what, unit=unit, hint=hint)
 
 
 @dataclass(frozen=True, kw_only=True)

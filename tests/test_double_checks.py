@@ -1,4 +1,4 @@
-"""Self-checks of notebook 04 (labkit.checks_double): unanswered, correct and wrong answers."""
+"""Self-checks of notebook 04 (labkit.checks.double): unanswered, correct and wrong answers."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from labkit import checks_double, derivation_double
+from labkit import checks, derivation_double
 from labkit.checks import AnswerError
 from labkit.params import example_double_params
 from labkit.systems import double_design
@@ -27,42 +27,42 @@ def _r3(relative=True, sign=1):
 
 
 def test_second_mass_position():
-    assert not checks_double.second_mass_position(...)
-    assert checks_double.second_mass_position(_r3())
+    assert not checks.second_mass_position(...)
+    assert checks.second_mass_position(_r3())
     plain = sp.symbols("theta1 theta2 theta3", real=True)  # a student's own symbols work too
     s = derivation_double.symbols()
-    assert checks_double.second_mass_position(_r3().subs(dict(zip(s.q, plain, strict=True))))
+    assert checks.second_mass_position(_r3().subs(dict(zip(s.q, plain, strict=True))))
     with pytest.raises(AnswerError, match="relative to the first link"):
-        checks_double.second_mass_position(_r3(relative=False))
+        checks.second_mass_position(_r3(relative=False))
     with pytest.raises(AnswerError, match="component"):
-        checks_double.second_mass_position(_r3(sign=-1))
+        checks.second_mass_position(_r3(sign=-1))
     with pytest.raises(AnswerError, match="three components"):
-        checks_double.second_mass_position(sp.Matrix([1, 2]))
+        checks.second_mass_position(sp.Matrix([1, 2]))
     with pytest.raises(AnswerError, match="may use only"):
-        checks_double.second_mass_position(_r3() * sp.Symbol("m3"))
+        checks.second_mass_position(_r3() * sp.Symbol("m3"))
 
 
 def test_unstable_poles():
     right = {"down-down": 0, "up-up": 2, "up-down": 1, "down-up": 1}
-    assert not checks_double.unstable_poles({**right, "up-up": ...}, P)
-    assert checks_double.unstable_poles(right, P)
+    assert not checks.unstable_poles({**right, "up-up": ...}, P)
+    assert checks.unstable_poles(right, P)
     with pytest.raises(AnswerError, match="marginal, not unstable"):
-        checks_double.unstable_poles({**right, "up-up": 3}, P)
+        checks.unstable_poles({**right, "up-up": 3}, P)
     with pytest.raises(AnswerError, match="for 'down-up' is wrong"):
-        checks_double.unstable_poles({**right, "down-up": 0}, P)
+        checks.unstable_poles({**right, "down-up": 0}, P)
     with pytest.raises(AnswerError, match="exactly the keys"):
-        checks_double.unstable_poles({"up": 2}, P)
+        checks.unstable_poles({"up": 2}, P)
 
 
 def test_balancing_gain():
-    assert not checks_double.balancing_gain(..., P)
-    assert checks_double.balancing_gain(double_design.lqr(P).K[0], P)
+    assert not checks.balancing_gain(..., P)
+    assert checks.balancing_gain(double_design.lqr(P).K[0], P)
     aggressive = double_design.conditioning(P).gain_double
     with pytest.raises(AnswerError, match="does not balance from 2.5 degrees"):
-        checks_double.balancing_gain(aggressive, P)
+        checks.balancing_gain(aggressive, P)
     with pytest.raises(AnswerError, match="unstable"):
-        checks_double.balancing_gain(-double_design.lqr(P).K[0], P)
+        checks.balancing_gain(-double_design.lqr(P).K[0], P)
     with pytest.raises(AnswerError, match="six finite gains"):
-        checks_double.balancing_gain(np.ones(4), P)
+        checks.balancing_gain(np.ones(4), P)
     assert math.isclose(math.degrees(double_design.tilted_state(0.1)[1] - math.pi), 5.7296,
                         rel_tol=1e-4)

@@ -20,7 +20,8 @@ Symbolic answers are compared by evaluating both sides at several random paramet
 ``sp.symbols("m1")`` works as well as the ones from :func:`labkit.derivation.symbols`.
 
 One module per notebook: :mod:`.prelab` (00), :mod:`.identification` (01),
-:mod:`.verification` (02), :mod:`.design` (03), on a shared core (:mod:`._core`) and the
+:mod:`.verification` (02), :mod:`.design` (03), :mod:`.double` (04, the double pendulum,
+loaded on first use), on a shared core (:mod:`._core`) and the
 shared validators of :mod:`labkit.validate`. Every check is importable from here
 (``from labkit import checks; checks.matched_gain(...)``).
 """
@@ -49,4 +50,19 @@ __all__ = [
     # notebook 03 (controller design)
     "matched_gain",
     "voltage_limited_poles",
+    # notebook 04 (double pendulum)
+    "second_mass_position",
+    "unstable_poles",
+    "balancing_gain",
 ]
+
+_DOUBLE = ("second_mass_position", "unstable_poles", "balancing_gain")
+
+
+def __getattr__(name: str):
+    # notebook 04's checks load the double pendulum's model: only when a check is asked for
+    if name in _DOUBLE:
+        from . import double
+
+        return getattr(double, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

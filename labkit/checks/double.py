@@ -15,9 +15,9 @@ import math
 import numpy as np
 import sympy as sp
 
-from .checks import AnswerError, CheckResult
-from .params import DoublePendulumParams
-from .systems import double, double_design
+from ..params import DoublePendulumParams
+from ..systems import double, double_design
+from ._core import AnswerError, CheckResult
 
 __all__ = ["second_mass_position", "unstable_poles", "balancing_gain"]
 
@@ -54,7 +54,7 @@ def second_mass_position(r3) -> CheckResult:
     name = "Exercise 1 (position of m3)"
     if _unanswered(r3):
         return CheckResult(name, "unanswered", "not answered yet: replace the ... with your r3")
-    from .derivation_double import positions
+    from ..derivation_double import positions
 
     try:
         got = [_plain(e) for e in (list(r3) if not isinstance(r3, sp.MatrixBase) else list(r3))]
