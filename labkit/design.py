@@ -1,4 +1,4 @@
-"""Controller design for the rotary pendulum: pole placement, LQR, rig gains, feedback laws.
+"""Controller design: pole placement, LQR, rig gains, feedback laws (no simulation).
 
 Conventions (docs/conventions.md, binding): the state is ``x = [theta1, theta2, theta1_dot,
 theta2_dot]`` in rad and rad/s; about the upright, :func:`labkit.model.linearize` gives A, B in
@@ -19,16 +19,15 @@ gains and controllers; no simulation, no plotting, no I/O):
 4. rig gains: :func:`rig_gains`, :func:`gain_vector`;
 5. controllers for ``labkit.simulate`` and the rig: :func:`state_feedback` (it builds the
    simulation engine's :class:`~labkit.simulate.LinearFeedback`, one controller type for the
-   whole package, run compiled by ``simulate``).
+   whole package, run compiled by ``simulate``);
+6. the rig's limits a design must respect: :data:`RIG_U_MAX`, :data:`RIG_RATE`,
+   :data:`RIG_BANDWIDTH` (read in one place).
 
-6. closed-loop evaluation on the nonlinear model: :func:`evaluate` (poles, damping, and
-   settling, overshoot, voltage and saturation from a set of initial tilts, with warnings at the
-   rig's voltage and bandwidth limits), :func:`region_of_attraction` (a map over initial
-   ``(phi, phi_dot)`` and arm angle, and the largest recovered tilt) and :func:`robustness`
-   (Monte Carlo over the identified parameters' uncertainty). They take a gain (or a
-   controller from section 5) and a :class:`~labkit.params.PendulumParams` and call the
-   simulation engine (:func:`labkit.simulate.simulate_batch`); they compute, never plot
-   (:mod:`labkit.plots` draws their results).
+Sections 1-3 work on any ``(A, B)``; sections 4-5 take a :class:`labkit.systems.System`
+(default the single pendulum, :data:`labkit.systems.single.SINGLE`) for its gain names, state
+count and equilibria. The closed-loop evaluation on the nonlinear model (``evaluate``,
+``region_of_attraction``, ``robustness``, ...) simulates the design, so it is in
+:mod:`labkit.closedloop`; its names still import from here.
 
 Numerics of :func:`place` (single input)
 ----------------------------------------
@@ -68,20 +67,15 @@ relative tolerance ``rtol`` (default ``1e-6``):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
 import numpy as np
-import pandas as pd
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
-from .data import GAIN_NAMES as _RECORDED_GAINS
-from .data import META_UNITS
-from .model import linearize, wrap_angle
-from .params import FIELDS, PendulumParams
-from .simulate import BatchResult, LinearFeedback, simulate_batch
+from .simulate import LinearFeedback
+from .systems import System
+from .systems.single import SINGLE
 
 __all__ = [
     "PlacementError",
@@ -106,21 +100,13 @@ __all__ = [
     "RIG_U_MAX",
     "RIG_RATE",
     "RIG_BANDWIDTH",
-    "Evaluation",
-    "RegionOfAttraction",
-    "Robustness",
-    "closed_loop_metrics",
-    "saturation_cause",
-    "evaluate",
-    "region_of_attraction",
-    "robustness",
 ]
 
 #: Default relative tolerance of :func:`verify_placement` (see the module docstring).
 DEFAULT_RTOL = 1e-6
-#: Rig gain names in the order of the state (handout eq. (17), (27)).
-GAIN_NAMES: tuple[str, ...] = _RECORDED_GAINS  # the recording format's (labkit.data)
-_GAIN_UNITS = {name: META_UNITS[name] for name in GAIN_NAMES}
+#: The single pendulum's rig gain names in the order of the state (handout eq. (17), (27)):
+#: the recording format's (labkit.data), ``SINGLE.gain_names``.
+GAIN_NAMES: tuple[str, ...] = SINGLE.gain_names
 # A pole whose imaginary part is below this fraction of the largest pole magnitude is real, and
 # two poles closer than this (relative) are each other's conjugates.
 _CONJ_RTOL = 1e-9
@@ -802,12 +788,22 @@ def _km(Km) -> float:
     return Km
 
 
-def rig_gains(K, Km) -> dict[str, float]:
+def _gain_units(system: System) -> dict[str, str]:
+    """Unit of each rig gain: V per unit of its state component (V/rad, V s/rad)."""
+    def unit(u: str) -> str:
+        return {"rad": "V/rad", "rad/s": "V s/rad"}.get(u, f"V/({u})")
+
+    return {name: unit(u) for name, u in zip(system.gain_names, system.state_units,
+                                                strict=True)}
+
+
+def rig_gains(K, Km, *, system: System = SINGLE) -> dict[str, float]:
     """Rig gains ``{Kp1, Kp2, Kd1, Kd2}`` from a torque-input gain, handout eq. (27) inverted.
 
     The rig applies ``tau = -Km (Kp1 theta1 + Kp2 theta2 + Kd1 theta1_dot + Kd2 theta2_dot)``
     (eq. (17)) with theta2 the upright deviation ``phi = theta2 - pi`` when balancing, so
-    ``K_tau = Km [Kp1, Kp2, Kd1, Kd2]`` (eq. (27)).
+    ``K_tau = Km [Kp1, Kp2, Kd1, Kd2]`` (eq. (27)). For another system the names are its
+    ``gain_names`` and ``Km`` its ``voltage_gain``.
 
     Signs of a stabilizing upright design with labkit's model (angles in the same sense as
     theta2, docs/conventions.md): ``Kp2 > 0`` and ``Kd2 > 0`` (when the pendulum leans to
@@ -819,58 +815,65 @@ def rig_gains(K, Km) -> dict[str, float]:
 
     Parameters
     ----------
-    K : array_like, shape (1, 4) or (4,)
+    K : array_like, shape (1, n) or (n,)
         ``K_tau`` for ``tau = -K x``, designed with torque input (the handout's B): N m/rad for
         the angles, N m s/rad for the rates.
     Km : float
         Gain from computer output to torque, N m/V (``PendulumParams.Km``).
+    system : labkit.systems.System, optional
+        Whose gains (default the single pendulum: ``n = 4``).
 
     Returns
     -------
     dict
-        ``{"Kp1", "Kp2"}`` in V/rad and ``{"Kd1", "Kd2"}`` in V s/rad, as floats.
+        ``{"Kp1", "Kp2"}`` in V/rad and ``{"Kd1", "Kd2"}`` in V s/rad, as floats (the
+        system's ``gain_names``).
     """
     Km = _km(Km)
-    K = _gain(K, 4)[0]
-    return {name: float(k / Km) for name, k in zip(GAIN_NAMES, K, strict=True)}
+    K = _gain(K, system.n_states)[0]
+    return {name: float(k / Km) for name, k in zip(system.gain_names, K, strict=True)}
 
 
-def gain_vector(gains, Km) -> np.ndarray:
+def gain_vector(gains, Km, *, system: System = SINGLE) -> np.ndarray:
     """Torque-input gain ``K_tau = Km [Kp1, Kp2, Kd1, Kd2]``, handout eq. (27).
 
     Parameters
     ----------
     gains : mapping
         Exactly the keys ``Kp1, Kp2`` (V/rad) and ``Kd1, Kd2`` (V s/rad), as returned by
-        :func:`rig_gains`.
+        :func:`rig_gains` (the system's ``gain_names``).
     Km : float
         Gain from computer output to torque, N m/V.
+    system : labkit.systems.System, optional
+        Whose gains (default the single pendulum).
 
     Returns
     -------
-    ndarray, shape (1, 4)
+    ndarray, shape (1, n)
         ``K_tau`` in N m/rad and N m s/rad for ``tau = -K x``.
     """
     Km = _km(Km)
+    names = system.gain_names
+    units = _gain_units(system)
     try:
         keys = set(gains)
     except TypeError:
-        raise ValueError(f"gains must be a mapping with keys {GAIN_NAMES}, got {gains!r}") from None
-    if keys != set(GAIN_NAMES):
-        missing, extra = set(GAIN_NAMES) - keys, keys - set(GAIN_NAMES)
+        raise ValueError(f"gains must be a mapping with keys {names}, got {gains!r}") from None
+    if keys != set(names):
+        missing, extra = set(names) - keys, keys - set(names)
         raise ValueError(
-            f"gains must have exactly the keys {', '.join(GAIN_NAMES)} "
-            f"({', '.join(f'{k} in {u}' for k, u in _GAIN_UNITS.items())})"
+            f"gains must have exactly the keys {', '.join(names)} "
+            f"({', '.join(f'{k} in {u}' for k, u in units.items())})"
             + (f"; missing {sorted(missing)}" if missing else "")
             + (f"; unknown {sorted(extra)}" if extra else "")
         )
     values = []
-    for name in GAIN_NAMES:
+    for name in names:
         v = gains[name]
         if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
-            raise ValueError(f"gain {name} must be a number in {_GAIN_UNITS[name]}, got {v!r}")
+            raise ValueError(f"gain {name} must be a number in {units[name]}, got {v!r}")
         if not math.isfinite(v):
-            raise ValueError(f"gain {name} must be finite, got {v!r} {_GAIN_UNITS[name]}")
+            raise ValueError(f"gain {name} must be finite, got {v!r} {units[name]}")
         values.append(float(v))
     return Km * np.array([values])
 
@@ -884,25 +887,27 @@ def state_feedback(
     *,
     input: Literal["torque", "voltage"],
     Km: float | None = None,
-    about: Literal["up", "down"] = "up",
+    about: str | None = None,
+    system: System = SINGLE,
 ) -> LinearFeedback:
     """Controller ``(t, x) -> u`` in volts for ``labkit.simulate`` and the rig (eq. (17), (26)).
 
-    ``u = -K_u [theta1, wrap(theta2 - theta2_eq), theta1_dot, theta2_dot]`` with
-    ``theta2_eq = pi`` upright, 0 hanging; the raw state has theta2 = pi upright and the
-    deviation is wrapped to (-pi, pi] (the formula of :func:`labkit.model.wrap_angle`), so
+    ``u = -K_u (x - x_eq)`` with the wrapped angles' deviations wrapped to (-pi, pi]; for the
+    single pendulum ``u = -K_u [theta1, wrap(theta2 - theta2_eq), theta1_dot, theta2_dot]``
+    with ``theta2_eq = pi`` upright, 0 hanging; the raw state has theta2 = pi upright and the
+    deviation is wrapped (the formula of :func:`labkit.model.wrap_angle`), so
     theta2 = pi + 2 pi gives the same u as theta2 = pi. theta1 is not wrapped (the arm's
     revolutions count).
 
     The controller always returns volts (the computer output; the plant sees ``tau = Km u``).
     To make the units impossible to confuse, ``input`` has no default: say which input K was
     designed for. The result is a :class:`labkit.simulate.LinearFeedback`, so ``simulate``
-    and ``simulate_batch`` run it compiled; called directly, ``x`` of shape (4,) gives a float
-    and a batch of shape (n, 4) gives shape (n,).
+    and ``simulate_batch`` run it compiled; called directly, ``x`` of shape (n,) gives a float
+    and a batch of shape (m, n) gives shape (m,).
 
     Parameters
     ----------
-    K : array_like, shape (1, 4) or (4,)
+    K : array_like, shape (1, n) or (n,)
         Gain for ``u = -K x``.
     input : {"torque", "voltage"}
         ``"torque"``: K is ``K_tau`` (N m/rad, N m s/rad; designed with the handout's B) and
@@ -911,14 +916,18 @@ def state_feedback(
         and ``Km`` must not be given.
     Km : float, optional
         Gain from computer output to torque, N m/V; only with ``input="torque"``.
-    about : {"up", "down"}, optional
-        Equilibrium the gain was designed about (default ``"up"``).
+    about : str, optional
+        Equilibrium the gain was designed about: one of ``system.equilibria`` (default
+        ``system.balance``: ``"up"`` for the single pendulum, or ``"down"``).
+    system : labkit.systems.System, optional
+        The system (default the single pendulum).
 
     Returns
     -------
     LinearFeedback
         Immutable callable; its ``K`` holds the voltage gains ``K_u`` (V/rad, V s/rad) and
-        ``x_ref`` the equilibrium ``[0, pi, 0, 0]`` or ``[0, 0, 0, 0]``.
+        ``x_ref`` the equilibrium (``[0, pi, 0, 0]`` or ``[0, 0, 0, 0]`` for the single
+        pendulum).
 
     Examples
     --------
@@ -926,8 +935,10 @@ def state_feedback(
     >>> round(ctrl(0.0, [0.0, 3.0, 0.0, 0.0]), 4)  # leaning to phi = 3 - pi < 0: push u > 0
     2.8319
     """
-    if about not in ("up", "down"):
-        raise ValueError(f"about must be 'up' (theta2 = pi) or 'down' (theta2 = 0), got {about!r}")
+    if not isinstance(system, System):
+        raise TypeError(f"system must be a labkit.systems.System, got {type(system).__name__}")
+    about = system.balance if about is None else about
+    system.equilibrium(about)  # a clear error for an unknown equilibrium
     if input == "torque":
         if Km is None:
             raise ValueError(
@@ -946,14 +957,16 @@ def state_feedback(
         raise ValueError(
             f"input must be 'torque' (K in N m/rad) or 'voltage' (K in V/rad), got {input!r}"
         )
-    return LinearFeedback(scale * _gain(K, 4)[0], about=about, wrap=(1,))
+    return LinearFeedback(scale * _gain(K, system.n_states)[0], about=about,
+                          wrap=system.wrap_indices, system=system)
 
 
 # --------------------------------------------------------------------------------------------
-# 6. closed-loop evaluation on the nonlinear model
+# 6. the rig's limits
 
 def _rig_default(option: str) -> float:
-    # the simulated rig's option defaults are the one place these numbers are written
+    # the one read of the rig's numbers (today the simulated rig's option defaults, where
+    # they are written once); labkit.closedloop and labkit.widgets take them from here
     from .rig.sim import SIM_OPTIONS
 
     return SIM_OPTIONS[option][1]
@@ -970,825 +983,25 @@ RIG_RATE = float(_rig_default("rate"))
 #: handout's "bandwidth limitation", section 2.3); the 500 Hz sampling (3142 rad/s) is far above.
 RIG_BANDWIDTH = float(_rig_default("velocity_filter"))
 
-#: A run counts as recovered (balanced again) when the pendulum never passed the horizontal
-#: (``|phi| < pi/2`` at every stored sample) and at the end ``|phi| <= 0.02`` rad and both rates
-#: are below 0.2 rad/s in magnitude.
-RECOVERY_TOL = {"phi": 0.02, "rates": 0.2, "fall": math.pi / 2}
 
+# ------------------------------------------------------- names that moved to labkit.closedloop
 
-def _feedback(p: PendulumParams, K, input) -> LinearFeedback:
-    """The voltage-output controller for gain ``K`` given in ``input`` units (see evaluate)."""
-    if not isinstance(p, PendulumParams):
-        raise TypeError(f"p must be a PendulumParams, got {type(p).__name__}")
-    if isinstance(K, LinearFeedback):
-        if input is not None:
-            raise ValueError(
-                "K is a LinearFeedback (already in volts): do not give input=... with it"
-            )
-        if K.K.size != 4 or not np.allclose(K.x_ref, [0.0, math.pi, 0.0, 0.0]) or 1 not in K.wrap:
-            raise ValueError(
-                "the controller must be upright state feedback (LinearFeedback with about='up' "
-                f"and theta2 wrapped), got K = {K.K}, x_ref = {K.x_ref}, wrap = {K.wrap}"
-            )
-        return K
-    if isinstance(K, Mapping):
-        if input is not None:
-            raise ValueError(
-                "K is a dict of rig gains (Kp1, Kp2 in V/rad, Kd1, Kd2 in V s/rad): do not give "
-                "input=... with it"
-            )
-        return LinearFeedback(gain_vector(K, 1.0)[0], about="up", wrap=(1,))
-    if input is None:
-        raise ValueError(
-            "say which input the gain K was designed for: input='torque' (K in N m/rad, "
-            "designed with the handout's B) or input='voltage' (K in V/rad)"
-        )
-    return state_feedback(K, input=input, Km=p.Km if input == "torque" else None, about="up")
+_MOVED = (
+    "RECOVERY_TOL", "LIGHT_DAMPING", "ARM_SWING", "Evaluation", "RegionOfAttraction",
+    "Robustness", "closed_loop_metrics", "saturation_cause", "evaluate",
+    "region_of_attraction", "robustness",
+)
 
 
-def _positive(name: str, value, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ValueError(f"{name} must be a number in {unit}, got {value!r}")
-    value = float(value)
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be finite and > 0 {unit}, got {value!r}")
-    return value
+def __getattr__(name: str):
+    # the closed-loop evaluation simulates a design, so it lives in labkit.closedloop (which
+    # builds on this module); its names still import from here
+    if name in _MOVED:
+        from . import closedloop
 
+        return getattr(closedloop, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-def _tilts(tilts) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(tilts, dtype=float))
-    if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
-        raise ValueError(
-            f"tilts must be a non-empty 1-D sequence of finite angles (rad), got {tilts!r}"
-        )
-    if np.any(arr == 0) or np.any(np.abs(arr) >= math.pi / 2):
-        raise ValueError(
-            "each initial tilt phi0 = theta2 - pi must be nonzero and below pi/2 rad (the "
-            f"horizontal) in magnitude, got {arr}"
-        )
-    return arr
 
-
-def _run(p, x0s, t_final, fb, rate, u_max, every=1) -> BatchResult:
-    """simulate_batch, guarding the message of a bad timing with the caller's names."""
-    return simulate_batch(p, x0s, t_final, fb, rate=rate, u_max=u_max, every=every)
-
-
-def _recovered(x: np.ndarray, max_abs_phi: np.ndarray) -> np.ndarray:
-    """Recovered runs (see :data:`RECOVERY_TOL`) from final states ``x`` (n, 4) and each run's
-    largest ``|phi|`` (rad, inf for a run that diverged): the one test of "balanced again"
-    behind :func:`closed_loop_metrics`, :func:`region_of_attraction` and :func:`robustness`."""
-    with np.errstate(invalid="ignore"):
-        x = np.where(np.isfinite(x), x, np.nan)
-        phi = wrap_angle(x[:, 1] - np.pi)
-        ok = (
-            np.isfinite(x).all(axis=1)
-            & (max_abs_phi < RECOVERY_TOL["fall"])
-            & (np.abs(phi) <= RECOVERY_TOL["phi"])
-            & (np.abs(x[:, 2]) <= RECOVERY_TOL["rates"])
-            & (np.abs(x[:, 3]) <= RECOVERY_TOL["rates"])
-        )
-    return ok
-
-
-def _settling_time(t: np.ndarray, y: np.ndarray, fraction: float) -> float:
-    """Time after which ``|y| <= fraction * max|y|`` for good, s (0 if it never leaves)."""
-    peak = float(np.max(np.abs(y)))
-    if peak == 0.0:
-        return 0.0
-    out = np.flatnonzero(np.abs(y) > fraction * peak)
-    if out.size == 0:
-        return 0.0
-    k = int(out[-1]) + 1
-    return float(t[k]) if k < t.size else math.inf
-
-
-def closed_loop_metrics(
-    t, x, u_demand, *, u_max: float, phi0: float, settle: float = 0.02
-) -> dict[str, float | bool]:
-    """Settling, overshoot and voltage figures of one balancing run (see :func:`evaluate`).
-
-    Parameters
-    ----------
-    t : array_like, shape (m,)
-        Sample times, s, uniformly spaced.
-    x : array_like, shape (m, 4)
-        States with theta2 from hanging (``pi`` upright), rad and rad/s.
-    u_demand : array_like, shape (m,)
-        The controller's output before saturation, V.
-    u_max : float
-        Amplifier saturation, V.
-    phi0 : float
-        Initial tilt ``theta2 - pi``, rad (its sign decides what counts as overshoot).
-    settle : float, optional
-        Settling band as a fraction of each signal's largest excursion (default 0.02: the usual
-        2 % settling time).
-
-    Returns
-    -------
-    dict
-        ``stabilized`` (bool, see :data:`RECOVERY_TOL`), ``settling_time`` (s: the later of the
-        arm's and the pendulum's 2 % settling times; NaN if not stabilized), ``arm_peak`` (rad,
-        largest ``|theta1|``), ``arm_overshoot`` (rad, how far the arm swings past 0 on the
-        other side of its largest excursion, after it), ``pendulum_overshoot`` (rad, how far
-        ``phi`` swings past upright to the side opposite ``phi0``), ``peak_voltage`` (V, the
-        largest ``|u|`` the controller asks for, saturation ignored; for a run that falls, up
-        to the fall: afterwards the demand of a linear law on a fallen pendulum means nothing),
-        ``saturation_time`` (s, time with ``|u_demand| > u_max``, up to the fall),
-        ``initial_voltage`` (V, ``|u_demand|`` at release: ``|Kp2 phi0|`` from rest),
-        ``saturation_start`` (s, the first time ``|u_demand| > u_max``; NaN if never),
-        ``arm_at_saturation`` (rad, ``|theta1|`` then; NaN if never) and ``fall_time`` (s, the
-        first time ``|phi|`` reaches ``pi/2`` or the state stops being finite; NaN if never).
-        For a run that falls, ``arm_peak`` too is taken up to the fall.
-    """
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(x, dtype=float)
-    u_demand = np.asarray(u_demand, dtype=float)
-    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
-    finite = bool(np.isfinite(x).all())
-    phi = wrap_angle(x[:, 1] - np.pi)
-    th1 = x[:, 0]
-    with np.errstate(invalid="ignore"):
-        # the fall: the first sample past the horizontal (or a diverged, non-finite state)
-        gone = ~np.isfinite(x).all(axis=1) | ~(np.abs(phi) < RECOVERY_TOL["fall"])
-        k_fall = int(np.argmax(gone)) if gone.any() else t.size
-        max_phi = float(np.nanmax(np.abs(phi))) if finite else math.inf
-        stabilized = bool(_recovered(x[-1:], np.array([max_phi]))[0])
-    if stabilized:
-        settling = max(_settling_time(t, th1, settle), _settling_time(t, phi, settle))
-        k = int(np.argmax(np.abs(th1)))
-        side = math.copysign(1.0, th1[k]) if th1[k] != 0 else 1.0
-        arm_over = float(max(0.0, np.max(-side * th1[k:])))
-        pend_over = float(max(0.0, np.max(-math.copysign(1.0, phi0) * phi)))
-        arm_peak = float(np.max(np.abs(th1)))
-    else:
-        settling = arm_over = pend_over = math.nan
-        before = th1[:max(k_fall, 1)]
-        arm_peak = float(np.max(np.abs(before))) if np.isfinite(before).all() else math.inf
-    # voltages up to the fall only (the demand on a fallen pendulum is meaningless)
-    u_live = u_demand[:max(k_fall, 1)]
-    finite_u = u_live[np.isfinite(u_live)]
-    with np.errstate(invalid="ignore"):
-        over = np.flatnonzero(np.abs(u_live) > u_max)
-    k_sat = int(over[0]) if over.size else None
-    return {
-        "stabilized": stabilized,
-        "settling_time": settling,
-        "arm_peak": arm_peak,
-        "arm_overshoot": arm_over,
-        "pendulum_overshoot": pend_over,
-        "peak_voltage": float(np.max(np.abs(finite_u))) if finite_u.size else math.nan,
-        "saturation_time": float(np.count_nonzero(np.abs(finite_u) > u_max)) * dt,
-        "initial_voltage": float(abs(u_demand[0])) if u_demand.size else math.nan,
-        "saturation_start": float(t[k_sat]) if k_sat is not None else math.nan,
-        "arm_at_saturation": float(abs(th1[k_sat])) if k_sat is not None else math.nan,
-        "fall_time": float(t[k_fall]) if k_fall < t.size else math.nan,
-    }
-
-
-#: Below this damping ratio a pole pair counts as lightly damped in :func:`saturation_cause`.
-LIGHT_DAMPING = 0.3
-#: An arm swing (rad) beyond which :func:`saturation_cause` calls a design too slow.
-ARM_SWING = 1.0
-
-
-def saturation_cause(run, poles, *, u_max: float) -> tuple[str, str]:
-    """Why a balancing run hit the voltage limit (or fell), as a kind and a sentence.
-
-    The voltage a linear law asks for is not monotone in the pole speed: from rest at a tilt
-    ``phi0`` it starts at ``|Kp2 phi0|``, which grows quickly with the poles' speed, but slow
-    poles let the pendulum and the arm drift far before the law catches them, and the demand
-    then grows again. The kinds, tested in this order:
-
-    - ``"fast"``: the demand at release ``initial_voltage`` already exceeds ``u_max``;
-    - ``"damping"``: a complex pair has a damping ratio below :data:`LIGHT_DAMPING` (its
-      oscillation grows into saturation);
-    - ``"slow"``: the arm has swung :data:`ARM_SWING` rad or more when the demand first exceeds
-      ``u_max`` (or, without saturation, before the fall);
-    - ``"tilt"``: none of these: the design is reasonable and the tilt too large for it.
-
-    Parameters
-    ----------
-    run : mapping
-        One row of :attr:`Evaluation.runs` (the fields of :func:`closed_loop_metrics`).
-    poles : array_like of complex
-        The closed-loop poles of the linear model, 1/s.
-    u_max : float
-        Saturation, V.
-
-    Returns
-    -------
-    kind : str
-        ``"fast"``, ``"damping"``, ``"slow"`` or ``"tilt"``.
-    sentence : str
-        What happened and what to change, for a message (no leading capital, no full stop).
-    """
-    poles = np.asarray(poles, dtype=complex)
-    u0 = float(run["initial_voltage"])
-    t_sat = float(run["saturation_start"])
-    if math.isnan(t_sat):
-        when, arm = "", float(run["arm_peak"])
-    else:
-        when, arm = f" at t = {t_sat:.2f} s", float(run["arm_at_saturation"])
-    if u0 > u_max:
-        return "fast", (f"the controller asks for {u0:.3g} V at release (|Kp2 phi0|), more "
-                        f"than the {u_max:g} V the amplifier gives, so the poles are too fast "
-                        "for this tilt: choose slower poles or expect a smaller recoverable "
-                        "tilt")
-    pairs = poles[poles.imag > 1e-9 * max(1.0, float(np.max(np.abs(poles))))]
-    zeta = damping_ratios(pairs) if pairs.size else np.zeros(0)
-    if zeta.size and float(zeta.min()) < LIGHT_DAMPING:
-        i = int(np.argmin(zeta))
-        return "damping", (f"the least-damped pair (zeta = {zeta[i]:.2f}, Re s = "
-                           f"{pairs[i].real:.2f} 1/s) swings up until the controller asks for "
-                           f"more than {u_max:g} V{when}, so that pair is too lightly damped: "
-                           "raise its damping ratio")
-    if arm >= ARM_SWING:
-        return "slow", (f"the arm swings {arm:.2f} rad before the controller catches the "
-                        f"pendulum and then asks for more than {u_max:g} V{when}, so the poles "
-                        "are too slow: move the slowest poles left")
-    return "tilt", (f"the controller asks for more than {u_max:g} V{when} (from "
-                    f"{u0:.3g} V at release), so the tilt is too large for these poles")
-
-
-@dataclass(frozen=True, eq=False)
-class Evaluation:
-    """Result of :func:`evaluate`.
-
-    Attributes
-    ----------
-    K : ndarray, shape (4,)
-        Voltage gains ``K_u`` for ``u = -K_u [theta1, phi, theta1_dot, phi_dot]``, V/rad, V s/rad.
-    gains : dict
-        The same as rig gains ``Kp1, Kp2`` (V/rad), ``Kd1, Kd2`` (V s/rad), handout eq. (17).
-    poles : ndarray of complex, shape (4,)
-        Closed-loop poles of the linearized model, ``eig(A - B_u K_u)`` (eq. (28)-(29)), 1/s.
-    damping : ndarray, shape (4,)
-        Damping ratio of each pole (dimensionless).
-    omega_n : ndarray, shape (4,)
-        Natural frequency of each pole, rad/s.
-    runs : pandas.DataFrame
-        One row per initial tilt (index ``tilt``, rad): the columns of
-        :func:`closed_loop_metrics`.
-    response : BatchResult
-        The nonlinear runs (one per tilt, every sample): states and applied voltage.
-    u_demand : ndarray, shape (n_tilts, m)
-        The controller's output before saturation, V.
-    warnings : tuple of str
-        Why the design may fail on the rig (saturation, bandwidth, instability); empty if none.
-    u_max, rate, bandwidth : float
-        The limits used: V, Hz, rad/s.
-    """
-
-    K: np.ndarray
-    gains: dict
-    poles: np.ndarray
-    damping: np.ndarray
-    omega_n: np.ndarray
-    runs: pd.DataFrame
-    response: BatchResult = field(repr=False)
-    u_demand: np.ndarray = field(repr=False)
-    warnings: tuple[str, ...]
-    u_max: float
-    rate: float
-    bandwidth: float
-
-    @property
-    def stable(self) -> bool:
-        """Whether every closed-loop pole of the linear model is in the open left half plane."""
-        return bool(np.all(self.poles.real < 0))
-
-    @property
-    def stabilizes(self) -> bool:
-        """Whether the nonlinear model recovers from every initial tilt evaluated."""
-        return bool(self.runs["stabilized"].all())
-
-
-def evaluate(
-    p: PendulumParams,
-    K,
-    *,
-    input: Literal["torque", "voltage"] | None = None,
-    tilts=(0.05, 0.1, 0.2),
-    t_final: float = 5.0,
-    rate: float = RIG_RATE,
-    u_max: float = RIG_U_MAX,
-    bandwidth: float = RIG_BANDWIDTH,
-    settle: float = 0.02,
-) -> Evaluation:
-    """Evaluate an upright design: linear poles, and nonlinear runs with the rig's limits.
-
-    The linear part is handout eq. (28)-(29): the poles of ``A - B K`` with A, B from
-    :func:`labkit.model.linearize` (voltage input, so the gain is the one typed into the rig).
-    The nonlinear part releases the point-mass model (eq. (8)-(11)) at rest from each tilt
-    ``phi0`` (``x0 = [0, pi + phi0, 0, 0]``) under the sampled controller (``rate``, zero-order
-    hold) with the amplifier's saturation ``u_max`` (:func:`labkit.simulate.simulate_batch`),
-    and measures each run with :func:`closed_loop_metrics`.
-
-    Warnings (the handout's limits, section 2.3: "if the roots of the characteristic
-    polynomial are too far in the left half plane, the motor will not be able to apply the input
-    torque"): a closed-loop pole in the right half plane; a run whose controller asks for more
-    than ``u_max`` (saturation: the linear design no longer holds), with its cause from
-    :func:`saturation_cause` (poles too fast, too slow, too lightly damped, or the tilt too
-    large); a pole faster than ``bandwidth`` (the rig's velocity estimate cannot follow it); a
-    run that does not recover, with the time it falls.
-
-    Parameters
-    ----------
-    p : PendulumParams
-        The model to evaluate on (identified parameters).
-    K : array_like, shape (1, 4) or (4,); or dict; or LinearFeedback
-        The gain for ``u = -K x``: an array in the units ``input`` names; a dict of rig gains
-        ``{Kp1, Kp2, Kd1, Kd2}`` (V/rad, V s/rad; as from :func:`rig_gains`); or a controller
-        from :func:`state_feedback`.
-    input : {"torque", "voltage"}, optional
-        Required for an array ``K``: ``"torque"`` for ``K_tau`` (N m/rad, designed with the
-        handout's B; divided by ``p.Km``), ``"voltage"`` for ``K_u`` (V/rad).
-    tilts : sequence of float, optional
-        Initial tilts ``phi0 = theta2 - pi``, rad, nonzero, ``|phi0| < pi/2`` (default 0.05,
-        0.1 and 0.2 rad: about 3, 6 and 11 degrees).
-    t_final : float, optional
-        Length of each run, s (default 5).
-    rate : float, optional
-        Controller sample rate, Hz (default :data:`RIG_RATE`).
-    u_max : float, optional
-        Saturation, V (default :data:`RIG_U_MAX`).
-    bandwidth : float, optional
-        Fastest pole magnitude the rig can follow, rad/s (default :data:`RIG_BANDWIDTH`).
-    settle : float, optional
-        Settling band, a fraction of each signal's largest excursion (default 0.02).
-
-    Returns
-    -------
-    Evaluation
-
-    Raises
-    ------
-    ValueError
-        Ambiguous or wrong gain units or shapes, bad tilts or limits.
-
-    Examples
-    --------
-    >>> from labkit import example_params
-    >>> from labkit.model import linearize
-    >>> p = example_params()
-    >>> A, B = linearize(p, "up")
-    >>> ev = evaluate(p, place(A, B, [-5, -5, -5, -5]), input="torque", tilts=[0.1])
-    >>> bool(ev.runs.loc[0.1, "stabilized"]), ev.warnings
-    (True, ())
-    """
-    fb = _feedback(p, K, input)
-    tilts = _tilts(tilts)
-    u_max = _positive("u_max", u_max, "V")
-    bandwidth = _positive("bandwidth", bandwidth, "rad/s")
-    rate = _positive("rate", rate, "Hz")
-    if not (isinstance(settle, float | int) and 0 < settle < 1):
-        raise ValueError(f"settle must be a fraction in (0, 1), got {settle!r}")
-    A, B = linearize(p, "up", input="voltage")
-    poles = closed_loop_poles(A, B, fb.K)
-    x0s = np.zeros((tilts.size, 4))
-    x0s[:, 1] = np.pi + tilts
-    res = _run(p, x0s, t_final, fb, rate, u_max)
-    with np.errstate(invalid="ignore", over="ignore"):
-        u_dem = -(fb.deviation(res.x) @ fb.K)
-    rows = [
-        closed_loop_metrics(res.t, res.x[i], u_dem[i], u_max=u_max, phi0=tilts[i], settle=settle)
-        for i in range(tilts.size)
-    ]
-    runs = pd.DataFrame(rows, index=pd.Index(tilts, name="tilt"))
-    notes = []
-    if np.any(poles.real >= 0):
-        notes.append(
-            "unstable design: closed-loop pole(s) "
-            + ", ".join(f"{s:.3g}" for s in poles[poles.real >= 0])
-            + " 1/s are not in the left half plane (eq. (29)); no tilt is recovered for long"
-        )
-    fastest = float(np.max(np.abs(poles)))
-    if fastest > bandwidth:
-        notes.append(
-            f"bandwidth: the fastest closed-loop pole has |s| = {fastest:.3g} rad/s, beyond the "
-            f"{bandwidth:.3g} rad/s the rig's loop can follow (its velocity filter); choose "
-            "slower poles (handout section 2.3)"
-        )
-    sat = runs[runs["peak_voltage"] > u_max]
-    if not sat.empty:
-        tilt = float(sat.index[0])
-        run = sat.iloc[0]
-        _, why = saturation_cause(run, poles, u_max=u_max)
-        notes.append(
-            f"saturation: from a tilt of {tilt:.3g} rad {why} (saturated for "
-            f"{run['saturation_time']:.3g} s, where the linear design does not hold)"
-        )
-    fell = runs[~runs["stabilized"].to_numpy(bool)]
-    if not fell.empty and not np.any(poles.real >= 0):
-        notes.append(
-            "not recovered on the nonlinear model from tilt(s) "
-            + ", ".join(
-                f"{float(v):.3g} rad" + ("" if math.isnan(r["fall_time"])
-                                         else f" (falls after {r['fall_time']:.2f} s)")
-                for v, r in fell.iterrows()
-            )
-        )
-    return Evaluation(
-        K=fb.K.copy(),
-        gains=dict(zip(GAIN_NAMES, (float(k) for k in fb.K), strict=True)),
-        poles=poles,
-        damping=damping_ratios(poles),
-        omega_n=natural_frequencies(poles),
-        runs=runs,
-        response=res,
-        u_demand=u_dem,
-        warnings=tuple(notes),
-        u_max=u_max,
-        rate=rate,
-        bandwidth=bandwidth,
-    )
-
-
-@dataclass(frozen=True, eq=False)
-class RegionOfAttraction:
-    """Result of :func:`region_of_attraction`.
-
-    Attributes
-    ----------
-    phi : ndarray, shape (a,)
-        Initial pendulum tilts ``theta2 - pi``, rad.
-    phi_dot : ndarray, shape (b,)
-        Initial pendulum rates, rad/s.
-    theta1 : ndarray, shape (c,)
-        Initial arm angles, rad.
-    recovered : ndarray of bool, shape (c, b, a)
-        ``recovered[k, j, i]``: the run from ``[theta1[k], pi + phi[i], 0, phi_dot[j]]``
-        balanced again (see :data:`RECOVERY_TOL`).
-    max_tilt : float
-        Largest tilt from rest (arm at 0) up to which every tilt is recovered, rad, from a
-        finer scan (resolution ``tilt_resolution``); the model is symmetric (``x -> -x``), so
-        the same holds for negative tilts. ``pi/2`` means "every tilt below the horizontal".
-    tilt_resolution : float
-        Step of that scan, rad.
-    t_final, rate, u_max : float
-        Run length (s), sample rate (Hz) and saturation (V) used.
-    """
-
-    phi: np.ndarray
-    phi_dot: np.ndarray
-    theta1: np.ndarray
-    recovered: np.ndarray
-    max_tilt: float
-    tilt_resolution: float
-    t_final: float
-    rate: float
-    u_max: float
-
-    @property
-    def fraction(self) -> float:
-        """Fraction of the grid's initial states that are recovered."""
-        return float(np.mean(self.recovered))
-
-
-def _grid(name: str, values, unit: str) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(values, dtype=float))
-    if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
-        raise ValueError(
-            f"{name} must be a non-empty 1-D sequence of finite values ({unit}), got {values!r}"
-        )
-    if arr.size > 1 and np.any(np.diff(arr) <= 0):
-        raise ValueError(f"{name} must be strictly increasing ({unit}), got {arr}")
-    return arr
-
-
-def region_of_attraction(
-    p: PendulumParams,
-    K,
-    *,
-    input: Literal["torque", "voltage"] | None = None,
-    phi=None,
-    phi_dot=None,
-    theta1=(0.0,),
-    t_final: float = 5.0,
-    rate: float = RIG_RATE,
-    u_max: float = RIG_U_MAX,
-    tilt_resolution: float = 0.005,
-) -> RegionOfAttraction:
-    """Which initial states the design balances on the nonlinear model with saturation.
-
-    Every initial state ``[theta1, pi + phi, 0, phi_dot]`` of the grid is run for ``t_final``
-    on the point-mass model (handout eq. (8)-(11)) under the sampled, saturated controller
-    (:func:`labkit.simulate.simulate_batch`) and marked recovered or not
-    (:data:`RECOVERY_TOL`). A finer scan of tilts from rest gives
-    :attr:`RegionOfAttraction.max_tilt`.
-    Linear analysis (eq. (28)) promises stability only near upright; this map shows how far
-    "near" reaches once the motor saturates and the model is nonlinear.
-
-    Parameters
-    ----------
-    p : PendulumParams
-    K : array_like, dict or LinearFeedback
-        The gain, as for :func:`evaluate`.
-    input : {"torque", "voltage"}, optional
-        Units of an array ``K``, as for :func:`evaluate`.
-    phi : array_like, optional
-        Initial tilts, rad, increasing (default 41 values over ``[-pi/2, pi/2]``).
-    phi_dot : array_like, optional
-        Initial pendulum rates, rad/s, increasing (default 31 values over
-        ``[-lambda, lambda]`` with ``lambda`` the unstable open-loop pole, eq. (25)).
-    theta1 : array_like, optional
-        Initial arm angles, rad (default ``(0,)``).
-    t_final, rate, u_max : float, optional
-        Run length (s, default 5), sample rate (Hz), saturation (V).
-    tilt_resolution : float, optional
-        Step of the tilt scan for ``max_tilt``, rad (default 0.005).
-
-    Returns
-    -------
-    RegionOfAttraction
-    """
-    fb = _feedback(p, K, input)
-    u_max = _positive("u_max", u_max, "V")
-    rate = _positive("rate", rate, "Hz")
-    res_tilt = _positive("tilt_resolution", tilt_resolution, "rad")
-    if phi is None:
-        phi = np.linspace(-math.pi / 2, math.pi / 2, 41)
-    if phi_dot is None:
-        A, _ = linearize(p, "up")
-        lam = float(np.max(np.linalg.eigvals(A).real))
-        phi_dot = np.linspace(-lam, lam, 31)
-    phi = _grid("phi", phi, "rad")
-    phi_dot = _grid("phi_dot", phi_dot, "rad/s")
-    theta1 = _grid("theta1", theta1, "rad")
-    T1, PD, PH = np.meshgrid(theta1, phi_dot, phi, indexing="ij")
-    x0s = np.column_stack([T1.ravel(), np.pi + PH.ravel(), np.zeros(T1.size), PD.ravel()])
-    every = max(1, round(rate / 100.0))  # 100 stored samples per second: the fall check
-    rec = _roa_runs(p, x0s, t_final, fb, rate, u_max, every)
-    tilts = np.arange(res_tilt, math.pi / 2, res_tilt)
-    scan = np.zeros((tilts.size, 4))
-    scan[:, 1] = np.pi + tilts
-    ok = _roa_runs(p, scan, t_final, fb, rate, u_max, every)
-    first_fail = np.flatnonzero(~ok)
-    max_tilt = float(tilts[first_fail[0] - 1]) if first_fail.size and first_fail[0] > 0 else (
-        0.0 if first_fail.size else math.pi / 2
-    )
-    return RegionOfAttraction(
-        phi=phi, phi_dot=phi_dot, theta1=theta1, recovered=rec.reshape(T1.shape),
-        max_tilt=max_tilt, tilt_resolution=res_tilt, t_final=float(t_final), rate=rate,
-        u_max=u_max,
-    )
-
-
-def _roa_runs(p, x0s, t_final, fb, rate, u_max, every) -> np.ndarray:
-    res = _run(p, x0s, t_final, fb, rate, u_max, every=every)
-    with np.errstate(invalid="ignore"):
-        phi = np.abs(wrap_angle(res.x[:, :, 1] - np.pi))
-        max_phi = np.where(np.isfinite(phi).all(axis=1), np.max(phi, axis=1), np.inf)
-    return _recovered(res.final, max_phi)
-
-
-@dataclass(frozen=True, eq=False)
-class Robustness:
-    """Result of :func:`robustness`.
-
-    Attributes
-    ----------
-    names : tuple of str
-        The uncertain parameters (fields of :class:`~labkit.params.PendulumParams`).
-    draws : pandas.DataFrame
-        One row per draw, one column per uncertain parameter (SI units).
-    nominal_poles : ndarray of complex, shape (4,)
-        Closed-loop poles with the nominal parameters, 1/s.
-    poles : ndarray of complex, shape (n, 4)
-        Closed-loop poles of each draw, 1/s, column ``j`` matched to ``nominal_poles[j]``.
-    stable : ndarray of bool, shape (n,)
-        Every pole of the draw in the open left half plane.
-    recovered : ndarray of bool, shape (n,) or None
-        The nonlinear model of the draw recovered from ``tilt`` (None without a tilt).
-    spread : pandas.DataFrame
-        Per nominal pole: ``nominal_real``, ``nominal_imag``, ``real_mean``, ``real_std``,
-        ``real_p05``, ``real_p95``, ``imag_std`` (1/s).
-    tilt : float or None
-        Initial tilt of the nonlinear runs, rad.
-    clipped : int
-        Draws whose damping came out negative and was set to 0.
-    seed : int
-    """
-
-    names: tuple[str, ...]
-    draws: pd.DataFrame
-    nominal_poles: np.ndarray
-    poles: np.ndarray = field(repr=False)
-    stable: np.ndarray = field(repr=False)
-    recovered: np.ndarray | None = field(repr=False)
-    spread: pd.DataFrame
-    tilt: float | None
-    clipped: int
-    seed: int
-
-    @property
-    def fraction_stable(self) -> float:
-        """Fraction of draws whose linear closed loop is stable."""
-        return float(np.mean(self.stable))
-
-    @property
-    def fraction_recovered(self) -> float | None:
-        """Fraction of draws whose nonlinear model recovers from ``tilt`` (None without)."""
-        return None if self.recovered is None else float(np.mean(self.recovered))
-
-    @property
-    def worst_real(self) -> float:
-        """Largest real part of any pole over all draws, 1/s (the least stable draw)."""
-        return float(np.max(self.poles.real))
-
-
-def _uncertainty(p: PendulumParams, uncertainty) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-    """(names, mean, covariance) from a dict of ufloats / standard deviations or (names, cov)."""
-    from uncertainties import UFloat, covariance_matrix
-
-    if isinstance(uncertainty, Mapping):
-        names = tuple(uncertainty)
-        values = list(uncertainty.values())
-        if names and any(isinstance(v, UFloat) for v in values):
-            # with ufloats, a plain number is a value without uncertainty (uncertainties
-            # returns one for ufloat(x, 0), e.g. g)
-            k = len(values)
-            try:
-                mean = np.array([getattr(v, "nominal_value", v) for v in values], dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"uncertainty values must be ufloats or numbers, got {uncertainty!r}"
-                ) from None
-            idx = [i for i, v in enumerate(values) if isinstance(v, UFloat)]
-            cov = np.zeros((k, k))
-            cov[np.ix_(idx, idx)] = np.array(
-                covariance_matrix([values[i] for i in idx]), dtype=float
-            )
-        elif all(
-            isinstance(v, int | float | np.floating) and not isinstance(v, bool) for v in values
-        ):
-            mean = np.array([getattr(p, n, math.nan) for n in names], dtype=float)
-            cov = np.diag(np.asarray(values, dtype=float) ** 2)
-        else:
-            raise ValueError(
-                "uncertainty must map parameter names to ufloats (e.g. identify_arm(...).m1, "
-                "their correlations are used) or all to standard deviations in SI units, got "
-                f"{uncertainty!r}"
-            )
-    elif isinstance(uncertainty, Sequence) and len(uncertainty) == 2:
-        names = tuple(uncertainty[0]) if not isinstance(uncertainty[0], str) else ()
-        cov = np.asarray(uncertainty[1], dtype=float)
-        mean = np.array([getattr(p, n, math.nan) for n in names], dtype=float)
-    else:
-        raise ValueError(
-            "uncertainty must be a dict {name: ufloat}, a dict {name: standard deviation} or a "
-            f"pair (names, covariance matrix), got {uncertainty!r}"
-        )
-    unknown = [n for n in names if n not in FIELDS]
-    if not names or unknown:
-        raise ValueError(
-            f"uncertain parameter names must be fields of PendulumParams ({', '.join(FIELDS)}); "
-            f"got {list(names)}" + (f", unknown {unknown}" if unknown else "")
-        )
-    if len(set(names)) != len(names):
-        raise ValueError(f"uncertain parameter names must be distinct, got {list(names)}")
-    k = len(names)
-    if cov.shape != (k, k) or not np.all(np.isfinite(cov)):
-        raise ValueError(
-            f"the covariance must be a finite ({k}, {k}) matrix for {list(names)}, got shape "
-            f"{cov.shape}"
-        )
-    scale = max(float(np.max(np.abs(cov))), np.finfo(float).tiny)
-    if np.max(np.abs(cov - cov.T)) > 1e-9 * scale:
-        raise ValueError(f"the covariance must be symmetric, got\n{cov}")
-    if np.min(np.linalg.eigvalsh(0.5 * (cov + cov.T))) < -1e-9 * scale:
-        raise ValueError(f"the covariance must be positive semidefinite, got\n{cov}")
-    return names, mean, 0.5 * (cov + cov.T)
-
-
-def robustness(
-    p: PendulumParams,
-    K,
-    uncertainty,
-    *,
-    input: Literal["torque", "voltage"] | None = None,
-    n: int = 1000,
-    seed: int = 0,
-    tilt: float | None = 0.1,
-    t_final: float = 5.0,
-    rate: float = RIG_RATE,
-    u_max: float = RIG_U_MAX,
-) -> Robustness:
-    """Monte Carlo of a fixed design over the uncertainty of the identified parameters.
-
-    The rig gains stay what was typed in (``K_u`` in V/rad: a torque gain is converted with the
-    nominal ``p.Km`` once), while the plant's parameters are drawn from a normal distribution
-    with the identification's covariance. For each draw: the closed-loop poles of the linear
-    model (handout eq. (28)-(29), voltage input so the drawn ``Km`` counts), and, if ``tilt`` is
-    given, whether the nonlinear model with saturation recovers from that tilt.
-
-    Parameters
-    ----------
-    p : PendulumParams
-        Nominal parameters; the fields not named in ``uncertainty`` stay at these values.
-    K : array_like, dict or LinearFeedback
-        The gain, as for :func:`evaluate`.
-    uncertainty : dict or tuple
-        - ``{name: ufloat}``, e.g. ``{"m1": arm.m1, "b1": arm.b1, "Km": arm.Km}`` from
-          :func:`labkit.fitting.identify_arm` (or ``labkit.datasets.load_identified().ufloats()``):
-          the draws are centred on the ufloats' nominal values with their covariance
-          (correlations included, from ``uncertainties.covariance_matrix``); a plain number
-          among ufloats is a value without uncertainty;
-        - ``{name: standard deviation}`` (SI units): independent, centred on ``p``;
-        - ``(names, covariance)``: centred on ``p``, covariance in SI units squared.
-    input : {"torque", "voltage"}, optional
-        Units of an array ``K``, as for :func:`evaluate`.
-    n : int, optional
-        Number of draws (default 1000).
-    seed : int, optional
-        Seed of ``numpy.random.default_rng`` (default 0): the same seed gives the same draws.
-    tilt : float or None, optional
-        Initial tilt for the nonlinear runs, rad (default 0.1); None for the linear part only.
-    t_final, rate, u_max : float, optional
-        As for :func:`evaluate`.
-
-    Returns
-    -------
-    Robustness
-
-    Raises
-    ------
-    ValueError
-        Unknown parameter names, a covariance of the wrong shape or not positive semidefinite,
-        a distribution that keeps drawing non-positive masses, lengths or ``Km``.
-    """
-    from .simulate import simulate
-
-    fb = _feedback(p, K, input)
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise ValueError(f"n (number of draws) must be an int >= 1, got {n!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed must be an int, got {seed!r}")
-    if tilt is not None:
-        tilt = float(_tilts([tilt])[0])
-    names, mean, cov = _uncertainty(p, uncertainty)
-    rng = np.random.default_rng(seed)
-    draws = rng.multivariate_normal(mean, cov, size=int(n), method="eigh")
-    damp = [i for i, name in enumerate(names) if name in ("b1", "b2")]
-    positive = [i for i, name in enumerate(names) if name not in ("b1", "b2")]
-    for _ in range(20):  # redraw the few non-physical draws (a normal has unbounded tails)
-        bad = np.any(draws[:, positive] <= 0, axis=1) if positive else np.zeros(n, bool)
-        if not bad.any():
-            break
-        draws[bad] = rng.multivariate_normal(mean, cov, size=int(bad.sum()), method="eigh")
-    else:
-        raise ValueError(
-            f"the distribution of {list(names)} keeps drawing non-positive masses, lengths or Km "
-            f"(mean {mean}, standard deviations {np.sqrt(np.diag(cov))}): the uncertainty is "
-            "too large for a normal model"
-        )
-    clipped = int(np.count_nonzero(np.any(draws[:, damp] < 0, axis=1))) if damp else 0
-    if damp:
-        draws[:, damp] = np.maximum(draws[:, damp], 0.0)
-    A0, B0 = linearize(p, "up", input="voltage")
-    nominal = closed_loop_poles(A0, B0, fb.K)
-    poles = np.empty((n, 4), dtype=complex)
-    recovered = np.empty(n, dtype=bool) if tilt is not None else None
-    x0 = np.array([0.0, np.pi + (tilt or 0.0), 0.0, 0.0])
-    base = p.to_dict()
-    for i in range(n):
-        pi = PendulumParams(**(base | dict(zip(names, (float(v) for v in draws[i]), strict=True))))
-        A, B = linearize(pi, "up", input="voltage")
-        got = np.linalg.eigvals(A - B @ fb.K[None, :])
-        rows, cols = linear_sum_assignment(np.abs(nominal[:, None] - got[None, :]))
-        poles[i] = got[cols[np.argsort(rows)]]
-        if recovered is not None:
-            try:
-                df = simulate(pi, x0, t_final, fb, rate=rate, u_max=u_max)
-            except ValueError:  # diverged: not recovered
-                recovered[i] = False
-                continue
-            x = df[["theta1", "theta2", "theta1_dot", "theta2_dot"]].to_numpy()
-            phi = np.abs(fb.deviation(x)[:, 1])
-            recovered[i] = bool(_recovered(x[-1:], np.array([phi.max()]))[0])
-    stable = np.all(poles.real < 0, axis=1)
-    spread = pd.DataFrame(
-        {
-            "nominal_real": nominal.real,
-            "nominal_imag": nominal.imag,
-            "real_mean": poles.real.mean(axis=0),
-            "real_std": poles.real.std(axis=0, ddof=1) if n > 1 else np.zeros(4),
-            "real_p05": np.percentile(poles.real, 5, axis=0),
-            "real_p95": np.percentile(poles.real, 95, axis=0),
-            "imag_std": poles.imag.std(axis=0, ddof=1) if n > 1 else np.zeros(4),
-        },
-        index=pd.RangeIndex(4, name="pole"),
-    )
-    return Robustness(
-        names=names,
-        draws=pd.DataFrame(draws, columns=list(names)),
-        nominal_poles=nominal,
-        poles=poles,
-        stable=stable,
-        recovered=recovered,
-        spread=spread,
-        tilt=tilt,
-        clipped=clipped,
-        seed=int(seed),
-    )
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MOVED))

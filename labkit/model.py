@@ -22,6 +22,8 @@ import numpy as np
 from .params import PendulumParams
 
 __all__ = [
+    "STATE_NAMES",
+    "STATE_UNITS",
     "mass_matrix",
     "coriolis_matrix",
     "n_vector",
@@ -31,7 +33,14 @@ __all__ = [
     "linearize",
     "open_loop_poles",
     "wrap_angle",
+    "arm_inertia",
+    "arm_oscillator",
 ]
+
+#: Names of the state components, in the order of ``x`` (the recording format's columns).
+STATE_NAMES: tuple[str, ...] = ("theta1", "theta2", "theta1_dot", "theta2_dot")
+#: Their SI units.
+STATE_UNITS: tuple[str, ...] = ("rad", "rad", "rad/s", "rad/s")
 
 About = Literal["up", "down"]
 Input = Literal["torque", "voltage"]

@@ -587,7 +587,7 @@ def test_evaluate_refuses_ambiguous_gains(K_moderate, params):
         design.evaluate(params, design.rig_gains(K_moderate, params.Km), input="voltage")
     with pytest.raises(ValueError, match="below pi/2"):
         design.evaluate(params, K_moderate, input="torque", tilts=[2.0])
-    with pytest.raises(ValueError, match="upright"):
+    with pytest.raises(ValueError, match="state feedback about .up."):
         design.evaluate(params, LinearFeedback([1.0, 2.0, 3.0, 4.0], about="down"))
 
 
