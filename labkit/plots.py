@@ -2,11 +2,13 @@
 
 Every function draws on Matplotlib axes it is given (``ax`` or a sequence of axes) and returns
 the artists it made, so a caller can update them in place (the slider explorer in
-:mod:`labkit.widgets` does) or restyle them. Nothing here computes a result: the numbers come
-from :mod:`labkit.fitting`, :mod:`labkit.design` and :mod:`labkit.simulate`, and a figure only
-shows them. Nothing here calls ``pyplot``: build figures with ``matplotlib.figure.Figure`` or
-``plt.subplots`` in the notebook, so one module never changes another's backend
-(docs/sources.md).
+:mod:`labkit.widgets` does) or restyle them. One job: show results. Nothing here computes one:
+the numbers come from :mod:`labkit.fitting`, :mod:`labkit.design`, :mod:`labkit.closedloop`,
+:mod:`labkit.verify` and :mod:`labkit.simulate`, and a figure only shows them; the design
+figures read which state is the arm and which the pendulum from the result's system
+(:class:`labkit.systems.System`). Nothing here calls ``pyplot``: build figures with
+``matplotlib.figure.Figure`` or ``plt.subplots`` in the notebook, so one module never changes
+another's backend (docs/sources.md).
 
 Units on every axis label: rad, rad/s, s, V, 1/s.
 """
@@ -166,7 +168,10 @@ def response_legend(axes, **legend_kw):
 
 
 def evaluation_response(axes, evaluation, *, demand=False):
-    """Every run of a :class:`labkit.design.Evaluation` (one per initial tilt).
+    """Every run of a :class:`labkit.closedloop.Evaluation` (one per initial tilt).
+
+    The arm and the tilted angle are the evaluated system's (``system.arm``, ``system.tilt``;
+    theta1 and phi = theta2 - pi for the single pendulum).
 
     A run that falls (``fall_time`` in :attr:`~labkit.design.Evaluation.runs`) is drawn up to
     the fall only, with a dotted vertical line there: afterwards the arm runs off by hundreds
@@ -187,9 +192,9 @@ def evaluation_response(axes, evaluation, *, demand=False):
     """
     import numpy as np
 
-    from .model import wrap_angle
-
     res = evaluation.response
+    system = evaluation.system  # which state is the arm and which is tilted
+    dev = evaluation.deviation()
     out = []
     for i, (tilt, run) in enumerate(evaluation.runs.iterrows()):
         fall = run.get("fall_time", np.nan)
@@ -197,10 +202,11 @@ def evaluation_response(axes, evaluation, *, demand=False):
         label = f"phi0 = {tilt:.3g} rad"
         if not np.isnan(fall):
             label += f", falls at {fall:.2f} s"
-        phi = wrap_angle(res.x[i, :, 1] - np.pi)
+        phi = dev[i, :, system.tilt]
+        arm = dev[i, :, system.arm] if system.arm is not None else np.full(res.t.shape, np.nan)
         u = evaluation.u_demand[i] if demand else res.u[i]
         lines = closed_loop_response(
-            axes, res.t[keep], res.x[i, keep, 0], phi[keep], u[keep],
+            axes, res.t[keep], arm[keep], phi[keep], u[keep],
             u_max=evaluation.u_max if i == 0 else None, label=label, color=f"C{i}",
         )
         if not np.isnan(fall):

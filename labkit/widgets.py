@@ -17,6 +17,11 @@ Layout of the code
 - :class:`Explorer` holds the widgets and the figure and only wires them to those functions.
   A test (or a notebook cell) sets slider values and reads :attr:`Explorer.result`.
 
+The explorer takes a :class:`labkit.systems.System` (default the single pendulum): one pair of
+pole sliders per coordinate (``zeta1, omega1, ...``), one gain slider per ``gain_names``, the
+tilt on ``system.tilt``, the design about ``system.balance``. The "run on the rig" button
+drives the lab's rig, so it is there for the single pendulum only.
+
 Display (JupyterLab and nbval)
 ------------------------------
 The figure is a persistent ipympl canvas (``ipympl.backend_nbagg.Canvas``) made for this figure
@@ -46,13 +51,15 @@ from typing import Any
 
 import numpy as np
 
-from . import design, plots
-from .model import linearize, open_loop_poles, wrap_angle
+from . import closedloop, design, plots
 from .params import PendulumParams
 from .report import fmt, fmt_poles
+from .systems import System
+from .systems.single import SINGLE
 
 __all__ = [
     "POLE_SLIDERS",
+    "pole_sliders",
     "ExplorerSettings",
     "ExplorerResult",
     "default_values",
@@ -63,11 +70,17 @@ __all__ = [
     "explorer",
 ]
 
-#: Pole-mode sliders: damping ratios (dimensionless) and natural frequencies (rad/s) of the two
-#: closed-loop pole pairs, ``s^2 + 2 zeta omega_n s + omega_n^2`` each.
-POLE_SLIDERS = ("zeta1", "omega1", "zeta2", "omega2")
-_GAIN_LABELS = {"Kp1": "Kp1 (V/rad)", "Kp2": "Kp2 (V/rad)", "Kd1": "Kd1 (V s/rad)",
-                "Kd2": "Kd2 (V s/rad)"}
+def pole_sliders(system: System = SINGLE) -> tuple[str, ...]:
+    """Names of the pole-mode sliders of ``system``: ``zeta_i, omega_i`` for each of its
+    ``n/2`` closed-loop pole pairs ``s^2 + 2 zeta_i omega_i s + omega_i^2``."""
+    return tuple(f"{k}{i}" for i in range(1, system.n_coordinates + 1)
+                 for k in ("zeta", "omega"))
+
+
+#: Pole-mode sliders of the single pendulum: damping ratios (dimensionless) and natural
+#: frequencies (rad/s) of the two closed-loop pole pairs, ``s^2 + 2 zeta omega_n s +
+#: omega_n^2`` each.
+POLE_SLIDERS = pole_sliders(SINGLE)
 _LADDER = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0)
 
 
@@ -89,6 +102,8 @@ class ExplorerSettings:
         :func:`labkit.design.evaluate`.
     rig_url : str
         The rig the button runs the design on (:func:`labkit.rig.open_rig`).
+    system : labkit.systems.System
+        The system designed for (default the single pendulum).
     """
 
     p: PendulumParams
@@ -97,6 +112,7 @@ class ExplorerSettings:
     u_max: float = design.RIG_U_MAX
     bandwidth: float = design.RIG_BANDWIDTH
     rig_url: str = "sim://"
+    system: System = SINGLE
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,7 +133,7 @@ class ExplorerResult:
 
     values: dict
     requested: np.ndarray | None
-    evaluation: design.Evaluation | None = field(repr=False)
+    evaluation: closedloop.Evaluation | None = field(repr=False)
     error: str | None = None
 
     @property
@@ -132,28 +148,37 @@ class ExplorerResult:
 
 
 def default_values(p: PendulumParams, *, zeta=(0.7, 0.9), omega=(6.0, 12.0),
-                   tilt_deg: float = 5.0) -> dict[str, Any]:
+                   tilt_deg: float = 5.0, system: System = SINGLE) -> dict[str, Any]:
     """Starting slider values: a pole-placement design and its rig gains.
 
     Parameters
     ----------
-    p : PendulumParams
-    zeta, omega : pair of float, optional
-        Damping ratios and natural frequencies (rad/s) of the two pole pairs.
+    p : PendulumParams (or the system's ``params_type``)
+    zeta, omega : sequence of float, optional
+        Damping ratios and natural frequencies (rad/s) of the pole pairs, one per coordinate
+        of the system (two for the single pendulum).
     tilt_deg : float, optional
         Initial tilt, degrees.
+    system : labkit.systems.System, optional
+        The system (default the single pendulum).
 
     Returns
     -------
     dict
-        ``mode`` ("poles"), ``tilt_deg``, ``zeta1, omega1, zeta2, omega2``, ``Kp1 .. Kd2``.
+        ``mode`` ("poles"), ``tilt_deg``, ``zeta1, omega1, zeta2, omega2``, ``Kp1 .. Kd2``
+        (:func:`pole_sliders` and the system's ``gain_names``).
     """
-    A, B = linearize(p, "up", input="voltage")
+    pairs = system.n_coordinates
+    if len(zeta) != pairs or len(omega) != pairs:
+        raise ValueError(f"the {system.name} has {system.n_states} states: give {pairs} "
+                         f"damping ratios and {pairs} natural frequencies (rad/s), got "
+                         f"zeta={tuple(zeta)!r}, omega={tuple(omega)!r}")
+    A, B = system.linearize(p, system.balance, input="voltage")
     K = design.place(A, B, design.poles_from_specs(zeta, omega))[0]
     values: dict[str, Any] = {"mode": "poles", "tilt_deg": float(tilt_deg)}
-    values |= {"zeta1": float(zeta[0]), "omega1": float(omega[0]), "zeta2": float(zeta[1]),
-               "omega2": float(omega[1])}
-    values |= {name: float(k) for name, k in zip(design.GAIN_NAMES, K, strict=True)}
+    for i in range(pairs):
+        values |= {f"zeta{i + 1}": float(zeta[i]), f"omega{i + 1}": float(omega[i])}
+    values |= {name: float(k) for name, k in zip(system.gain_names, K, strict=True)}
     return values
 
 
@@ -183,21 +208,23 @@ def explorer_update(settings: ExplorerSettings, values: Mapping[str, Any]) -> Ex
     if mode not in ("poles", "gains"):
         raise ValueError(f"values['mode'] must be 'poles' or 'gains', got {mode!r}")
     p = settings.p
+    system = settings.system
     requested = None
     if mode == "poles":
-        requested = design.poles_from_specs([values["zeta1"], values["zeta2"]],
-                                            [values["omega1"], values["omega2"]])
-        A, B = linearize(p, "up", input="voltage")
+        pairs = range(1, system.n_coordinates + 1)
+        requested = design.poles_from_specs([values[f"zeta{i}"] for i in pairs],
+                                            [values[f"omega{i}"] for i in pairs])
+        A, B = system.linearize(p, system.balance, input="voltage")
         try:
             K = design.place(A, B, requested)[0]
         except design.PlacementError as exc:
             return ExplorerResult(values, requested, None, str(exc))
-        gains = dict(zip(design.GAIN_NAMES, (float(k) for k in K), strict=True))
+        gains = dict(zip(system.gain_names, (float(k) for k in K), strict=True))
     else:
-        gains = {name: float(values[name]) for name in design.GAIN_NAMES}
-    ev = design.evaluate(
+        gains = {name: float(values[name]) for name in system.gain_names}
+    ev = closedloop.evaluate(
         p, gains, tilts=[math.radians(values["tilt_deg"])], t_final=settings.t_final,
-        rate=settings.rate, u_max=settings.u_max, bandwidth=settings.bandwidth,
+        rate=settings.rate, u_max=settings.u_max, bandwidth=settings.bandwidth, system=system,
     )
     return ExplorerResult(values, requested, ev)
 
@@ -316,6 +343,8 @@ def _snap(need: float, present: float) -> float:
 
 def _wrap(a):
     """``a`` wrapped to (-pi, pi], rad, as an array (:func:`labkit.model.wrap_angle`)."""
+    from .model import wrap_angle
+
     return np.asarray(wrap_angle(a))
 
 
@@ -390,7 +419,8 @@ class Explorer:
     ----------
     settings : ExplorerSettings
     sliders : dict of str to ipywidgets.FloatSlider
-        ``zeta1, omega1, zeta2, omega2`` (pole mode), ``Kp1 .. Kd2`` (gain mode), ``tilt_deg``.
+        ``zeta1, omega1, zeta2, omega2`` (pole mode, :func:`pole_sliders`), ``Kp1 .. Kd2``
+        (gain mode, the system's ``gain_names``), ``tilt_deg``.
     mode : ipywidgets.ToggleButtons
         ``"poles"`` or ``"gains"``: which sliders drive the design.
     button : ipywidgets.Button
@@ -424,21 +454,23 @@ class Explorer:
                     "pair is two real poles, -omega_n (zeta -+ sqrt(zeta^2 - 1))")
         omega_tip = ("natural frequency of the pair, rad/s; with zeta > 1 the faster real pole "
                      "is at -omega_n (zeta + sqrt(zeta^2 - 1)), beyond omega_n")
-        self.sliders = {
-            "zeta1": w.FloatSlider(values["zeta1"], min=0.1, max=2.0, step=0.05,
-                                   description="zeta1", tooltip=zeta_tip, **slider),
-            "omega1": w.FloatSlider(values["omega1"], min=1.0, max=60.0, step=0.5,
-                                    description="omega1 (rad/s)", tooltip=omega_tip, **slider),
-            "zeta2": w.FloatSlider(values["zeta2"], min=0.1, max=2.0, step=0.05,
-                                   description="zeta2", tooltip=zeta_tip, **slider),
-            "omega2": w.FloatSlider(values["omega2"], min=1.0, max=60.0, step=0.5,
-                                    description="omega2 (rad/s)", tooltip=omega_tip, **slider),
-        }
-        for name in design.GAIN_NAMES:
+        system = settings.system
+        self._pole_names = pole_sliders(system)
+        self._gain_names = system.gain_names
+        self.sliders = {}
+        for i in range(1, system.n_coordinates + 1):
+            self.sliders[f"zeta{i}"] = w.FloatSlider(
+                values[f"zeta{i}"], min=0.1, max=2.0, step=0.05, description=f"zeta{i}",
+                tooltip=zeta_tip, **slider)
+            self.sliders[f"omega{i}"] = w.FloatSlider(
+                values[f"omega{i}"], min=1.0, max=60.0, step=0.5,
+                description=f"omega{i} (rad/s)", tooltip=omega_tip, **slider)
+        units = design._gain_units(system)
+        for name in self._gain_names:
             k = float(values[name])
             span = _gain_span(k)
             self.sliders[name] = w.FloatSlider(
-                k, min=-span, max=span, step=span / 400, description=_GAIN_LABELS[name],
+                k, min=-span, max=span, step=span / 400, description=f"{name} ({units[name]})",
                 **(slider | {"readout_format": ".3f"}))
         # degrees on the slider (0.05 deg steps: 5.75 deg is 0.1004 rad); the readout in rad
         self.sliders["tilt_deg"] = w.FloatSlider(
@@ -450,7 +482,8 @@ class Explorer:
                                               "sliders Kp1..Kd2 are the design"],
                                     style={"button_width": "7.5em"})
         self.button = w.Button(description="run on the rig", icon="play",
-                               tooltip=f"capture {settings.t_final:g} s on {settings.rig_url}")
+                               tooltip=f"capture {settings.t_final:g} s on {settings.rig_url}",
+                               disabled=system is not SINGLE)  # the lab's rig is the single
         self.readout = w.HTML()
 
         self.figure = Figure(figsize=(9.6, 5.0), dpi=80)
@@ -459,8 +492,8 @@ class Explorer:
             s.observe(self._on_change, names="value")
         self.mode.observe(self._on_change, names="value")
         self.button.on_click(self.run_on_rig)
-        poles_box = w.VBox([self.sliders[n] for n in POLE_SLIDERS])
-        gains_box = w.VBox([self.sliders[n] for n in design.GAIN_NAMES])
+        poles_box = w.VBox([self.sliders[n] for n in self._pole_names])
+        gains_box = w.VBox([self.sliders[n] for n in self._gain_names])
         controls = w.HBox([poles_box, gains_box,
                            w.VBox([self.sliders["tilt_deg"], self.mode, self.button])])
         figure_widget = self.figure.canvas if canvas == "ipympl" else w.HTML()
@@ -476,7 +509,10 @@ class Explorer:
                               bottom=0.11, top=0.93, wspace=0.3)
         self._pole_ax = fig.add_subplot(gs[0])
         self._axes = plots.response_axes(fig, left=gs[1])
-        ol = open_loop_poles(self.settings.p)
+        system = self.settings.system
+        A, _ = system.linearize(self.settings.p, system.balance, input="torque")
+        ol = np.linalg.eigvals(A)  # open-loop poles, handout eq. (24)
+        ol = ol[np.lexsort((ol.imag, ol.real))]
         self._open_loop = ol
         art = plots.pole_map(self._pole_ax, [], open_loop=ol,
                              bandwidth=self.settings.bandwidth, label="closed loop")
@@ -593,9 +629,9 @@ class Explorer:
         result = explorer_update(self.settings, values)
         self.result = result
         pole_mode = values["mode"] == "poles"
-        for name in POLE_SLIDERS:
+        for name in self._pole_names:
             self.sliders[name].disabled = not pole_mode
-        for name in design.GAIN_NAMES:
+        for name in self._gain_names:
             self.sliders[name].disabled = pole_mode
         if pole_mode and result.gains is not None:
             self._sync_gains(result.gains)
@@ -610,9 +646,11 @@ class Explorer:
             res = ev.response
             fall = ev.runs["fall_time"].iloc[0]  # a fallen run is drawn up to the fall only
             k = res.t.size if math.isnan(fall) else int(np.searchsorted(res.t, fall)) + 1
-            t, x = res.t[:k], res.x[0, :k]
-            self._model["arm"].set_data(t, x[:, 0])
-            self._model["pendulum"].set_data(t, _wrap(x[:, 1] - np.pi))
+            t, dev = res.t[:k], ev.deviation()[0, :k]
+            system = ev.system
+            arm = dev[:, system.arm] if system.arm is not None else np.full(t.shape, np.nan)
+            self._model["arm"].set_data(t, arm)
+            self._model["pendulum"].set_data(t, dev[:, system.tilt])
             self._model["voltage"].set_data(t, res.u[0, :k])
             self._poles_line.set_data(ev.poles.real, ev.poles.imag)
         else:
@@ -641,7 +679,7 @@ class Explorer:
         mode widened the ranges, which would leave the slow design's gains a few steps)."""
         self._syncing = True
         try:
-            for name in design.GAIN_NAMES:
+            for name in self._gain_names:
                 s = self.sliders[name]
                 span = _gain_span(float(s.value))
                 if span < s.max:  # shrinking: min first keeps min <= max at every step
@@ -663,6 +701,11 @@ class Explorer:
         result = self.result
         if result.gains is None:
             self.readout.value = readout_html(result, measured_note="no design to run")
+            return None
+        if self.settings.system is not SINGLE:
+            self.readout.value = readout_html(
+                result, measured_note=f"the lab's rig is the single pendulum, not the "
+                f"{self.settings.system.name}")
             return None
         try:
             rec = run_on_rig(self.settings.rig_url, result.gains, result.tilt,
@@ -690,7 +733,8 @@ class Explorer:
 def explorer(p: PendulumParams, *, rig_url: str = "sim://", zeta=(0.7, 0.9),
              omega=(6.0, 12.0), tilt_deg: float = 5.0, t_final: float = 5.0,
              rate: float = design.RIG_RATE, u_max: float = design.RIG_U_MAX,
-             bandwidth: float = design.RIG_BANDWIDTH, canvas: str = "ipympl") -> Explorer:
+             bandwidth: float = design.RIG_BANDWIDTH, canvas: str = "ipympl",
+             system: System = SINGLE) -> Explorer:
     """The pole/gain explorer for the parameters ``p`` (display the result in a cell).
 
     Parameters
@@ -711,6 +755,9 @@ def explorer(p: PendulumParams, *, rig_url: str = "sim://", zeta=(0.7, 0.9),
     canvas : {"ipympl", "agg"}, optional
         ``"ipympl"`` in notebooks (default), ``"agg"`` headless (no widget display of the
         figure; tests and benchmarks).
+    system : labkit.systems.System, optional
+        The system to design for (default the single pendulum); ``zeta`` and ``omega`` then
+        need one entry per coordinate.
 
     Returns
     -------
@@ -725,6 +772,6 @@ def explorer(p: PendulumParams, *, rig_url: str = "sim://", zeta=(0.7, 0.9),
     14.0
     """
     settings = ExplorerSettings(p=p, t_final=t_final, rate=rate, u_max=u_max,
-                                bandwidth=bandwidth, rig_url=rig_url)
-    values = default_values(p, zeta=zeta, omega=omega, tilt_deg=tilt_deg)
+                                bandwidth=bandwidth, rig_url=rig_url, system=system)
+    values = default_values(p, zeta=zeta, omega=omega, tilt_deg=tilt_deg, system=system)
     return Explorer(settings, values, canvas=canvas)
