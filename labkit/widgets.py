@@ -348,6 +348,14 @@ def _wrap(a):
     return np.asarray(wrap_angle(a))
 
 
+def _peak(y) -> float:
+    """Largest ``|y|`` over the finite values of a line's data, 0 if there are none (a system
+    without an arm draws no arm line)."""
+    y = np.abs(np.asarray(y, dtype=float))
+    y = y[np.isfinite(y)]
+    return float(y.max()) if y.size else 0.0
+
+
 def _gain_span(k: float) -> float:
     """Half-range of a gain slider around 0 for the gain ``k`` (V/rad or V s/rad)."""
     return 4.0 * max(abs(k), 1e-3) if math.isfinite(k) else 1.0
@@ -553,12 +561,12 @@ class Explorer:
         pend = [0.01]
         pole_r = [float(np.max(np.abs(self._open_loop)))]
         if ev is not None:
-            arm.append(float(np.nanmax(np.abs(self._model["arm"].get_ydata()))))
-            pend.append(float(np.nanmax(np.abs(self._model["pendulum"].get_ydata()))))
+            arm.append(_peak(self._model["arm"].get_ydata()))
+            pend.append(_peak(self._model["pendulum"].get_ydata()))
             pole_r.append(float(np.max(np.abs(ev.poles))))
         if self.measured is not None:
-            arm.append(float(np.nanmax(np.abs(self._meas["arm"].get_ydata()))))
-            pend.append(float(np.nanmax(np.abs(self._meas["pendulum"].get_ydata()))))
+            arm.append(_peak(self._meas["arm"].get_ydata()))
+            pend.append(_peak(self._meas["pendulum"].get_ydata()))
         old = self._limits
         a = _snap(1.1 * max(arm), old.get("arm", (0, 0))[1])
         b = _snap(1.1 * max(pend), old.get("pendulum", (0, 0))[1])
