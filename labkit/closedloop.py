@@ -127,8 +127,8 @@ def _tilts(tilts) -> np.ndarray:
         )
     if np.any(arr == 0) or np.any(np.abs(arr) >= math.pi / 2):
         raise ValueError(
-            "each initial tilt phi0 = theta2 - pi must be nonzero and below pi/2 rad (the "
-            f"horizontal) in magnitude, got {arr}"
+            "each initial tilt phi0 from the equilibrium (theta2 - pi for the single pendulum) "
+            f"must be nonzero and below pi/2 rad (the horizontal) in magnitude, got {arr}"
         )
     return arr
 

@@ -1,5 +1,12 @@
 """Nonlinear equations of motion of the rotary pendulum and their linearizations.
 
+One job: the numeric home of the single pendulum's handout equations, each written once:
+M, C, N and the dynamics (eq. (8)-(11)), the energy (eq. (5)-(6)), the linearizations
+(eq. (12)-(16)), the open-loop poles (eq. (24)-(25)) and the arm's identification relations
+(eq. (19), (22): :func:`arm_oscillator`, :func:`arm_inertia`). The compiled plants
+(:mod:`labkit.plants`) are the twins of :func:`dynamics`, and
+:data:`labkit.systems.single.SINGLE` hands these functions to the generic parts.
+
 This is the handout's point-mass model, the one students identify and design with:
 
     [tau, 0]^T = M(theta) theta_ddot + C(theta, theta_dot) theta_dot + N(theta, theta_dot)
