@@ -128,6 +128,15 @@ def test_the_system_fills_in_the_defaults_from_its_fields():
     assert SINGLE.plant is plants.point_mass_plant
     assert (SINGLE.tilt, SINGLE.arm, SINGLE.balance) == (1, 0, "up")
     np.testing.assert_array_equal(SINGLE.equilibrium("up"), [0.0, math.pi, 0.0, 0.0])
+    with pytest.raises(TypeError):
+        SINGLE.equilibria["up"] = (0.0,) * 4  # read-only
+    # a controller (and the system it refers to) pickles and copies, as frozen values should
+    import copy
+    import pickle
+
+    fb = pickle.loads(pickle.dumps(LinearFeedback([1.0, 2.0, 3.0, 4.0])))
+    np.testing.assert_array_equal(fb.x_ref, [0.0, math.pi, 0.0, 0.0])
+    assert copy.deepcopy(SINGLE).equilibria["up"] == SINGLE.equilibria["up"]
 
 
 @pytest.mark.parametrize(

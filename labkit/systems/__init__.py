@@ -65,12 +65,31 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 __all__ = ["System"]
+
+
+class _Equilibria(Mapping):
+    """A read-only mapping name -> state (tuple of float); unlike ``types.MappingProxyType`` it
+    pickles and deep-copies, so a system (and a controller that refers to it) does too."""
+
+    def __init__(self, items: dict[str, tuple[float, ...]]):
+        self._items = dict(items)
+
+    def __getitem__(self, key):
+        return self._items[key]
+
+    def __iter__(self):
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __repr__(self) -> str:
+        return f"{{{', '.join(f'{k!r}: {v!r}' for k, v in self._items.items())}}}"
 
 
 def _names(system: str, what: str, value) -> tuple[str, ...]:
@@ -175,7 +194,7 @@ class System:
                              f", not fields of {self.params_type.__name__}")
         for key, value in (("state_names", names), ("state_units", units),
                            ("wrapped", wrapped), ("gain_names", gains),
-                           ("equilibria", MappingProxyType(eqs)), ("tilt", tilt),
+                           ("equilibria", _Equilibria(eqs)), ("tilt", tilt),
                            ("balance", balance), ("nonnegative", nonneg)):
             object.__setattr__(self, key, value)
 
