@@ -993,6 +993,9 @@ _MOVED = (
 )
 
 
+__all__ += [name for name in _MOVED if not name.startswith("_")]  # `import *` gives them too
+
+
 def __getattr__(name: str):
     # the closed-loop evaluation simulates a design, so it lives in labkit.closedloop (which
     # builds on this module); its names still import from here

@@ -935,6 +935,9 @@ _MOVED = {
 }
 
 
+__all__ += [name for name in _MOVED if not name.startswith("_")]  # `import *` gives them too
+
+
 def __getattr__(name: str):
     # imported on first use: the plants and the verification build on this engine
     if name in _MOVED:
