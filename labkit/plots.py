@@ -45,7 +45,7 @@ def pole_map(ax, poles, *, open_loop=None, bandwidth=None, label="closed loop"):
     ----------
     ax : matplotlib Axes
     poles : array_like of complex
-        Closed-loop poles, 1/s (e.g. :attr:`labkit.design.Evaluation.poles`).
+        Closed-loop poles, 1/s (e.g. :attr:`labkit.closedloop.Evaluation.poles`).
     open_loop : array_like of complex, optional
         Open-loop poles, 1/s (handout eq. (24)-(25), :func:`labkit.model.open_loop_poles`).
     bandwidth : float, optional
@@ -173,14 +173,14 @@ def evaluation_response(axes, evaluation, *, demand=False):
     The arm and the tilted angle are the evaluated system's (``system.arm``, ``system.tilt``;
     theta1 and phi = theta2 - pi for the single pendulum).
 
-    A run that falls (``fall_time`` in :attr:`~labkit.design.Evaluation.runs`) is drawn up to
+    A run that falls (``fall_time`` in :attr:`~labkit.closedloop.Evaluation.runs`) is drawn up to
     the fall only, with a dotted vertical line there: afterwards the arm runs off by hundreds
     of radians and the demand grows without meaning, which would flatten the other runs.
 
     Parameters
     ----------
     axes : sequence of 3 Axes
-    evaluation : labkit.design.Evaluation
+    evaluation : labkit.closedloop.Evaluation
     demand : bool, optional
         Plot the voltage the controller asks for (saturation ignored) instead of the applied
         one (default False).
@@ -222,7 +222,7 @@ def region_of_attraction(ax, roa, *, theta1_index=0):
     Parameters
     ----------
     ax : matplotlib Axes
-    roa : labkit.design.RegionOfAttraction
+    roa : labkit.closedloop.RegionOfAttraction
     theta1_index : int, optional
         Which initial arm angle of the map to show (default the first).
 
@@ -248,12 +248,12 @@ def region_of_attraction(ax, roa, *, theta1_index=0):
 
 
 def robustness_poles(ax, rob, *, max_points=2000):
-    """Closed-loop poles of a Monte Carlo run (:func:`labkit.design.robustness`) as a cloud.
+    """Closed-loop poles of a Monte Carlo run (:func:`labkit.closedloop.robustness`) as a cloud.
 
     Parameters
     ----------
     ax : matplotlib Axes
-    rob : labkit.design.Robustness
+    rob : labkit.closedloop.Robustness
     max_points : int, optional
         At most this many draws are drawn (the first ones).
 
@@ -429,7 +429,7 @@ def prediction_overlay(axes, recording, predictions, *, channels=("theta1", "the
         The measurement, drawn as dots.
     predictions : dict of str to pandas.DataFrame
         Label to prediction at the recording's time stamps
-        (:func:`labkit.simulate.predict_recording`); labels ``"linear"`` and ``"nonlinear"``
+        (:func:`labkit.verify.predict_recording`); labels ``"linear"`` and ``"nonlinear"``
         get the styles of :data:`VERIFICATION_STYLES`, others the next colours.
     channels : sequence of str, optional
         Columns to show (default the two angles).

@@ -11,7 +11,7 @@ Layout of the code
 ------------------
 - Pure functions of the widget values: :func:`explorer_update` (``values -> ExplorerResult``:
   the design by :func:`labkit.design.place` or the typed gains, then
-  :func:`labkit.design.evaluate` on the nonlinear model), :func:`readout_html` (the text) and
+  :func:`labkit.closedloop.evaluate` on the nonlinear model), :func:`readout_html` (the text) and
   :func:`run_on_rig` (a fresh rig from its URL, the gains, one capture). They read nothing but
   their arguments: no notebook globals, no widget state.
 - :class:`Explorer` holds the widgets and the figure and only wires them to those functions.
@@ -99,7 +99,7 @@ class ExplorerSettings:
         Length of the simulated (and captured) response, s.
     rate, u_max, bandwidth : float
         Controller rate (Hz), amplifier saturation (V), bandwidth limit (rad/s) of
-        :func:`labkit.design.evaluate`.
+        :func:`labkit.closedloop.evaluate`.
     rig_url : str
         The rig the button runs the design on (:func:`labkit.rig.open_rig`).
     system : labkit.systems.System
@@ -125,7 +125,7 @@ class ExplorerResult:
         The values it was computed from (``mode``, ``tilt_deg``, the pole sliders, the gains).
     requested : ndarray of complex or None
         The requested poles (pole mode), 1/s.
-    evaluation : labkit.design.Evaluation or None
+    evaluation : labkit.closedloop.Evaluation or None
         The design evaluated on the nonlinear model from the tilt (None if the design failed).
     error : str or None
         Why there is no design (a :class:`labkit.design.PlacementError` message).
@@ -188,7 +188,7 @@ def explorer_update(settings: ExplorerSettings, values: Mapping[str, Any]) -> Ex
     Pole mode: the poles of ``s^2 + 2 zeta_i omega_i s + omega_i^2`` (i = 1, 2;
     :func:`labkit.design.poles_from_specs`) are placed on the voltage-input linearization
     (handout eq. (28)-(29), :func:`labkit.design.place`). Gain mode: the rig gains ``Kp1 ..
-    Kd2`` are used as they are (eq. (17)). Either way :func:`labkit.design.evaluate` runs the
+    Kd2`` are used as they are (eq. (17)). Either way :func:`labkit.closedloop.evaluate` runs the
     nonlinear model from the tilt with the rig's rate and saturation.
 
     Parameters
@@ -759,7 +759,7 @@ def explorer(p: PendulumParams, *, rig_url: str = "sim://", zeta=(0.7, 0.9),
     t_final : float, optional
         Length of the response, s.
     rate, u_max, bandwidth : float, optional
-        Limits for :func:`labkit.design.evaluate` (Hz, V, rad/s).
+        Limits for :func:`labkit.closedloop.evaluate` (Hz, V, rad/s).
     canvas : {"ipympl", "agg"}, optional
         ``"ipympl"`` in notebooks (default), ``"agg"`` headless (no widget display of the
         figure; tests and benchmarks).
