@@ -42,8 +42,10 @@ _MODE_FULL, _MODE_NO_PENDULUM, _MODE_ARM_HELD = 0.0, 1.0, 2.0
 
 @plant_rhs
 def _configured_rhs(x, u, c, out):  # pragma: no cover - compiled
-    # The point-mass model of handout eq. (8)-(11) in one of three set-ups, with optional
-    # smoothed Coulomb friction. c = [a0, jp, c12, gk, b1, b2, km, tc1, tc2, veps, mode]:
+    # The rotary pendulum's one compiled right-hand side: handout eq. (8)-(11) solved for the
+    # accelerations exactly as model.dynamics (the reference; tests compare the two), in one of
+    # three set-ups, with optional smoothed Coulomb friction.
+    # c = [a0, jp, c12, gk, b1, b2, km, tc1, tc2, veps, mode]:
     # a0 = l1^2 (m1 + m2) + m0 r0^2 (pendulum attached) or m1 l1^2 + m0 r0^2 (removed),
     # jp = m2 l2^2, c12 = m2 l1 l2, gk = m2 g l2; u in V, tau = Km u.
     a0, jp, c12, gk, b1, b2, km, tc1, tc2, veps, mode = (
