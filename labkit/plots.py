@@ -2,11 +2,13 @@
 
 Every function draws on Matplotlib axes it is given (``ax`` or a sequence of axes) and returns
 the artists it made, so a caller can update them in place (the slider explorer in
-:mod:`labkit.widgets` does) or restyle them. Nothing here computes a result: the numbers come
-from :mod:`labkit.fitting`, :mod:`labkit.design` and :mod:`labkit.simulate`, and a figure only
-shows them. Nothing here calls ``pyplot``: build figures with ``matplotlib.figure.Figure`` or
-``plt.subplots`` in the notebook, so one module never changes another's backend
-(docs/sources.md).
+:mod:`labkit.widgets` does) or restyle them. One job: show results. Nothing here computes one:
+the numbers come from :mod:`labkit.fitting`, :mod:`labkit.design`, :mod:`labkit.closedloop`,
+:mod:`labkit.verify` and :mod:`labkit.simulate`, and a figure only shows them; the design
+figures read which state is the arm and which the pendulum from the result's system
+(:class:`labkit.systems.System`). Nothing here calls ``pyplot``: build figures with
+``matplotlib.figure.Figure`` or ``plt.subplots`` in the notebook, so one module never changes
+another's backend (docs/sources.md).
 
 Units on every axis label: rad, rad/s, s, V, 1/s.
 """
@@ -43,7 +45,7 @@ def pole_map(ax, poles, *, open_loop=None, bandwidth=None, label="closed loop"):
     ----------
     ax : matplotlib Axes
     poles : array_like of complex
-        Closed-loop poles, 1/s (e.g. :attr:`labkit.design.Evaluation.poles`).
+        Closed-loop poles, 1/s (e.g. :attr:`labkit.closedloop.Evaluation.poles`).
     open_loop : array_like of complex, optional
         Open-loop poles, 1/s (handout eq. (24)-(25), :func:`labkit.model.open_loop_poles`).
     bandwidth : float, optional
@@ -166,16 +168,19 @@ def response_legend(axes, **legend_kw):
 
 
 def evaluation_response(axes, evaluation, *, demand=False):
-    """Every run of a :class:`labkit.design.Evaluation` (one per initial tilt).
+    """Every run of a :class:`labkit.closedloop.Evaluation` (one per initial tilt).
 
-    A run that falls (``fall_time`` in :attr:`~labkit.design.Evaluation.runs`) is drawn up to
+    The arm and the tilted angle are the evaluated system's (``system.arm``, ``system.tilt``;
+    theta1 and phi = theta2 - pi for the single pendulum).
+
+    A run that falls (``fall_time`` in :attr:`~labkit.closedloop.Evaluation.runs`) is drawn up to
     the fall only, with a dotted vertical line there: afterwards the arm runs off by hundreds
     of radians and the demand grows without meaning, which would flatten the other runs.
 
     Parameters
     ----------
     axes : sequence of 3 Axes
-    evaluation : labkit.design.Evaluation
+    evaluation : labkit.closedloop.Evaluation
     demand : bool, optional
         Plot the voltage the controller asks for (saturation ignored) instead of the applied
         one (default False).
@@ -187,9 +192,9 @@ def evaluation_response(axes, evaluation, *, demand=False):
     """
     import numpy as np
 
-    from .model import wrap_angle
-
     res = evaluation.response
+    system = evaluation.system  # which state is the arm and which is tilted
+    dev = evaluation.deviation()
     out = []
     for i, (tilt, run) in enumerate(evaluation.runs.iterrows()):
         fall = run.get("fall_time", np.nan)
@@ -197,10 +202,11 @@ def evaluation_response(axes, evaluation, *, demand=False):
         label = f"phi0 = {tilt:.3g} rad"
         if not np.isnan(fall):
             label += f", falls at {fall:.2f} s"
-        phi = wrap_angle(res.x[i, :, 1] - np.pi)
+        phi = dev[i, :, system.tilt]
+        arm = dev[i, :, system.arm] if system.arm is not None else np.full(res.t.shape, np.nan)
         u = evaluation.u_demand[i] if demand else res.u[i]
         lines = closed_loop_response(
-            axes, res.t[keep], res.x[i, keep, 0], phi[keep], u[keep],
+            axes, res.t[keep], arm[keep], phi[keep], u[keep],
             u_max=evaluation.u_max if i == 0 else None, label=label, color=f"C{i}",
         )
         if not np.isnan(fall):
@@ -216,7 +222,7 @@ def region_of_attraction(ax, roa, *, theta1_index=0):
     Parameters
     ----------
     ax : matplotlib Axes
-    roa : labkit.design.RegionOfAttraction
+    roa : labkit.closedloop.RegionOfAttraction
     theta1_index : int, optional
         Which initial arm angle of the map to show (default the first).
 
@@ -242,12 +248,12 @@ def region_of_attraction(ax, roa, *, theta1_index=0):
 
 
 def robustness_poles(ax, rob, *, max_points=2000):
-    """Closed-loop poles of a Monte Carlo run (:func:`labkit.design.robustness`) as a cloud.
+    """Closed-loop poles of a Monte Carlo run (:func:`labkit.closedloop.robustness`) as a cloud.
 
     Parameters
     ----------
     ax : matplotlib Axes
-    rob : labkit.design.Robustness
+    rob : labkit.closedloop.Robustness
     max_points : int, optional
         At most this many draws are drawn (the first ones).
 
@@ -423,7 +429,7 @@ def prediction_overlay(axes, recording, predictions, *, channels=("theta1", "the
         The measurement, drawn as dots.
     predictions : dict of str to pandas.DataFrame
         Label to prediction at the recording's time stamps
-        (:func:`labkit.simulate.predict_recording`); labels ``"linear"`` and ``"nonlinear"``
+        (:func:`labkit.verify.predict_recording`); labels ``"linear"`` and ``"nonlinear"``
         get the styles of :data:`VERIFICATION_STYLES`, others the next colours.
     channels : sequence of str, optional
         Columns to show (default the two angles).
