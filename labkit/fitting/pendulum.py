@@ -1,0 +1,528 @@
+"""Pendulum damping ``b2`` and its friction law from free swings (handout eq. (7)-(11)).
+
+One job: from a swing of the pendulum with the arm held still, the joint's friction. The
+nonlinear pendulum is handled by its turning points (:func:`pendulum_damping`, one public
+dispatch over the private solvers ``_nonlinear`` and ``_small_amplitude``;
+:func:`identify_pendulum_damping` on a recording).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from dataclasses import replace as dataclasses_replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import optimize, special
+from uncertainties import UFloat, ufloat, umath
+
+from ._common import (
+    G_STANDARD,
+    FitError,
+    _as_series,
+    _check_clipping,
+    _correlated,
+    _covariance,
+    _hysteresis_band,
+    _show,
+)
+from .friction import FrictionFit, FrictionSelection, _aicc, _select, fit_friction_models
+from .oscillation import _extrema, _fft_peak, _uniform, fit_damped_oscillation
+
+# ======================================================================= pendulum free swing
+
+
+def _swing_integral(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``I(a) = int |phi'| dphi / omega0`` over a half swing of amplitude ``a``, and ``I'(a)``.
+
+    For the undamped pendulum ``phi'' + omega0^2 sin(phi) = 0`` swinging between ``-a`` and
+    ``a``: ``I(a) = 8 [E(m) - (1 - m) K(m)]`` with ``m = sin^2(a/2)`` (complete elliptic
+    integrals), ``I'(a) = 2 sin(a) K(m)``; for small ``a``, ``I = pi a^2 / 2``.
+    """
+    a = np.abs(a)
+    m = np.sin(0.5 * a) ** 2
+    K = special.ellipk(m)
+    small = m < 1e-4
+    big = 8.0 * (special.ellipe(m) - (1.0 - m) * K)
+    series = 2.0 * math.pi * m * (1.0 + m / 8.0)
+    return np.where(small, series, big), 2.0 * np.sin(a) * K
+
+
+def _swing_sequence(a0, w0: float, sigma, f, count: int) -> np.ndarray:
+    """Turning-point amplitudes of ``phi'' + 2 sigma phi' + w0^2 sin(phi) + f sign(phi') = 0``.
+
+    Energy balance over each half swing from amplitude ``a_k`` to ``a_{k+1}`` (per unit
+    inertia): ``w0^2 (cos a_{k+1} - cos a_k) = 2 sigma int phi'^2 dt + f (a_k + a_{k+1})``. The
+    Coulomb work and the potential energy are exact; the viscous work uses the undamped
+    velocity profile, averaged over the two amplitudes, ``w0 (I(a_k) + I(a_{k+1})) / 2``
+    (relative error in sigma about ``(sigma pi / w0)^2 / 3``, 0.3 % at a decrement of 0.1 per
+    half swing). Solved for ``a_{k+1}`` by Newton's method, vectorized over a batch of
+    parameter sets (shape ``(b,)``); returns shape ``(b, count)``.
+    """
+    a0, sigma, f = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (a0, sigma, f))
+    out = np.empty((a0.size, count))
+    a = a0.copy()
+    out[:, 0] = a
+    w2 = w0 * w0
+    for k in range(1, count):
+        Ia, dIa = _swing_integral(a)
+        g_a = -2.0 * sigma * w0 * Ia - 2.0 * f * a
+        dg_a = -w2 * np.sin(a) - sigma * w0 * dIa - f
+        x = a - g_a / np.where(dg_a < 0, dg_a, -1e-300)
+        for _ in range(2):  # quadratic convergence from a first-order start
+            Ix, dIx = _swing_integral(x)
+            g = w2 * (np.cos(x) - np.cos(a)) - sigma * w0 * (Ia + Ix) - f * (a + x)
+            dg = -w2 * np.sin(x) - sigma * w0 * dIx - f
+            dg = np.where(np.abs(dg) > 1e-300, dg, -1e-300)
+            x = np.clip(x - g / dg, -a, a)
+        a = np.where(w2 * np.sin(a) > f, x, a)  # stuck once gravity cannot beat the friction
+        out[:, k] = a
+    return out
+
+
+def _turning_points(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Times and values of the turning points, each refined by a local quadratic fit.
+
+    Half swings are separated by hysteresis crossings of the median; in each, the sample
+    extreme is refined by a least-squares parabola through the samples within 12 % of a half
+    period of it (quantized plateaus at the peaks are handled this way).
+    """
+    level = float(np.median(y))
+    idx, sgn = _extrema(t, y, level, _hysteresis_band(y))
+    if idx.size < 2:
+        return t[idx], y[idx]
+    half = float(np.median(np.diff(t[idx])))
+    tk, pk = [], []
+    for j, s in zip(idx, sgn, strict=True):
+        win = np.abs(t - t[j]) <= 0.12 * half
+        tt, yy = t[win] - t[j], y[win]
+        if tt.size >= 5:
+            c2, c1, c0 = np.polyfit(tt, yy, 2)
+            if s * c2 < 0 and abs(c1 / (2 * c2)) <= 0.12 * half:
+                tk.append(t[j] - c1 / (2 * c2))
+                pk.append(c0 - c1 * c1 / (4 * c2))
+                continue
+        tk.append(t[j])
+        pk.append(y[j])
+    return np.array(tk), np.array(pk)
+
+
+@dataclass(frozen=True)
+class PendulumDamping:
+    """Result of :func:`pendulum_damping` / :func:`identify_pendulum_damping`.
+
+    Model (arm held still): ``m2 l2^2 th'' + b2 th' + Tc sign(th') + m2 g l2 sin th = 0``, so
+    ``sigma = b2 / (2 m2 l2^2)`` and ``omega0^2 = g / l2`` for the point-mass pendulum.
+
+    Attributes
+    ----------
+    b2 : UFloat
+        Viscous damping of the pendulum joint from the viscous-only model (handout eq. (7)),
+        N m s/rad: the value for ``PendulumParams.b2``. If Coulomb friction is present it is
+        the equivalent viscous damping over the amplitudes fitted.
+    sigma : UFloat
+        Viscous decay rate of that model, 1/s.
+    omega0 : UFloat
+        Small-amplitude natural frequency, rad/s (the period grows with amplitude; this is
+        its limit for small swings).
+    l2_from_frequency : UFloat
+        ``g / omega0**2``, m: the point-mass length the swing frequency implies (compare with
+        ``l2``; for a real rod it is the equivalent length ``J_pivot / (m l_cm)``).
+    offset : UFloat
+        Hanging angle in the recording's own zero (rad): an encoder's zero is arbitrary.
+    friction : FrictionSelection
+        Viscous, Coulomb and combined models and the one the data supports.
+    inertia : float
+        ``m2 l2^2``, kg m^2, used to turn rates into torques.
+    method : str
+        ``"nonlinear"`` (turning points of the whole swing, nonlinear pendulum) or
+        ``"small_amplitude"`` (linear fit of the small-amplitude tail only).
+    amplitude_range : tuple of float
+        Largest and smallest turning-point amplitude used, rad.
+    turning_points : pandas.DataFrame
+        ``t`` (s), ``angle`` (rad, raw), ``amplitude`` (rad, about ``offset``) of the turning
+        points used by the nonlinear method (all found, for the small-amplitude method, which
+        fits only the tail below its threshold).
+    dropped : int
+        Leading turning points dropped as a release transient (see ``drop_release``).
+    """
+
+    b2: UFloat
+    sigma: UFloat
+    omega0: UFloat
+    l2_from_frequency: UFloat
+    offset: UFloat
+    friction: FrictionSelection
+    inertia: float
+    method: str
+    amplitude_range: tuple
+    turning_points: pd.DataFrame = field(repr=False)
+    dropped: int = 0
+
+    @property
+    def best_b2(self) -> UFloat:
+        """Viscous damping of the best-supported friction model, N m s/rad."""
+        return 2.0 * self.inertia * self.friction.best_fit.sigma
+
+    @property
+    def best_coulomb_torque(self) -> UFloat:
+        """Coulomb (dry) friction torque of the best-supported model, N m."""
+        return self.inertia * self.friction.best_fit.coulomb_accel
+
+
+def _fit_turning_points(tk: np.ndarray, pk: np.ndarray) -> tuple[dict, UFloat, float]:
+    """Friction fits of the turning points of a nonlinear swing (see :func:`pendulum_damping`)."""
+    count = pk.size
+    alt = np.where(np.arange(count) % 2 == 0, 1.0, -1.0)
+    s0 = 1.0 if pk[0] > np.median(pk) else -1.0
+    mids = 0.5 * (pk[1:] + pk[:-1])
+    c0 = float(np.mean(mids))
+
+    def timing(amp: np.ndarray, sigma: float) -> tuple[UFloat, float]:
+        m = np.sin(0.5 * np.abs(amp)) ** 2
+        Kq = special.ellipk(m)
+        g = Kq[:-1] + Kq[1:]  # quarter swing out + quarter swing back, times omega
+        T = np.diff(tk)
+        inv_w = float(g @ T / (g @ g))
+        res = T - g * inv_w
+        dof = max(T.size - 1, 1)
+        se = math.sqrt(float(res @ res) / dof / float(g @ g)) if T.size > 1 else 0.0
+        wd = ufloat(1.0 / inv_w, se / inv_w**2)
+        return umath.sqrt(wd**2 + sigma**2), float(res @ res)
+
+    amp0 = np.abs(pk - c0)
+    omega0, _ = timing(amp0, 0.0)
+    w0 = omega0.n
+    # starting values: log-linear decay (viscous) and linear decay (Coulomb) of the amplitudes
+    slope_log = np.polyfit(tk - tk[0], np.log(np.maximum(amp0, 1e-9)), 1)[0]
+    sig0 = max(-slope_log, 1e-6)
+    da = -np.polyfit(np.arange(count), amp0, 1)[0]  # amplitude lost per half swing
+    abar = float(np.mean(amp0))
+    f0 = max(da * w0**2 * math.sin(abar) / (2.0 * abar), 1e-9)
+    scale = float(amp0.max())
+
+    fits: dict = {}
+    models = (("viscous", [0, 1, 2]), ("coulomb", [0, 1, 3]), ("combined", [0, 1, 2, 3]))
+    for round_ in range(2):  # refine omega0 with the fitted amplitudes, then refit
+        previous, fits = fits, {}
+        w0 = omega0.n
+        for name, free in models:
+            if round_ == 1:
+                starts = [previous[name][0]]
+            elif name == "combined":
+                starts = [
+                    np.array([*fits["viscous"][0][:3], 0.05 * f0]),
+                    np.array([*fits["coulomb"][0][:2], 0.05 * sig0, fits["coulomb"][0][3]]),
+                ]
+            else:
+                starts = [np.array([amp0[0], c0, sig0 * (2 in free), f0 * (3 in free)])]
+            best = None
+            for start in starts:
+                full = start.copy()
+                lo = np.array([0.0, -np.inf, 0.0, 0.0])[free]
+                x0 = np.maximum(full[free], lo + 1e-12)
+                typical = np.array([scale, scale, sig0, f0])[free]
+
+                def predict(q: np.ndarray, free=free, full=full, w0=w0) -> np.ndarray:
+                    q = np.atleast_2d(q)
+                    P = np.tile(full, (q.shape[0], 1))
+                    P[:, free] = q
+                    seq = _swing_sequence(P[:, 0], w0, P[:, 2], P[:, 3], count)
+                    return P[:, 1:2] + s0 * alt * seq
+
+                def resid(q, predict=predict):
+                    return predict(q)[0] - pk
+
+                def jac(q, predict=predict, typical=typical):
+                    h = 1e-7 * np.maximum(np.abs(q), typical)
+                    Q = np.vstack([q, q + np.diag(h)])
+                    pred = predict(Q)
+                    return ((pred[1:] - pred[0]) / h[:, None]).T
+
+                res = optimize.least_squares(
+                    resid,
+                    x0,
+                    jac=jac,
+                    bounds=(lo, np.full(len(free), np.inf)),
+                    x_scale=typical,
+                    method="trf",
+                )
+                if best is None or res.cost < best[1].cost:
+                    best = (full, res)
+            full, res = best
+            full[free] = res.x
+            rss = float(np.sum(res.fun**2))
+            var = rss / max(count - len(free), 1)
+            cov = np.zeros((4, 4))
+            cov[np.ix_(free, free)] = _covariance(res.jac, max(var, 1e-300))
+            fits[name] = (full, cov, rss, len(free))
+        comb = fits["combined"][0]
+        amp_fit = _swing_sequence(comb[0], w0, comb[2], comb[3], count)[0]
+        omega0, _ = timing(amp_fit, float(comb[2]))
+    return fits, omega0, w0
+
+
+def _release_transient(tk: np.ndarray, pk: np.ndarray) -> int:
+    """Number of leading turning points to drop because their half swing was disturbed.
+
+    A swing released by hand is often still pushed during its first half swing, which then
+    lasts far longer or shorter than the nonlinear pendulum allows. Each half swing's duration
+    is compared with ``(K(m_k) + K(m_{k+1})) / omega`` for the median ``omega``; leading half
+    swings off by more than 5 robust standard deviations and more than 2 % are dropped (at
+    most a quarter of them), never later ones.
+    """
+    if tk.size < 6:
+        return 0
+    c = float(np.mean(0.5 * (pk[1:] + pk[:-1])))
+    Kq = special.ellipk(np.sin(0.5 * np.abs(pk - c)) ** 2)
+    g = Kq[:-1] + Kq[1:]
+    T = np.diff(tk)
+    w = g / T
+    rel = w / np.median(w) - 1.0
+    spread = 1.4826 * float(np.median(np.abs(rel - np.median(rel))))
+    limit = max(5.0 * spread, 0.02)
+    drop = 0
+    while drop < T.size // 4 and abs(rel[drop]) > limit:
+        drop += 1
+    return drop
+
+
+def pendulum_damping(
+    t: Any,
+    theta: Any,
+    m2: float,
+    l2: float,
+    *,
+    method: str = "nonlinear",
+    max_amplitude: float = 0.2,
+    g: float = G_STANDARD,
+    drop_release: bool = True,
+) -> PendulumDamping:
+    """Pendulum damping ``b2`` and friction model from a free swing with the arm held still.
+
+    Model: ``m2 l2^2 th'' + b2 th' + Tc sign(th') + m2 g l2 sin(th) = 0`` (handout eq. (8)-(11)
+    with ``theta1`` fixed, plus optional Coulomb friction ``Tc``), so ``sigma = b2 / (2 m2
+    l2^2)``. The angle may be about any zero and in either sense (a real encoder): the hanging
+    angle is fitted and amplitudes are taken about it.
+
+    Large amplitudes are handled (``method="nonlinear"``, the default): the period of a
+    pendulum grows with amplitude (by 2 % at 30 deg, 18 % at 90 deg), so a fixed-frequency
+    damped cosine does not fit a large swing. Instead the turning points (time and angle,
+    refined by local parabolas) are extracted and
+
+    * ``omega0`` (small-amplitude frequency) is fitted to the half-swing durations with the
+      exact nonlinear period ``T_half = (K(m_k) + K(m_{k+1})) / omega_d``, ``m = sin^2(a/2)``;
+    * the turning-point angles are fitted by the energy balance of each half swing (exact
+      potential energy and Coulomb work, viscous work from the undamped velocity profile;
+      see ``_swing_sequence``) for viscous, Coulomb and combined friction, with the hanging
+      angle and first amplitude free, and compared by AIC and F-tests on these residuals.
+
+    ``method="small_amplitude"`` instead fits only the tail whose turning-point amplitudes are
+    below ``max_amplitude`` (rad) with :func:`fit_damped_oscillation` and
+    :func:`fit_friction_models`, where the linear model holds (period error below
+    ``max_amplitude**2 / 16``).
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Sample times, s, strictly increasing.
+    theta : array_like, shape (n,)
+        Pendulum angle, rad, any zero and sense.
+    m2 : float
+        Pendulum point mass, kg (> 0).
+    l2 : float
+        Pendulum length to the point mass, m (> 0).
+    method : {"nonlinear", "small_amplitude"}, optional
+        See above.
+    max_amplitude : float, optional
+        Threshold of the small-amplitude method, rad (default 0.2 rad, about 11 deg).
+    g : float, optional
+        Gravitational acceleration, m/s^2, for ``l2_from_frequency``.
+    drop_release : bool, optional
+        Drop leading turning points whose half swing lasts far longer or shorter than the
+        nonlinear period allows (a hand still touching the pendulum at release); the number
+        dropped is reported in ``PendulumDamping.dropped``. Default True (nonlinear method).
+
+    Returns
+    -------
+    PendulumDamping
+
+    Raises
+    ------
+    FitError
+        Invalid input (as :func:`fit_damped_oscillation`), fewer than 4 turning points ("too
+        few cycles"), a swing over the top (amplitude > 170 deg), a growing swing, or (small
+        amplitude method) too little of the record below ``max_amplitude``.
+    """
+    t, y = _as_series(t, theta, "theta")
+    for name, v in (("m2", m2), ("l2", l2), ("g", g)):
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise FitError(f"{name} must be a finite number > 0, got {v!r}")
+    solver = _METHODS.get(method) if isinstance(method, str) else None
+    if solver is None:
+        raise FitError(
+            f"method must be one of {', '.join(repr(k) for k in _METHODS)}, got {_show(method)}"
+        )
+    inertia = float(m2) * float(l2) ** 2
+    x, dt = _uniform(t, y)
+    _check_clipping(t, y, _fft_peak(x, dt), "theta")
+    tk, pk = _turning_points(t, y)
+    if tk.size < 4:
+        raise FitError(
+            f"too few cycles: found {tk.size} turning point(s) of the swing above the noise; "
+            f"need at least 4 (two full swings)"
+        )
+    return solver(t, y, tk, pk, inertia=inertia, max_amplitude=max_amplitude, g=g,
+                  drop_release=drop_release)
+
+
+def _small_amplitude(
+    t: np.ndarray, y: np.ndarray, tk: np.ndarray, pk: np.ndarray, *, inertia: float,
+    max_amplitude: float, g: float, drop_release: bool,
+) -> PendulumDamping:
+    """``method="small_amplitude"`` of :func:`pendulum_damping`: the linear tail only."""
+    c = float(np.mean(0.5 * (pk[1:] + pk[:-1])))
+    small = np.flatnonzero(np.abs(pk - c) <= max_amplitude)
+    if small.size == 0:
+        raise FitError(
+            f"too few cycles below max_amplitude = {max_amplitude:g} rad: the smallest "
+            f"turning point is {np.abs(pk - c).min():.3g} rad; use method='nonlinear'"
+        )
+    t_start = tk[small[0]]
+    keep = t >= t_start
+    try:
+        v = fit_damped_oscillation(t[keep], y[keep])
+    except FitError as exc:
+        raise FitError(
+            f"small-amplitude tail (amplitude <= {max_amplitude:g} rad from t = "
+            f"{t_start:.3g} s): {exc}; use method='nonlinear'"
+        ) from None
+    sel = fit_friction_models(t[keep], y[keep], viscous=v)
+    sel = dataclasses_replace(sel, basis=f"small-amplitude tail t >= {t_start:.4g} s (linear)")
+    amps = np.abs(pk - v.offset.n)
+    used = amps[tk >= t_start]
+    return PendulumDamping(
+        b2=2.0 * inertia * v.sigma,
+        sigma=v.sigma,
+        omega0=v.omega_n,
+        l2_from_frequency=g / v.omega_n**2,
+        offset=v.offset,
+        friction=sel,
+        inertia=inertia,
+        method="small_amplitude",
+        amplitude_range=(float(used.max()), float(used.min())),
+        turning_points=pd.DataFrame({"t": tk, "angle": pk, "amplitude": amps}),
+    )
+
+
+def _nonlinear(
+    t: np.ndarray, y: np.ndarray, tk: np.ndarray, pk: np.ndarray, *, inertia: float,
+    max_amplitude: float, g: float, drop_release: bool,
+) -> PendulumDamping:
+    """``method="nonlinear"`` of :func:`pendulum_damping`: turning points of the whole swing."""
+    raw_amp = np.abs(pk - np.mean(0.5 * (pk[1:] + pk[:-1])))
+    if raw_amp.max() > math.radians(170.0):
+        raise FitError(
+            f"the swing reaches {math.degrees(raw_amp.max()):.0f} deg from hanging: over or "
+            f"near the top the free-swing model does not apply; start below about 150 deg"
+        )
+    dropped = 0
+    if drop_release:
+        dropped = _release_transient(tk, pk)
+        tk, pk = tk[dropped:], pk[dropped:]
+    fits_raw, omega0, w0 = _fit_turning_points(tk, pk)
+    fits = {}
+    for name, (p, cov, rss, k) in fits_raw.items():
+        a0u, cu, su, fu = _correlated(p, cov)
+        fits[name] = FrictionFit(
+            model=name,
+            omega=omega0,
+            sigma=su,
+            coulomb_accel=fu,
+            coulomb_band=fu / w0**2,
+            offset=cu,
+            rss=rss,
+            n=pk.size,
+            n_params=k,
+            aic=_aicc(rss, pk.size, k),
+            params=tuple(float(x) for x in p),
+        )
+    sel = _select(fits, "turning points of the whole swing, nonlinear pendulum")
+    visc = fits["viscous"]
+    if visc.sigma.n <= 0 and fits["coulomb"].coulomb_accel.n <= 0:
+        amps = np.abs(pk - visc.offset.n)
+        if amps[-1] > amps[0]:
+            raise FitError(
+                f"not oscillating stably: the swing grows from {amps[0]:.3g} to {amps[-1]:.3g} "
+                f"rad; a free pendulum cannot gain energy (is the arm moving?)"
+            )
+    amps = np.abs(pk - visc.offset.n)
+    return PendulumDamping(
+        b2=2.0 * inertia * visc.sigma,
+        sigma=visc.sigma,
+        omega0=omega0,
+        l2_from_frequency=g / omega0**2,
+        offset=visc.offset,
+        friction=sel,
+        inertia=inertia,
+        method="nonlinear",
+        amplitude_range=(float(amps.max()), float(amps.min())),
+        turning_points=pd.DataFrame({"t": tk, "angle": pk, "amplitude": amps}),
+        dropped=dropped,
+    )
+
+
+#: the algorithms behind ``pendulum_damping(method=...)``, as ``scipy.optimize.minimize``'s
+_METHODS = {"nonlinear": _nonlinear, "small_amplitude": _small_amplitude}
+
+
+def identify_pendulum_damping(
+    recording: Any,
+    m2: float,
+    l2: float,
+    *,
+    method: str = "nonlinear",
+    max_amplitude: float = 0.2,
+    g: float = G_STANDARD,
+    drop_release: bool = True,
+) -> PendulumDamping:
+    """``b2`` and the friction model from a free-swing recording (arm held still).
+
+    Uses ``theta2`` of a ``labkit.data.Recording`` with ``meta["pendulum"]`` true and
+    ``meta["experiment"]`` ``"free_swing"`` (or ``"free_response"``); see
+    :func:`pendulum_damping` for the model (``sigma = b2 / (2 m2 l2^2)``), the handling of
+    large amplitudes and the parameters.
+
+    Raises
+    ------
+    FitError
+        A recording of the wrong kind or without a pendulum angle, or any failure of
+        :func:`pendulum_damping` (the message names the recording).
+    """
+    meta = getattr(recording, "meta", None)
+    frame = getattr(recording, "frame", None)
+    if meta is None or frame is None:
+        raise FitError(f"recording must be a Recording, got {type(recording).__name__}")
+    label = f"recording (trial {meta.get('trial', '?')}, source {meta.get('source')!r})"
+    if meta.get("experiment") not in ("free_swing", "free_response"):
+        raise FitError(
+            f"{label} has experiment {meta.get('experiment')!r}; identify_pendulum_damping "
+            f"needs a 'free_swing' run (arm held still, pendulum released)"
+        )
+    if not meta.get("pendulum") or "theta2" not in frame.columns:
+        raise FitError(f"{label} has no pendulum angle theta2 (pendulum: false)")
+    try:
+        return pendulum_damping(
+            frame["t"].to_numpy(),
+            frame["theta2"].to_numpy(),
+            m2,
+            l2,
+            method=method,
+            max_amplitude=max_amplitude,
+            g=g,
+            drop_release=drop_release,
+        )
+    except FitError as exc:
+        raise FitError(f"{label}: {exc}") from None
