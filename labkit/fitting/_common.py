@@ -6,7 +6,9 @@ the small numerical helpers every fit uses (noise floor, crossings, covariance f
 
 from __future__ import annotations
 
+import datetime
 import math
+import warnings
 from numbers import Real
 from typing import Any
 
@@ -15,21 +17,38 @@ from uncertainties import correlated_values, ufloat
 
 G_STANDARD = 9.81  # m/s^2, the default of PendulumParams.g
 
+#: Plausible magnitudes of a benchtop rig, for the unit-slip guards: any arm or pendulum length
+#: in m, any mass in kg (the QUBE-Servo 2 arm is 0.085 m, its pendulum 0.024 kg: docs/sources.md)
+LENGTH_MAX = 2.0  # m
+MASS_MAX = 5.0  # kg
+Y_MAX = 1e12  # largest |signal| accepted (rad, V or counts); 1e200 overflows the squares
+T_MAX = 1e7  # s (about 4 months): a larger "time" is a time stamp or in ns
+
 
 class FitError(ValueError):
     """A fit or an identification cannot be done on the given data; the message says why."""
+
+
+FitError.__module__ = "labkit.fitting"  # where users import it from
 
 
 # =============================================================================== input checks
 
 
 def _as_series(t: Any, y: Any, what: str = "y") -> tuple[np.ndarray, np.ndarray]:
-    """Validated float64 copies of ``t`` and ``y`` (1-D, same length, finite, t increasing)."""
+    """Validated float64 copies of ``t`` and ``y`` (1-D, same length, finite, t increasing,
+    t in seconds as numbers, y of a physical magnitude)."""
+    _check_time_type(t)
+    for name, v in (("t", t), (what, y)):
+        if v is None or isinstance(v, str | bytes | dict):
+            raise FitError(f"{name} must be a 1-D numeric array, got {type(v).__name__}")
     try:
-        t = np.asarray(t, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise FitError(f"t and {what} must be numeric arrays: {exc}") from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            t = np.asarray(t, dtype=np.float64)
+            y = np.asarray(y, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError, np.exceptions.ComplexWarning) as exc:
+        raise FitError(f"t and {what} must be real numeric arrays: {exc}") from None
     if t.ndim != 1 or y.ndim != 1:
         raise FitError(f"t and {what} must be 1-D arrays, got shapes {t.shape} and {y.shape}")
     if t.size != y.size:
@@ -43,6 +62,18 @@ def _as_series(t: Any, y: Any, what: str = "y") -> tuple[np.ndarray, np.ndarray]
             )
     if t.size < 10:
         raise FitError(f"too few samples: {t.size} (need at least 10 to fit a damped oscillation)")
+    big = float(np.max(np.abs(y)))
+    if big > Y_MAX:
+        raise FitError(
+            f"{what} reaches {big:.3g}: beyond any physical signal in SI units (an angle in rad, "
+            f"a voltage in V, even encoder counts stay below {Y_MAX:.0e}); it looks scaled or in "
+            f"the wrong unit: convert it to rad (or V) first"
+        )
+    if float(np.max(np.abs(t))) > T_MAX:
+        raise FitError(
+            f"t reaches {float(np.max(np.abs(t))):.3g}: not a time in seconds (a lab record "
+            f"lasts minutes); is it in ns or a time stamp? Pass seconds from the record's start"
+        )
     dt = np.diff(t)
     if np.any(dt <= 0):
         i = int(np.flatnonzero(dt <= 0)[0])
@@ -178,6 +209,67 @@ def _check_min_cycles(min_cycles: Any) -> None:
             f"min_cycles (the fewest damped periods the record must span) must be a finite "
             f"number >= 0, got {_show(min_cycles)}"
         )
+
+
+def _check_time_type(t: Any) -> None:
+    """Refuse times given as datetime64/timedelta64 (or Python datetimes): their numbers are
+    nanoseconds or dates, not the seconds every fit assumes."""
+    kind = getattr(getattr(t, "dtype", None), "kind", None)
+    first = None
+    if kind is None and isinstance(t, list | tuple) and t:
+        first = t[0]
+        kind = getattr(getattr(first, "dtype", None), "kind", None)
+    if kind in ("m", "M") or isinstance(first, datetime.timedelta | datetime.datetime):
+        what = "time stamps (datetime64)" if kind == "M" or isinstance(
+            first, datetime.datetime) else "durations (timedelta64)"
+        raise FitError(
+            f"t is given as {what}: fits need seconds as plain numbers (read as numbers a "
+            f"timedelta64 counts nanoseconds); convert first, e.g. "
+            f"(t - t[0]) / np.timedelta64(1, 's')"
+        )
+
+
+def _number(name: str, value: Any, rule: str) -> float:
+    """``value`` as a float, or a FitError naming ``name`` and what it must be."""
+    if isinstance(value, bool) or value is None or isinstance(value, str | bytes):
+        raise FitError(f"{name} must be {rule}, got {_show(value)}")
+    try:
+        out = float(getattr(value, "nominal_value", value))
+    except (TypeError, ValueError, OverflowError):
+        raise FitError(f"{name} must be {rule}, got {_show(value)}") from None
+    if not math.isfinite(out):
+        raise FitError(f"{name} must be {rule}, got {out!r}")
+    return out
+
+
+def _length(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    """A length in m (> 0, or >= 0), refused with the likely unit when it cannot be metres."""
+    v = _number(name, value, f"a finite length {'>=' if allow_zero else '>'} 0 in m")
+    if v < 0 or (v == 0 and not allow_zero):
+        raise FitError(f"{name} must be a length {'>=' if allow_zero else '>'} 0 m, got {v!r}")
+    if v > LENGTH_MAX:
+        unit = "mm" if v >= 20 else "cm"
+        scale = 1e-3 if unit == "mm" else 1e-2
+        raise FitError(
+            f"{name} = {v:g} m is not a plausible length on a benchtop rig (at most "
+            f"{LENGTH_MAX:g} m); lengths are in metres: if it is {v:g} {unit}, pass "
+            f"{name}={v * scale:g}"
+        )
+    return v
+
+
+def _mass(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    """A mass in kg (> 0, or >= 0), refused with the likely unit when it cannot be kilograms."""
+    v = _number(name, value, f"a finite mass {'>=' if allow_zero else '>'} 0 in kg")
+    if v < 0 or (v == 0 and not allow_zero):
+        raise FitError(f"{name} must be a mass {'>=' if allow_zero else '>'} 0 kg, got {v!r}")
+    if v > MASS_MAX:
+        raise FitError(
+            f"{name} = {v:g} kg is not a plausible mass on a benchtop rig (at most "
+            f"{MASS_MAX:g} kg); masses are in kilograms: if it is {v:g} g, pass "
+            f"{name}={v * 1e-3:g}"
+        )
+    return v
 
 
 def _show(value: Any) -> str:

@@ -29,6 +29,8 @@ from ._common import (
     _covariance,
     _crossings,
     _hysteresis_band,
+    _noise_scale,
+    _quantum,
     _show,
 )
 
@@ -175,6 +177,17 @@ class OscillationFit:
     noise : float
         Noise standard deviation used for the covariance (estimated from the residuals unless
         given), units of ``y``.
+    explained : float
+        Fraction of the signal's variance the model explains, ``1 - rss / sum((y - mean)^2)``
+        (1 is perfect). A large-amplitude pendulum or a two-mode record explains less.
+    band_snr : float
+        How far the fitted oscillation stands above the noise of the same spectrum: its energy
+        over the residual's energy (at least the quantization noise's) in the band
+        ``|omega - omega_d| <= max(2 sigma, 4 * 2 pi / T)`` around its own frequency.
+        The fit is refused below :func:`required_band_snr` (see :func:`fit_damped_oscillation`).
+    noise_floor : float
+        The data's own noise level, units of ``y``: the white-noise part estimated from second
+        differences, combined with the quantization step ``q / sqrt(12)``.
     """
 
     omega_d: UFloat
@@ -189,6 +202,9 @@ class OscillationFit:
     n: int
     cycles: float
     noise: float
+    explained: float = math.nan
+    band_snr: float = math.nan
+    noise_floor: float = math.nan
 
     def evaluate(self, t: Any) -> np.ndarray:
         """Fitted curve at times ``t`` (s), nominal parameter values."""
@@ -283,6 +299,15 @@ def fit_damped_oscillation(
     >>> round(fit.omega_d.n, 6), round(fit.sigma.n, 6)
     (6.0, 0.4)
     """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        # noise can drive the trial parameters to overflow; the checks below judge the result
+        return _fit_damped_oscillation(t, y, min_cycles=min_cycles, noise_std=noise_std,
+                                       allow_growth=allow_growth)
+
+
+def _fit_damped_oscillation(t: Any, y: Any, *, min_cycles: float, noise_std: float | None,
+                            allow_growth: bool) -> OscillationFit:
+    """:func:`fit_damped_oscillation` without the floating-point error state."""
     _check_min_cycles(min_cycles)
     if noise_std is not None:
         if isinstance(noise_std, bool) or not isinstance(noise_std, Real):
@@ -337,7 +362,25 @@ def fit_damped_oscillation(
             f"cycles); need at least {min_cycles:g}: record longer or damp less"
         )
 
-    # --- parameters on the caller's time axis, with correlations ---------------------------
+    # --- does the model explain the signal beyond noise of the same spectrum? -------------
+    explained, band_snr, floor = _adequacy(t, y, p, t_ref)
+    need = required_band_snr(cycles)
+    if not band_snr >= need:
+        raise FitError(
+            f"not a damped oscillation the data support: the fitted one (omega_d = {omega:.4g} "
+            f"rad/s over {cycles:.1f} periods) carries {band_snr:.3g} times the residual's energy "
+            f"near its own frequency, below the {need:.3g} that noise of the record's own "
+            f"spectrum cannot reach (the model explains {100 * explained:.1f} % of the signal; "
+            f"noise floor {floor:.3g}); noise, a drift, a record of several modes or a "
+            f"large-amplitude pendulum (use pendulum_damping) looks like this"
+        )
+    if abs(sigma * t_ref) > 100.0:
+        raise FitError(
+            f"t runs from {float(t[0]):.6g} s to {float(t[-1]):.6g} s, far from t = 0 for a decay "
+            f"rate of {sigma:.3g} 1/s: the amplitude at t = 0 would be exp({sigma * t_ref:.3g}) "
+            f"times the one in the record (the fit reports amplitude and phase at t = 0); pass "
+            f"times from the record's start, t - t[0]"
+        )
     w_u, s_u, a_u, b_u, c_u = _correlated(p, cov)
     amp_ref = umath.sqrt(a_u**2 + b_u**2)
     phase_ref = umath.atan2(-b_u, a_u)
@@ -361,7 +404,72 @@ def fit_damped_oscillation(
         n=n,
         cycles=cycles,
         noise=math.sqrt(var),
+        explained=explained,
+        band_snr=band_snr,
+        noise_floor=floor,
     )
+
+
+#: In-band signal-to-residual energy ratio a fit needs (see :func:`required_band_snr`)
+BAND_SNR_MIN = 10.0
+#: below this many periods the requirement grows as (BAND_SNR_CYCLES / cycles)**4
+BAND_SNR_CYCLES = 4.0
+
+
+def required_band_snr(cycles: float) -> float:
+    """The in-band SNR (:attr:`OscillationFit.band_snr`) a fit over ``cycles`` periods needs.
+
+    ``BAND_SNR_MIN = 10`` for records of at least 4 periods, ``10 (4 / cycles)**4`` for shorter
+    ones. Why it grows: coloured noise (a random walk, filtered noise) has its power at the
+    lowest frequencies, where a record holds only a few periods and a damped cosine can take
+    most of the energy of the few spectral bins there; the noise of such a spectrum then
+    reaches an in-band SNR of 5-25, while any real decay of this lab reaches 160 or more. The
+    constants are set by the Monte-Carlo tests in ``tests/test_fitting_noise.py`` (no fit of
+    white noise, random walks or filtered noise accepted in 1000 tries each, every bundled decay
+    accepted), with a margin of about 2 to 4 on either side.
+
+    Parameters
+    ----------
+    cycles : float
+        Damped periods spanned by the record.
+
+    Returns
+    -------
+    float
+        The ratio needed (dimensionless).
+    """
+    c = max(float(cycles), 1e-9)
+    return BAND_SNR_MIN * max(1.0, (BAND_SNR_CYCLES / c) ** 4)
+
+
+def _adequacy(t: np.ndarray, y: np.ndarray, p: np.ndarray, t_ref: float
+              ) -> tuple[float, float, float]:
+    """(explained fraction, in-band SNR, noise floor) of the fit ``p`` (centred time).
+
+    The in-band SNR compares the fitted oscillation (without its offset) with the residual in
+    the band ``|omega - omega_d| <= max(2 sigma, 4 * 2 pi / T)`` of their periodograms; the
+    residual's part is at least what the quantization step ``q`` alone would put there
+    (white, ``q^2 / 12`` per sample). The samples are taken as uniform (the fits' records are).
+    """
+    tau = t - t_ref
+    fitted = _model(p, tau)
+    resid = y - fitted
+    osc = fitted - p[4]
+    n = y.size
+    tss = float(np.sum((y - y.mean()) ** 2))
+    explained = 1.0 - float(resid @ resid) / tss if tss > 0 else 0.0
+    span = float(t[-1] - t[0])
+    w = 2.0 * math.pi * np.fft.rfftfreq(n, span / (n - 1))
+    half = max(2.0 * abs(float(p[1])), 4.0 * 2.0 * math.pi / span)
+    band = np.abs(w - float(p[0])) <= half
+    p_osc = float(np.sum(np.abs(np.fft.rfft(osc)[band]) ** 2))
+    p_res = float(np.sum(np.abs(np.fft.rfft(resid - resid.mean())[band]) ** 2))
+    q = _quantum(y)
+    p_quant = n * q * q / 12.0 * band.sum()  # white noise of variance q^2/12: n var per bin
+    floor = math.hypot(_noise_scale(y), q / math.sqrt(12.0))
+    denom = max(p_res, p_quant)
+    snr = p_osc / denom if denom > 0 else math.inf
+    return explained, snr, floor
 
 
 # ======================================================================= logarithmic decrement
@@ -446,10 +554,15 @@ def log_decrement(t: Any, y: Any) -> LogDecrement:
     Raises
     ------
     FitError
-        On invalid input (as :func:`fit_damped_oscillation`), or fewer than two complete
-        cycles of peaks above the noise ("too few cycles").
+        On invalid input, or whenever :func:`fit_damped_oscillation` refuses the record (white
+        or coloured noise, a growing or clipped oscillation, fewer than 2 periods: the message
+        says which), or fewer than two complete cycles of peaks above the noise.
     """
     t, y = _as_series(t, y)
+    try:  # refuse what the fit refuses: noise, growth, clipping, too few cycles
+        fit_damped_oscillation(t, y, min_cycles=2.0)
+    except FitError as exc:
+        raise FitError(f"log decrement refused, as the fit of the same record: {exc}") from None
     level = float(np.median(y))
     idx, sgn = _extrema(t, y, level, _hysteresis_band(y))
     # pair each maximum with the minimum that follows it
