@@ -9,7 +9,7 @@ eq. (19) and (22), are :func:`labkit.model.arm_oscillator` and :func:`labkit.mod
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from dataclasses import replace as dataclasses_replace
 from typing import Any
@@ -20,7 +20,7 @@ from scipy import optimize
 from uncertainties import UFloat, correlated_values, covariance_matrix, ufloat
 
 from ..model import arm_inertia, arm_oscillator
-from ._common import FitError, _hysteresis_band, _show
+from ._common import FitError, _hysteresis_band, _length, _mass, _number, _show
 from .oscillation import fit_damped_oscillation
 
 # ============================================================================ arm identification
@@ -94,16 +94,43 @@ class ArmIdentification:
     fits: tuple = field(repr=False, default=())
 
 
+def _sequence(values: Any, name: str) -> list:
+    """``values`` as a list (one per recording), or a FitError naming ``name``."""
+    if values is None or isinstance(values, str | bytes | dict) or np.ndim(values) == 0 and not (
+            isinstance(values, Iterable)):
+        raise FitError(f"{name} must be a sequence with one value per recording, got "
+                       f"{_show(values) if values is None else type(values).__name__}")
+    try:
+        return list(np.ravel(np.asarray(values, dtype=object)))
+    except (TypeError, ValueError) as exc:
+        raise FitError(f"{name} must be a flat sequence of numbers: {exc}") from None
+
+
+def _floats(values: Any, name: str) -> np.ndarray:
+    """A sequence of plain numbers as float64, or a FitError naming ``name`` and the entry."""
+    out = []
+    for i, v in enumerate(_sequence(values, name)):
+        if isinstance(v, bool | str | bytes) or v is None:
+            raise FitError(f"{name}[{i}] must be a number, got {_show(v)}")
+        try:
+            out.append(float(v))
+        except (TypeError, ValueError, OverflowError):
+            raise FitError(f"{name}[{i}] must be a number, got {_show(v)}") from None
+    return np.array(out, dtype=float)
+
+
 def _nominal_and_cov(values: Sequence[Any], name: str) -> tuple[np.ndarray, list]:
     out, items = [], []
-    for i, v in enumerate(values):
+    for i, v in enumerate(_sequence(values, name)):
         if isinstance(v, UFloat):
             out.append(float(v.nominal_value))
             items.append(v)
         else:
             try:
+                if isinstance(v, bool | str | bytes) or v is None:
+                    raise TypeError
                 out.append(float(v))
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise FitError(f"{name}[{i}] must be a number or a ufloat, got {v!r}") from None
             items.append(None)
     return np.array(out), items
@@ -199,20 +226,19 @@ def identify_arm_from_values(
     """
     w_nom, w_items = _nominal_and_cov(omega_n, "omega_n")
     s_nom, s_items = _nominal_and_cov(sigma, "sigma")
-    try:
-        l1_value = math.nan if isinstance(l1, bool | str | bytes) else float(l1)
-    except (TypeError, ValueError):
-        l1_value = math.nan
-    if not (math.isfinite(l1_value) and l1_value > 0):
-        raise FitError(f"l1 (arm length) must be a finite number > 0 m, got {_show(l1)}")
-    l1 = l1_value
-    Kp = np.asarray(Kp1, dtype=float).ravel()
-    m0a = np.asarray(m0, dtype=float).ravel()
+    l1 = _length("l1 (arm length)", l1)
+    Kp = _floats(Kp1, "Kp1")
+    m0a = _floats(m0, "m0")
     # r0 missing (None) means the arm tip, as in identify_arm and handout eq. (22)
-    r0_in = np.asarray(r0, dtype=object).ravel()
-    r0a = np.array([l1 if v is None else v for v in r0_in], dtype=float)
+    r0a = _floats([l1 if v is None else v for v in _sequence(r0, "r0")], "r0")
     n = w_nom.size
-    Kd = np.zeros(n) if Kd1 is None else np.asarray(Kd1, dtype=float).ravel()
+    Kd = np.zeros(n) if Kd1 is None else _floats(Kd1, "Kd1")
+    for i, v in enumerate(m0a):
+        if math.isfinite(v) and v >= 0:
+            _mass(f"m0[{i}]", v, allow_zero=True)
+    for i, v in enumerate(r0a):
+        if math.isfinite(v) and v >= 0:
+            _length(f"r0[{i}]", v, allow_zero=True)
     lengths = {"omega_n": n, "sigma": s_nom.size, "Kp1": Kp.size, "m0": m0a.size, "r0": r0a.size,
                "Kd1": Kd.size}
     if len(set(lengths.values())) != 1:
@@ -241,8 +267,10 @@ def identify_arm_from_values(
             f"with a known mass m0 at radius r0 (handout eq. (22)) - one extra mass at a "
             f"single Kp1 is enough"
         )
-    if frequency_rel_error < 0 or damping_rel_error < 0:
-        raise FitError("frequency_rel_error and damping_rel_error must be >= 0")
+    for name, v in (("frequency_rel_error", frequency_rel_error),
+                    ("damping_rel_error", damping_rel_error)):
+        if _number(name, v, "a relative error >= 0 (e.g. 0.2 for 20 %)") < 0:
+            raise FitError(f"{name} must be >= 0 (a relative error), got {_show(v)}")
 
     # statistical covariance of all observations, then the systematic floors
     obs_items = [w_items[i] for i in range(n)] + [s_items[i] for i in range(n)]
@@ -421,6 +449,20 @@ def identify_arm(
         ``Kp1`` or a nonzero ``Kp2``/``Kd2``; a fit that fails (the message names the
         recording), or a set that cannot identify all three parameters.
     """
+    if recordings is None or isinstance(recordings, str | bytes | dict) or (
+            hasattr(recordings, "meta") and hasattr(recordings, "frame")):
+        got = "a single Recording" if hasattr(recordings, "frame") else _show(recordings) if (
+            recordings is None) else type(recordings).__name__
+        raise FitError(
+            f"recordings must be a sequence of Recordings (at least two runs with two added "
+            f"inertias), got {got}; pass a list, e.g. [rec_a, rec_b] or "
+            f"labkit.datasets.load_group('identification')"
+        )
+    if not isinstance(recordings, Iterable):
+        raise FitError(f"recordings must be a sequence of Recordings, got "
+                       f"{type(recordings).__name__}")
+    recordings = list(recordings)  # a generator is read once
+    l1 = _length("l1 (arm length)", l1)
     omegas, sigmas, Kps, Kd1s, m0s, r0s, fits = [], [], [], [], [], [], []
     for i, rec in enumerate(recordings):
         meta = getattr(rec, "meta", None)
@@ -451,8 +493,13 @@ def identify_arm(
                 f"{label} has pendulum gains {pendulum_gains} in its law; identify_arm models "
                 f"the arm under Kp1 (and Kd1) only: record with Kp2 = Kd2 = 0"
             )
-        m0 = float(meta.get("m0", 0.0) or 0.0)
-        r0 = float(meta.get("r0", l1)) if meta.get("r0") is not None else float(l1)
+        m0 = _mass(f"{label}: m0", meta.get("m0", 0.0) or 0.0, allow_zero=True)
+        r0 = _length(f"{label}: r0", meta["r0"], allow_zero=True) if meta.get(
+            "r0") is not None else l1
+        _number(f"{label}: Kp1", meta["Kp1"], "a gain in V/rad")
+        _number(f"{label}: Kd1", meta.get("Kd1", 0.0) or 0.0, "a gain in V s/rad")
+        if "t" not in frame.columns or "theta1" not in frame.columns:
+            raise FitError(f"{label} has no t or theta1 column")
         t = frame["t"].to_numpy()
         y = frame["theta1"].to_numpy()
         start = _motion_start(y) if y.size > 10 else 0
@@ -546,7 +593,11 @@ def two_mass_closed_form(
     values = {"omega_a": omega_a, "omega_b": omega_b, "sigma_a": sigma_a, "sigma_b": sigma_b,
               "Kp": Kp, "m0": m0, "r0": r0, "l1": l1}
     for name, v in values.items():
-        n = float(getattr(v, "nominal_value", v))
+        n = _number(f"two_mass_closed_form: {name}", v, "a positive finite number")
+        if n > 0 and name == "m0":
+            _mass("m0", n)
+        elif n > 0 and name in ("r0", "l1"):
+            _length(name, n)
         if not np.isfinite(n) or n <= 0:
             raise FitError(f"two_mass_closed_form: {name} must be positive and finite, got {n}")
     if float(getattr(omega_b, "nominal_value", omega_b)) >= float(

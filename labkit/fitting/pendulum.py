@@ -26,6 +26,9 @@ from ._common import (
     _correlated,
     _covariance,
     _hysteresis_band,
+    _length,
+    _mass,
+    _number,
     _show,
 )
 from .friction import FrictionFit, FrictionSelection, _aicc, _select, fit_friction_models
@@ -147,6 +150,11 @@ class PendulumDamping:
         fits only the tail below its threshold).
     dropped : int
         Leading turning points dropped as a release transient (see ``drop_release``).
+    b2_systematic : float
+        Systematic part of ``b2``, N m s/rad: half the spread of the viscous damping between
+        the friction laws with a viscous term (viscous alone and combined): which law holds
+        moves ``b2`` by this much, far more than its statistical error when the joint has dry
+        friction (issue 14). :attr:`b2_with_systematic` adds it to the best law's error.
     """
 
     b2: UFloat
@@ -160,6 +168,13 @@ class PendulumDamping:
     amplitude_range: tuple
     turning_points: pd.DataFrame = field(repr=False)
     dropped: int = 0
+    b2_systematic: float = math.nan
+
+    @property
+    def b2_with_systematic(self) -> UFloat:
+        """:attr:`best_b2` with :attr:`b2_systematic` added in quadrature, N m s/rad."""
+        b = self.best_b2
+        return ufloat(b.n, math.hypot(b.s, self.b2_systematic))
 
     @property
     def best_b2(self) -> UFloat:
@@ -264,6 +279,31 @@ def _fit_turning_points(tk: np.ndarray, pk: np.ndarray) -> tuple[dict, UFloat, f
     return fits, omega0, w0
 
 
+#: largest relative rms scatter of the half-swing durations about the nonlinear pendulum's
+SWING_TIMING_MAX = 0.1
+
+
+def _check_swing_timing(tk: np.ndarray, pk: np.ndarray) -> None:
+    """Refuse turning points whose half swings do not keep the pendulum's time.
+
+    A pendulum's half swings last ``(K(m_k) + K(m_{k+1})) / omega0`` (nonlinear period, see
+    :func:`pendulum_damping`); on a real swing they follow it to about 1 %. Turning points of
+    noise or of a drift scatter by tens of percent.
+    """
+    c = float(np.mean(0.5 * (pk[1:] + pk[:-1])))
+    Kq = special.ellipk(np.minimum(np.sin(0.5 * np.abs(pk - c)) ** 2, 1.0 - 1e-12))
+    g = Kq[:-1] + Kq[1:]
+    T = np.diff(tk)
+    inv_w = float(g @ T / (g @ g))
+    scatter = float(np.sqrt(np.mean((T - g * inv_w) ** 2)) / np.mean(T))
+    if not scatter <= SWING_TIMING_MAX:
+        raise FitError(
+            f"not a pendulum swing: its {T.size} half swings scatter by {100 * scatter:.0f} % "
+            f"rms about the pendulum's period (a real swing keeps it to about 1 %, at most "
+            f"{100 * SWING_TIMING_MAX:.0f} % accepted); noise or a moving arm looks like this"
+        )
+
+
 def _release_transient(tk: np.ndarray, pk: np.ndarray) -> int:
     """Number of leading turning points to drop because their half swing was disturbed.
 
@@ -293,7 +333,7 @@ def pendulum_damping(
     t: Any,
     theta: Any,
     m2: float,
-    l2: float,
+    l2: float | None,
     *,
     method: str = "nonlinear",
     max_amplitude: float = 0.2,
@@ -332,8 +372,11 @@ def pendulum_damping(
         Pendulum angle, rad, any zero and sense.
     m2 : float
         Pendulum point mass, kg (> 0).
-    l2 : float
-        Pendulum length to the point mass, m (> 0).
+    l2 : float or None
+        Pendulum length to the point mass, m (> 0). It is checked against the equivalent
+        length ``g / omega0**2`` the swing's frequency gives (they must agree within a factor
+        2, or the record is not a swing of this pendulum). None when it is not known: the
+        frequency's equivalent length is used for the inertia ``m2 l2^2``.
     method : {"nonlinear", "small_amplitude"}, optional
         See above.
     max_amplitude : float, optional
@@ -353,19 +396,28 @@ def pendulum_damping(
     ------
     FitError
         Invalid input (as :func:`fit_damped_oscillation`), fewer than 4 turning points ("too
-        few cycles"), a swing over the top (amplitude > 170 deg), a growing swing, or (small
+        few cycles"), a swing over the top (amplitude > 170 deg), a growing swing, half swings
+        that do not keep the pendulum's time (noise), an ``l2`` that the frequency contradicts,
+        a length or mass not in m or kg (the message names the likely unit), or (small
         amplitude method) too little of the record below ``max_amplitude``.
     """
     t, y = _as_series(t, theta, "theta")
-    for name, v in (("m2", m2), ("l2", l2), ("g", g)):
-        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-            raise FitError(f"{name} must be a finite number > 0, got {v!r}")
+    m2 = _mass("m2", m2)
+    l2_given = None if l2 is None else _length("l2", l2)
+    g = _number("g", g, "a gravitational acceleration in m/s^2 (9.81)")
+    if not 1.0 <= g <= 30.0:
+        raise FitError(f"g = {g!r} m/s^2 is no gravitational acceleration (9.81 on Earth)")
     solver = _METHODS.get(method) if isinstance(method, str) else None
     if solver is None:
         raise FitError(
             f"method must be one of {', '.join(repr(k) for k in _METHODS)}, got {_show(method)}"
         )
-    inertia = float(m2) * float(l2) ** 2
+    if isinstance(max_amplitude, bool) or _number(
+            "max_amplitude", max_amplitude, "an angle in rad") <= 0:
+        raise FitError(f"max_amplitude must be an angle > 0 rad, got {_show(max_amplitude)}")
+    if not isinstance(drop_release, bool | np.bool_):
+        raise FitError(f"drop_release must be True or False, got {_show(drop_release)}")
+    inertia = m2 * (1.0 if l2_given is None else l2_given) ** 2
     x, dt = _uniform(t, y)
     _check_clipping(t, y, _fft_peak(x, dt), "theta")
     tk, pk = _turning_points(t, y)
@@ -374,8 +426,30 @@ def pendulum_damping(
             f"too few cycles: found {tk.size} turning point(s) of the swing above the noise; "
             f"need at least 4 (two full swings)"
         )
-    return solver(t, y, tk, pk, inertia=inertia, max_amplitude=max_amplitude, g=g,
-                  drop_release=drop_release)
+    result = solver(t, y, tk, pk, inertia=inertia, max_amplitude=float(max_amplitude), g=g,
+                    drop_release=bool(drop_release))
+    l2_eq = float(result.l2_from_frequency.n)
+    if l2_given is None:  # the length the frequency implies stands in for the unknown one
+        scale = l2_eq**2
+        result = dataclasses_replace(result, inertia=inertia * scale, b2=result.b2 * scale)
+    elif not 1.0 / L2_RATIO_MAX <= l2_eq / l2_given <= L2_RATIO_MAX:
+        raise FitError(
+            f"the swing's frequency omega0 = {result.omega0.n:.4g} rad/s gives an equivalent "
+            f"length g / omega0^2 = {l2_eq:.4g} m, but l2 = {l2_given:g} m was given (a factor "
+            f"{max(l2_eq / l2_given, l2_given / l2_eq):.3g}; a real pendulum's equivalent length "
+            f"lies within a factor {L2_RATIO_MAX:g} of its point-mass length): the record is "
+            f"not a swing of this pendulum, or l2 is wrong (in m?); pass l2=None when it is "
+            f"unknown (b2 then uses g / omega0^2)"
+        )
+    b2s = [2.0 * result.inertia * f.sigma.n for f in result.friction.fits.values()
+           if f.model in VISCOUS_MODELS]
+    return dataclasses_replace(result, b2_systematic=0.5 * (max(b2s) - min(b2s)))
+
+
+#: friction laws with a viscous term, whose b2 values span b2_systematic
+VISCOUS_MODELS = ("viscous", "combined")
+#: largest factor between the frequency's equivalent length and the given point-mass length
+L2_RATIO_MAX = 2.0
 
 
 def _small_amplitude(
@@ -432,6 +506,7 @@ def _nonlinear(
     if drop_release:
         dropped = _release_transient(tk, pk)
         tk, pk = tk[dropped:], pk[dropped:]
+    _check_swing_timing(tk, pk)
     fits_raw, omega0, w0 = _fit_turning_points(tk, pk)
     fits = {}
     for name, (p, cov, rss, k) in fits_raw.items():
@@ -481,7 +556,7 @@ _METHODS = {"nonlinear": _nonlinear, "small_amplitude": _small_amplitude}
 def identify_pendulum_damping(
     recording: Any,
     m2: float,
-    l2: float,
+    l2: float | None,
     *,
     method: str = "nonlinear",
     max_amplitude: float = 0.2,
