@@ -9,6 +9,7 @@ rate of the dominant mode of measured and predicted signals, by
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,9 +25,20 @@ _CHANNEL_UNITS = {"theta1": "rad", "theta2": "rad", "theta1_dot": "rad/s",
                   "theta2_dot": "rad/s", "u": "V"}
 
 
+def _array(v: Any, name: str) -> np.ndarray:
+    if v is None or isinstance(v, str | bytes | dict):
+        raise FitError(f"{name} must be a numeric array, got {type(v).__name__}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            return np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError, np.exceptions.ComplexWarning) as exc:
+        raise FitError(f"{name} must be a real numeric array: {exc}") from None
+
+
 def _pair(y: Any, y_hat: Any) -> tuple[np.ndarray, np.ndarray]:
-    y = np.asarray(y, dtype=np.float64)
-    y_hat = np.asarray(y_hat, dtype=np.float64)
+    y = _array(y, "the measured signal")
+    y_hat = _array(y_hat, "the predicted signal")
     if y.ndim != 1 or y.shape != y_hat.shape:
         raise FitError(f"measured and predicted signals must be 1-D of the same length, got "
                        f"shapes {y.shape} and {y_hat.shape}")
@@ -153,11 +165,16 @@ def compare_modes(t: Any, signals: dict, *, t_start: float = 0.0, min_cycles: fl
         One row per label: ``omega_d`` (rad/s), ``omega_d_std``, ``sigma`` (1/s, decay rate,
         ERRATA item 5), ``sigma_std``, ``omega_n`` (rad/s), ``note``.
     """
-    t = np.asarray(t, dtype=np.float64)
+    t = _array(t, "t")
+    if not isinstance(signals, dict):
+        raise FitError(f"signals must be a dict of label to signal, got {type(signals).__name__}")
+    if isinstance(t_start, bool) or not isinstance(t_start, int | float | np.floating | np.integer
+                                                     ) or not math.isfinite(t_start):
+        raise FitError(f"t_start must be a finite time in s, got {t_start!r}")
     keep = t >= t_start
     rows = []
     for label, y in signals.items():
-        y = np.asarray(y, dtype=np.float64)
+        y = _array(y, f"signal {label!r}")
         if y.shape != t.shape:
             raise FitError(f"signal {label!r} has shape {y.shape}, t has {t.shape}")
         row = {"label": label, "omega_d": math.nan, "omega_d_std": math.nan, "sigma": math.nan,

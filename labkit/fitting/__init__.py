@@ -18,7 +18,9 @@ with thin recording-level wrappers on top; every name is importable from ``labki
   (22), docs/errata.md item 10; the relations themselves are :func:`labkit.model.arm_oscillator`),
   and :func:`two_mass_closed_form`;
 * :mod:`~labkit.fitting.pendulum` -- :func:`pendulum_damping` / :func:`identify_pendulum_damping`:
-  ``b2`` and the friction model from a free swing, large amplitudes included;
+  ``b2`` and the friction model from a free swing, large amplitudes included, and
+  :func:`pendulum_damping_runs`: several swings of one pendulum at once, quadratic drag among
+  the laws compared, with a verdict per run against its noise floor;
 * the fit metrics of verification (:func:`fit_percent`, :func:`peak_error`,
   :func:`prediction_metrics`, :func:`compare_modes`) live in :mod:`labkit.verify` (handout 2.2)
   and are re-exported here.
@@ -58,7 +60,15 @@ from .oscillation import (
     fit_damped_oscillation,
     log_decrement,
 )
-from .pendulum import PendulumDamping, identify_pendulum_damping, pendulum_damping
+from .pendulum import (
+    FRICTION_LAWS,
+    PendulumDamping,
+    SwingLaw,
+    SwingRunsDamping,
+    identify_pendulum_damping,
+    pendulum_damping,
+    pendulum_damping_runs,
+)
 
 __all__ = [
     "FitError",
@@ -78,6 +88,10 @@ __all__ = [
     "identify_arm",
     "pendulum_damping",
     "identify_pendulum_damping",
+    "pendulum_damping_runs",
+    "SwingRunsDamping",
+    "SwingLaw",
+    "FRICTION_LAWS",
     "fit_percent",
     "peak_error",
     "prediction_metrics",

@@ -229,6 +229,22 @@ def _check_time_type(t: Any) -> None:
         )
 
 
+def _times(t: Any, name: str = "t") -> np.ndarray:
+    """Times in s as a finite float64 array (any shape), or a FitError naming ``name``."""
+    _check_time_type(t)
+    if t is None or isinstance(t, str | bytes | dict):
+        raise FitError(f"{name} must be numeric times in s, got {type(t).__name__}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            out = np.asarray(t, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError, np.exceptions.ComplexWarning) as exc:
+        raise FitError(f"{name} must be real numeric times in s: {exc}") from None
+    if not np.isfinite(out).all():
+        raise FitError(f"{name} contains NaN or infinite values")
+    return out
+
+
 def _number(name: str, value: Any, rule: str) -> float:
     """``value`` as a float, or a FitError naming ``name`` and what it must be."""
     if isinstance(value, bool) or value is None or isinstance(value, str | bytes):
@@ -242,6 +258,11 @@ def _number(name: str, value: Any, rule: str) -> float:
     return out
 
 
+def _keyword(name: str) -> str:
+    """The argument's own name in a labelled name: "rec[0]: m0" -> "m0", "l1 (arm)" -> "l1"."""
+    return name.rsplit(": ", 1)[-1].split(" (")[0]
+
+
 def _length(name: str, value: Any, *, allow_zero: bool = False) -> float:
     """A length in m (> 0, or >= 0), refused with the likely unit when it cannot be metres."""
     v = _number(name, value, f"a finite length {'>=' if allow_zero else '>'} 0 in m")
@@ -253,7 +274,7 @@ def _length(name: str, value: Any, *, allow_zero: bool = False) -> float:
         raise FitError(
             f"{name} = {v:g} m is not a plausible length on a benchtop rig (at most "
             f"{LENGTH_MAX:g} m); lengths are in metres: if it is {v:g} {unit}, pass "
-            f"{name}={v * scale:g}"
+            f"{_keyword(name)}={v * scale:g}"
         )
     return v
 
@@ -267,7 +288,7 @@ def _mass(name: str, value: Any, *, allow_zero: bool = False) -> float:
         raise FitError(
             f"{name} = {v:g} kg is not a plausible mass on a benchtop rig (at most "
             f"{MASS_MAX:g} kg); masses are in kilograms: if it is {v:g} g, pass "
-            f"{name}={v * 1e-3:g}"
+            f"{_keyword(name)}={v * 1e-3:g}"
         )
     return v
 

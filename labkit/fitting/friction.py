@@ -15,7 +15,7 @@ import numpy as np
 from scipy import optimize, stats
 from uncertainties import UFloat
 
-from ._common import FitError, _as_series, _correlated, _covariance
+from ._common import FitError, _as_series, _correlated, _covariance, _number, _times
 from .oscillation import OscillationFit, fit_damped_oscillation
 
 # ============================================================================ friction models
@@ -65,6 +65,23 @@ def coulomb_viscous_response(
     ndarray
         ``x(t)``, same shape as ``t``.
     """
+    t = _times(t)
+    omega_d = _number("omega_d", omega_d, "a damped frequency > 0 rad/s")
+    sigma = _number("sigma", sigma, "a finite decay rate in 1/s")
+    band = _number("band", band, "a dead band >= 0 in units of x")
+    a_ref = _number("a_ref", a_ref, "a finite turning-point displacement")
+    t_ref = _number("t_ref", t_ref, "a finite time in s")
+    offset = _number("offset", offset, "a finite centre in units of x")
+    if omega_d <= 0 or band < 0 or abs(sigma) * math.pi / omega_d > 700:
+        raise FitError(f"need omega_d > 0 rad/s, band >= 0 and a decay per half cycle below "
+                       f"700, got omega_d={omega_d!r}, band={band!r}, sigma={sigma!r}")
+    if t.size and float(np.max(np.abs(t - t_ref))) * omega_d / math.pi > 1e7:
+        raise FitError("t spans more than 1e7 half cycles from t_ref: not a lab record")
+    return _coulomb_viscous_response(t, omega_d, sigma, band, a_ref, t_ref, offset)
+
+
+def _coulomb_viscous_response(t, omega_d, sigma, band, a_ref, t_ref, offset=0.0) -> np.ndarray:
+    """:func:`coulomb_viscous_response` on checked arguments (the fits' inner loop)."""
     t = np.asarray(t, dtype=float)
     half = math.pi / omega_d
     rel = t - t_ref
@@ -153,7 +170,7 @@ class FrictionFit:
         """Fitted time response at ``t`` (s); only for fits of a linear oscillator."""
         if len(self.params) != 6:
             raise FitError(f"the {self.model} fit of turning points has no time response")
-        return coulomb_viscous_response(t, *self.params)
+        return _coulomb_viscous_response(t, *self.params)
 
 
 @dataclass(frozen=True)
@@ -293,7 +310,7 @@ def fit_friction_models(
         def resid(q: np.ndarray) -> np.ndarray:
             p = p_full.copy()
             p[free] = q
-            return coulomb_viscous_response(t, *p) - y
+            return _coulomb_viscous_response(t, *p) - y
 
         x0 = np.clip(p_full[free], lo, hi)
         nudge = 1e-9 * np.maximum(np.abs(np.where(np.isfinite(lo), lo, 0.0)), scale)

@@ -30,8 +30,10 @@ from ._common import (
     _crossings,
     _hysteresis_band,
     _noise_scale,
+    _number,
     _quantum,
     _show,
+    _times,
 )
 
 # ============================================================================ initial guesses
@@ -131,6 +133,14 @@ def damped_oscillation_jacobian(p: Sequence[float], tau: np.ndarray) -> np.ndarr
         Partial derivatives of the model at every sample with respect to ``p``. Also used to
         compute the Fisher information (Cramer-Rao bound) in the benchmark.
     """
+    if isinstance(p, str | bytes) or np.size(p) != 5 or np.ndim(p) != 1:
+        raise FitError(f"p must be the 5 numbers (omega, sigma, a, b, c), got {_show(p)}")
+    p = [_number(f"p[{i}]", v, "a finite number") for i, v in enumerate(p)]
+    return _jacobian(p, _times(tau, "tau"))
+
+
+def _jacobian(p: Sequence[float], tau: np.ndarray) -> np.ndarray:
+    """:func:`damped_oscillation_jacobian` on checked arguments (the fit's inner loop)."""
     omega, sigma, a, b, _ = (float(v) for v in p)
     e = np.exp(np.clip(-sigma * tau, -700, 700))
     co, si = np.cos(omega * tau), np.sin(omega * tau)
@@ -228,14 +238,14 @@ def _fit_core(
     res = optimize.least_squares(
         lambda p: _model(p, tau) - y,
         p0,
-        jac=lambda p: damped_oscillation_jacobian(p, tau),
+        jac=lambda p: _jacobian(p, tau),
         method="lm",
         x_scale="jac",
     )
     p = res.x.copy()
     if p[0] < 0:  # cos(-w t) = cos(w t), sin(-w t) = -sin(w t)
         p[0], p[3] = -p[0], -p[3]
-    jac = damped_oscillation_jacobian(p, tau)
+    jac = _jacobian(p, tau)
     rss = float(np.sum((_model(p, tau) - y) ** 2))
     return p, jac, rss, t_ref
 
@@ -363,6 +373,13 @@ def _fit_damped_oscillation(t: Any, y: Any, *, min_cycles: float, noise_std: flo
         )
 
     # --- does the model explain the signal beyond noise of the same spectrum? -------------
+    nyquist = math.pi / float(np.median(np.diff(t)))
+    if not omega < nyquist:
+        raise FitError(
+            f"not an oscillation the samples can show: the fit found omega_d = {omega:.4g} "
+            f"rad/s, above the Nyquist frequency {nyquist:.4g} rad/s of the sampling; noise "
+            f"looks like this"
+        )
     explained, band_snr, floor = _adequacy(t, y, p, t_ref)
     need = required_band_snr(cycles)
     if not band_snr >= need:
@@ -468,6 +485,8 @@ def _adequacy(t: np.ndarray, y: np.ndarray, p: np.ndarray, t_ref: float
     p_quant = n * q * q / 12.0 * band.sum()  # white noise of variance q^2/12: n var per bin
     floor = math.hypot(_noise_scale(y), q / math.sqrt(12.0))
     denom = max(p_res, p_quant)
+    if not band.any() or not math.isfinite(p_osc):
+        return explained, 0.0, floor  # a frequency outside the record's band holds nothing
     snr = p_osc / denom if denom > 0 else math.inf
     return explained, snr, floor
 

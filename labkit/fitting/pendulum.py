@@ -9,13 +9,14 @@ dispatch over the private solvers ``_nonlinear`` and ``_small_amplitude``;
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from dataclasses import replace as dataclasses_replace
 from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import optimize, special
+from scipy import optimize, special, stats
 from uncertainties import UFloat, ufloat, umath
 
 from ._common import (
@@ -28,7 +29,9 @@ from ._common import (
     _hysteresis_band,
     _length,
     _mass,
+    _noise_scale,
     _number,
+    _quantum,
     _show,
 )
 from .friction import FrictionFit, FrictionSelection, _aicc, _select, fit_friction_models
@@ -53,7 +56,7 @@ def _swing_integral(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(small, series, big), 2.0 * np.sin(a) * K
 
 
-def _swing_sequence(a0, w0: float, sigma, f, count: int) -> np.ndarray:
+def _swing_sequence(a0, w0: float, sigma, f, count: int, drag=None) -> np.ndarray:
     """Turning-point amplitudes of ``phi'' + 2 sigma phi' + w0^2 sin(phi) + f sign(phi') = 0``.
 
     Energy balance over each half swing from amplitude ``a_k`` to ``a_{k+1}`` (per unit
@@ -63,7 +66,14 @@ def _swing_sequence(a0, w0: float, sigma, f, count: int) -> np.ndarray:
     (relative error in sigma about ``(sigma pi / w0)^2 / 3``, 0.3 % at a decrement of 0.1 per
     half swing). Solved for ``a_{k+1}`` by Newton's method, vectorized over a batch of
     parameter sets (shape ``(b,)``); returns shape ``(b, count)``.
+
+    ``drag`` (1/rad, optional) adds aerodynamic (quadratic) drag ``drag phi' |phi'|`` to the
+    left-hand side; its work over a half swing, from the same undamped profile
+    ``phi'^2 = 2 w0^2 (cos phi - cos a)`` averaged over the two amplitudes, is
+    ``2 drag w0^2 (W(a_k) + W(a_{k+1}))`` with ``W(a) = sin a - a cos a``.
     """
+    if drag is not None:
+        return _swing_sequence_drag(a0, w0, sigma, f, count, drag)
     a0, sigma, f = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (a0, sigma, f))
     out = np.empty((a0.size, count))
     a = a0.copy()
@@ -81,6 +91,32 @@ def _swing_sequence(a0, w0: float, sigma, f, count: int) -> np.ndarray:
             dg = np.where(np.abs(dg) > 1e-300, dg, -1e-300)
             x = np.clip(x - g / dg, -a, a)
         a = np.where(w2 * np.sin(a) > f, x, a)  # stuck once gravity cannot beat the friction
+        out[:, k] = a
+    return out
+
+
+def _swing_sequence_drag(a0, w0: float, sigma, f, count: int, drag) -> np.ndarray:
+    """:func:`_swing_sequence` with quadratic drag (the same Newton iteration, one more work)."""
+    a0, sigma, f, d = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (a0, sigma, f, drag))
+    out = np.empty((a0.size, count))
+    a = a0.copy()
+    out[:, 0] = a
+    w2 = w0 * w0
+    for k in range(1, count):
+        Ia, dIa = _swing_integral(a)
+        Wa = np.sin(a) - a * np.cos(a)
+        g_a = -2.0 * sigma * w0 * Ia - 2.0 * f * a - 4.0 * d * w2 * Wa
+        dg_a = -w2 * np.sin(a) - sigma * w0 * dIa - f - 2.0 * d * w2 * a * np.sin(a)
+        x = a - g_a / np.where(dg_a < 0, dg_a, -1e-300)
+        for _ in range(3):
+            Ix, dIx = _swing_integral(x)
+            Wx = np.sin(x) - x * np.cos(x)
+            g = (w2 * (np.cos(x) - np.cos(a)) - sigma * w0 * (Ia + Ix) - f * (a + x)
+                 - 2.0 * d * w2 * (Wa + Wx))
+            dg = -w2 * np.sin(x) - sigma * w0 * dIx - f - 2.0 * d * w2 * x * np.sin(x)
+            dg = np.where(np.abs(dg) > 1e-300, dg, -1e-300)
+            x = np.clip(x - g / dg, 0.0, a)
+        a = np.where(w2 * np.sin(a) > f, x, a)
         out[:, k] = a
     return out
 
@@ -601,3 +637,369 @@ def identify_pendulum_damping(
         )
     except FitError as exc:
         raise FitError(f"{label}: {exc}") from None
+
+
+# ============================================================ several swings of one pendulum
+
+#: friction laws compared by :func:`pendulum_damping_runs`: name -> which of (viscous sigma,
+#: Coulomb f, quadratic drag d) are free
+FRICTION_LAWS = {
+    "viscous": (True, False, False),
+    "coulomb": (False, True, False),
+    "quadratic": (False, False, True),
+    "combined": (True, True, False),
+    "viscous+quadratic": (True, False, True),
+    "coulomb+quadratic": (False, True, True),
+}
+#: a record is explained when the best law's rms turning-point residual is within this factor
+#: of the record's noise floor
+FLOOR_FACTOR = 3.0
+
+
+@dataclass(frozen=True)
+class SwingLaw:
+    """One friction law fitted to several swings at once (see :func:`pendulum_damping_runs`).
+
+    Attributes
+    ----------
+    law : str
+        A key of :data:`FRICTION_LAWS`.
+    sigma : UFloat
+        Viscous decay rate, 1/s (``b2 = 2 J sigma``); 0 if the law has no viscous term.
+    coulomb_accel : UFloat
+        Coulomb friction torque over the inertia, rad/s^2 (``Tc = J coulomb_accel``).
+    drag : UFloat
+        Quadratic (aerodynamic) drag coefficient, 1/rad: the torque is
+        ``J drag theta' |theta'|`` (N m with ``J`` in kg m^2 and rates in rad/s).
+    rss : float
+        Residual sum of squares of all turning points, rad^2.
+    rms : dict of int to float
+        Root-mean-square turning-point residual of each run, rad.
+    n : int
+        Number of turning points fitted.
+    n_params : int
+        Free parameters (two per run: first amplitude and hanging angle, plus the law's).
+    aic : float
+        Small-sample AIC.
+    """
+
+    law: str
+    sigma: UFloat
+    coulomb_accel: UFloat
+    drag: UFloat
+    rss: float
+    rms: dict
+    n: int
+    n_params: int
+    aic: float
+
+
+@dataclass(frozen=True)
+class SwingRunsDamping:
+    """Result of :func:`pendulum_damping_runs`: shared friction of several swings.
+
+    Attributes
+    ----------
+    laws : dict of str to SwingLaw
+        Every law of :data:`FRICTION_LAWS`, fitted to all runs at once.
+    best : str
+        The law the data support: the smallest AIC among the laws that every simpler law it
+        contains cannot match (F-test at 1 %).
+    delta_aic : dict of str to float
+        AIC of each law minus the smallest.
+    omega0 : UFloat
+        Small-amplitude natural frequency, shared, rad/s.
+    l2_from_frequency : UFloat
+        ``g / omega0**2``, m.
+    inertia : float
+        ``m2 l2^2``, kg m^2 (``l2 = l2_from_frequency`` when ``l2`` was not given).
+    b2 : UFloat
+        Viscous damping of the best law, N m s/rad (0 if it has none).
+    b2_systematic : float
+        Half the spread of ``b2`` between the laws with a viscous term, N m s/rad.
+    coulomb_torque : UFloat
+        Coulomb torque of the best law, N m.
+    drag_coefficient : UFloat
+        Quadratic drag of the best law, ``J drag`` in N m s^2/rad^2.
+    runs : pandas.DataFrame
+        One row per run: ``amplitude_max`` and ``amplitude_min`` (rad), ``turning_points``,
+        ``dropped`` (release transient), ``offset`` (hanging angle, rad), ``noise_floor`` (rad,
+        see :func:`pendulum_damping_runs`), ``rms_best`` (rad), ``explained`` (bool: the best
+        law's rms is within :data:`FLOOR_FACTOR` of the floor) and ``best_for_run`` (the law
+        with the smallest rms on that run alone).
+    verdict : str
+        In words: which law, and for each run whether it explains it within its noise floor;
+        "no friction law explains ..." when one does not.
+    """
+
+    laws: dict
+    best: str
+    delta_aic: dict
+    omega0: UFloat
+    l2_from_frequency: UFloat
+    inertia: float
+    b2: UFloat
+    b2_systematic: float
+    coulomb_torque: UFloat
+    drag_coefficient: UFloat
+    runs: pd.DataFrame = field(repr=False)
+    verdict: str = ""
+
+
+def _as_swing(item: Any, i: int) -> tuple[np.ndarray, np.ndarray, str]:
+    frame = getattr(item, "frame", None)
+    meta = getattr(item, "meta", None)
+    if frame is not None and meta is not None:
+        if "theta2" not in frame.columns:
+            raise FitError(f"swings[{i}] has no pendulum angle theta2")
+        label = f"swings[{i}] (trial {meta.get('trial', '?')})"
+        return frame["t"].to_numpy(), frame["theta2"].to_numpy(), label
+    if isinstance(item, tuple | list) and len(item) == 2:
+        return item[0], item[1], f"swings[{i}]"
+    raise FitError(f"swings[{i}] must be a Recording or a (t, theta) pair, got "
+                   f"{type(item).__name__}")
+
+
+def pendulum_damping_runs(
+    swings: Sequence[Any],
+    m2: float,
+    l2: float | None = None,
+    *,
+    g: float = G_STANDARD,
+    drop_release: bool = True,
+    alpha: float = 0.01,
+) -> SwingRunsDamping:
+    """Friction of one pendulum from several free swings at once, quadratic drag included.
+
+    Every run keeps its own first amplitude and hanging angle (and its own release: leading
+    half swings disturbed by the hand are dropped per run, as in :func:`pendulum_damping`);
+    the friction and the small-amplitude frequency ``omega0`` are shared. Model (arm held
+    still, handout eq. (8)-(11) with ``theta1`` fixed, plus dry friction and drag):
+    ``th'' + 2 sigma th' + f sign(th') + d th' |th'| + omega0^2 sin(th) = 0`` per unit inertia,
+    fitted by the energy balance of each half swing (``_swing_sequence``) to the turning
+    points of all runs. The laws of :data:`FRICTION_LAWS` are compared by AIC and F-tests.
+
+    Each run's noise floor (rad) combines the quantization step ``q / sqrt(12)``, the white
+    noise of the samples (second differences) and the turning-point method's own accuracy,
+    ``3e-4`` of the largest amplitude (the local parabola through a peak of a cosine); a run
+    is *explained* when the best law's rms residual on it is within :data:`FLOOR_FACTOR` of its
+    floor. When a run is not explained the verdict says so: its numbers are then a description
+    of the run by the nearest law, not a measurement of that law.
+
+    Parameters
+    ----------
+    swings : sequence of Recording or (t, theta) pairs
+        The free swings (``t`` in s, ``theta`` in rad, any zero and sense per run).
+    m2 : float
+        Pendulum point mass, kg.
+    l2 : float, optional
+        Point-mass length, m; checked against ``g / omega0**2`` (factor 2). None: use that.
+    g : float, optional
+        m/s^2.
+    drop_release : bool, optional
+        Drop disturbed leading half swings of each run.
+    alpha : float, optional
+        Significance of the F-tests (default 1 %).
+
+    Returns
+    -------
+    SwingRunsDamping
+
+    Raises
+    ------
+    FitError
+        No swings, a run that :func:`pendulum_damping` would refuse (the message names the
+        run), or an ``l2`` the frequency contradicts.
+    """
+    if swings is None or isinstance(swings, str | bytes | dict) or hasattr(swings, "frame"):
+        raise FitError("swings must be a sequence of Recordings or (t, theta) pairs, got "
+                       f"{'a single Recording' if hasattr(swings, 'frame') else _show(swings)}")
+    if not isinstance(swings, Iterable):
+        raise FitError(f"swings must be a sequence of Recordings or (t, theta) pairs, got "
+                       f"{type(swings).__name__}")
+    swings = list(swings)
+    if not swings:
+        raise FitError("swings is empty: give at least one free swing")
+    m2 = _mass("m2", m2)
+    l2_given = None if l2 is None else _length("l2", l2)
+    g = _number("g", g, "a gravitational acceleration in m/s^2 (9.81)")
+    alpha = _number("alpha", alpha, "a significance level in (0, 1)")
+    runs = []
+    for i, item in enumerate(swings):
+        t, y, label = _as_swing(item, i)
+        try:
+            t, y = _as_series(t, y, "theta")
+            x, dt = _uniform(t, y)
+            _check_clipping(t, y, _fft_peak(x, dt), "theta")
+            tk, pk = _turning_points(t, y)
+            if tk.size < 4:
+                raise FitError(f"too few cycles: {tk.size} turning point(s), need at least 4")
+            amp = np.abs(pk - np.mean(0.5 * (pk[1:] + pk[:-1])))
+            if amp.max() > math.radians(170.0):
+                raise FitError(f"the swing reaches {math.degrees(amp.max()):.0f} deg from "
+                               f"hanging: over the top the free-swing model does not apply")
+            dropped = _release_transient(tk, pk) if drop_release else 0
+            tk, pk = tk[dropped:], pk[dropped:]
+            _check_swing_timing(tk, pk)
+        except FitError as exc:
+            raise FitError(f"{label}: {exc}") from None
+        floor = math.sqrt(_quantum(y) ** 2 / 12.0 + _noise_scale(y) ** 2
+                          + (3e-4 * float(amp.max())) ** 2)
+        runs.append({"label": label, "tk": tk, "pk": pk, "dropped": dropped, "floor": floor})
+
+    # shared omega0 from all half-swing durations (nonlinear period), as in pendulum_damping
+    def timing(amps: list[np.ndarray]) -> UFloat:
+        gs, Ts = [], []
+        for r, a in zip(runs, amps, strict=True):
+            Kq = special.ellipk(np.minimum(np.sin(0.5 * np.abs(a)) ** 2, 1.0 - 1e-12))
+            gs.append(Kq[:-1] + Kq[1:])
+            Ts.append(np.diff(r["tk"]))
+        gv, Tv = np.concatenate(gs), np.concatenate(Ts)
+        inv_w = float(gv @ Tv / (gv @ gv))
+        res = Tv - gv * inv_w
+        se = math.sqrt(float(res @ res) / max(Tv.size - 1, 1) / float(gv @ gv))
+        return ufloat(1.0 / inv_w, se / inv_w**2)
+
+    c0 = [float(np.mean(0.5 * (r["pk"][1:] + r["pk"][:-1]))) for r in runs]
+    omega0 = timing([r["pk"] - c for r, c in zip(runs, c0, strict=True)])
+    w0 = omega0.n
+    pk_all = np.concatenate([r["pk"] for r in runs])
+    counts = [r["pk"].size for r in runs]
+    signs = [1.0 if r["pk"][0] > np.median(r["pk"]) else -1.0 for r in runs]
+    alts = [np.where(np.arange(k) % 2 == 0, 1.0, -1.0) for k in counts]
+    a0s = [abs(r["pk"][0] - c) for r, c in zip(runs, c0, strict=True)]
+    # starting friction: the mean amplitude loss per half swing, as each single law
+    loss = np.mean([(a0 - abs(r["pk"][-1] - c)) / max(r["pk"].size - 1, 1)
+                    for r, a0, c in zip(runs, a0s, c0, strict=True)])
+    abar = float(np.mean(np.abs(pk_all - np.repeat(c0, counts))))
+    f0 = max(loss * w0**2 * math.sin(abar) / (2.0 * abar), 1e-6)
+    sig0 = max(loss * w0 / (math.pi * abar), 1e-6)
+    d0 = max(loss / (abar * abar) * 0.75, 1e-6)
+    n_runs = len(runs)
+    R = 2 * n_runs
+
+    def predict(q: np.ndarray, free: tuple) -> np.ndarray:
+        """Turning points of all runs for parameter rows ``q`` (batch, R + k)."""
+        q = np.atleast_2d(q)
+        fr = np.zeros((q.shape[0], 3))
+        fr[:, list(np.flatnonzero(free))] = q[:, R:]
+        out = []
+        for j in range(n_runs):
+            seq = _swing_sequence(q[:, 2 * j], w0, fr[:, 0], fr[:, 1], counts[j], drag=fr[:, 2])
+            out.append(q[:, 2 * j + 1 : 2 * j + 2] + signs[j] * alts[j] * seq)
+        return np.concatenate(out, axis=1)
+
+    laws, fitted = {}, {}
+    for name, free in FRICTION_LAWS.items():
+        k = int(sum(free))
+        starts = [np.array([v for a0, c in zip(a0s, c0, strict=True) for v in (a0, c)]
+                           + [v for v, on in zip((sig0, f0, d0), free, strict=True) if on],
+                           dtype=float)]
+        for other, sub in FRICTION_LAWS.items():  # and from every fitted law nested in it
+            if other in fitted and other != name and all(
+                    b or not s for b, s in zip(free, sub, strict=True)):
+                full = np.zeros(3)
+                full[list(np.flatnonzero(sub))] = fitted[other][R:]
+                seed = np.maximum(full, 0.05 * np.array([sig0, f0, d0]))
+                starts.append(np.concatenate([fitted[other][:R], seed[list(np.flatnonzero(
+                    free))]]))
+        lo = np.array([0.0, -np.inf] * n_runs + [0.0] * k)
+        typical = np.array([max(a0s), max(a0s)] * n_runs
+                           + [v for v, on in zip((sig0, f0, d0), free, strict=True) if on])
+
+        def resid(q, free=free):
+            return predict(q, free)[0] - pk_all
+
+        def jac(q, free=free, typical=typical):
+            h = 1e-7 * np.maximum(np.abs(q), typical)
+            pred = predict(np.vstack([q, q + np.diag(h)]), free)
+            return ((pred[1:] - pred[0]) / h[:, None]).T
+
+        res = None
+        for x0 in starts:
+            cand = optimize.least_squares(resid, np.maximum(x0, lo + 1e-12), jac=jac,
+                                          bounds=(lo, np.full(x0.size, np.inf)),
+                                          x_scale=typical, method="trf", max_nfev=200)
+            if res is None or cand.cost < res.cost:
+                res = cand
+        rss = float(np.sum(res.fun**2))
+        npar = R + k
+        var = rss / max(pk_all.size - npar, 1)
+        cov = _covariance(res.jac, max(var, 1e-300))
+        p_full = np.zeros(R + 3)
+        c_full = np.zeros((R + 3, R + 3))
+        idx = list(range(R)) + [R + int(j) for j in np.flatnonzero(free)]
+        p_full[idx] = res.x
+        c_full[np.ix_(idx, idx)] = cov
+        fric = _correlated(p_full, c_full)[R:]  # a law's absent terms: exactly 0
+        edges = np.cumsum([0, *counts])
+        rms = {j: float(np.sqrt(np.mean(res.fun[edges[j]:edges[j + 1]] ** 2)))
+               for j in range(n_runs)}
+        laws[name] = SwingLaw(law=name, sigma=fric[0], coulomb_accel=fric[1], drag=fric[2],
+                              rss=rss, rms=rms, n=pk_all.size, n_params=npar,
+                              aic=_aicc(rss, pk_all.size, npar))
+        fitted[name] = res.x  # first amplitude and hanging angle of each run, then the law's
+
+    best = _select_law(laws, alpha)
+    aic = {k: v.aic for k, v in laws.items()}
+    l2_eq = g / omega0**2
+    if l2_given is not None and not 1.0 / L2_RATIO_MAX <= l2_eq.n / l2_given <= L2_RATIO_MAX:
+        raise FitError(
+            f"the swings' frequency omega0 = {w0:.4g} rad/s gives an equivalent length "
+            f"{l2_eq.n:.4g} m, but l2 = {l2_given:g} m was given; pass l2=None when unknown"
+        )
+    inertia = m2 * (l2_eq.n if l2_given is None else l2_given) ** 2
+    bl = laws[best]
+    b2s = [2.0 * inertia * v.sigma.n for k, v in laws.items() if FRICTION_LAWS[k][0]]
+    table = []
+    words = []
+    for j, r in enumerate(runs):
+        amps = np.abs(r["pk"] - fitted[best][2 * j + 1])
+        own = min(laws, key=lambda k, j=j: laws[k].rms[j])
+        ok = bl.rms[j] <= FLOOR_FACTOR * r["floor"]
+        table.append({"run": r["label"], "amplitude_max": float(amps.max()),
+                      "amplitude_min": float(amps.min()), "turning_points": r["pk"].size,
+                      "dropped": r["dropped"], "offset": float(fitted[best][2 * j + 1]),
+                      "noise_floor": r["floor"], "rms_best": bl.rms[j], "explained": ok,
+                      "best_for_run": own})
+        words.append(
+            f"{r['label']} (from {math.degrees(amps.max()):.0f} deg): "
+            + (f"explained within its noise floor ({math.degrees(bl.rms[j]):.2f} deg rms, "
+               f"floor {math.degrees(r['floor']):.2f} deg)" if ok else
+               f"NOT explained: {math.degrees(bl.rms[j]):.2f} deg rms against a floor of "
+               f"{math.degrees(r['floor']):.2f} deg (alone it is closest to '{own}', "
+               f"{math.degrees(laws[own].rms[j]):.2f} deg)")
+        )
+    bad = [row["run"] for row in table if not row["explained"]]
+    head = f"best supported law of the {n_runs} run(s): {best}. " + (
+        "It explains every run within its noise floor. " if not bad else
+        f"No friction law of {', '.join(FRICTION_LAWS)} explains {', '.join(bad)} within "
+        f"its noise floor: those numbers describe, they do not measure. ")
+    return SwingRunsDamping(
+        laws=laws, best=best, delta_aic={k: v - min(aic.values()) for k, v in aic.items()},
+        omega0=omega0, l2_from_frequency=l2_eq, inertia=inertia,
+        b2=2.0 * inertia * bl.sigma, b2_systematic=0.5 * (max(b2s) - min(b2s)),
+        coulomb_torque=inertia * bl.coulomb_accel, drag_coefficient=inertia * bl.drag,
+        runs=pd.DataFrame(table).set_index("run"), verdict=head + "; ".join(words),
+    )
+
+
+def _select_law(laws: dict, alpha: float) -> str:
+    """The smallest-AIC law among those no nested simpler law matches (F-test at ``alpha``)."""
+    def contains(big: str, small: str) -> bool:
+        fb, fs = FRICTION_LAWS[big], FRICTION_LAWS[small]
+        return big != small and all(b or not s for b, s in zip(fb, fs, strict=True))
+
+    ok = []
+    for name, law in laws.items():
+        dof = law.n - law.n_params
+        justified = True
+        for other, simple in laws.items():
+            if contains(name, other) and dof > 0 and law.rss > 0:
+                extra = law.n_params - simple.n_params
+                F = max(simple.rss - law.rss, 0.0) / extra / (law.rss / dof)
+                if float(stats.f.sf(F, extra, dof)) >= alpha:
+                    justified = False
+        if justified:
+            ok.append(name)
+    return min(ok or list(laws), key=lambda k: laws[k].aic)
