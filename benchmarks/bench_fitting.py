@@ -9,7 +9,8 @@ three levels, quantized like a 4096 counts/rev encoder. For each level:
   true parameters (same model, same samples);
 * the mean reported standard error must be within 20 % of the observed scatter;
 * the log decrement's scatter and bias are printed beside it (no target: it is the by-hand
-  method, biased low in damping once the late peaks sink into the noise).
+  method, biased low in damping once the late peaks sink into the noise);
+* the check that refuses noise (in-band SNR, issue 11) costs at most a quarter of a fit.
 
 The targets are ratios measured in this run, not times; the whole module runs in about 10-20 s.
 """
@@ -21,13 +22,14 @@ import time
 
 import numpy as np
 
-from benchmarks._util import report
+from benchmarks._util import best_time, report
 from labkit.fitting import (
     FitError,
     damped_oscillation_jacobian,
     fit_damped_oscillation,
     log_decrement,
 )
+from labkit.fitting.oscillation import _adequacy, _fit_core
 
 # truth: an arm oscillation like the simulated rig's (about 1.2 Hz, zeta about 0.04)
 OMEGA, SIGMA, AMP, PHASE, OFFSET = 2 * math.pi * 1.2, 0.3, 0.5, 0.3, 0.02
@@ -106,6 +108,19 @@ def main() -> bool:
             f"omega_d sd {ld[good, 0].std(ddof=1):.3g} rad/s ({good.sum()}/{TRIALS} usable)"
         )
     elapsed = time.perf_counter() - t_start
+    # the refusal of noise (issue 11) must stay a small part of a fit's cost: the in-band SNR
+    # against the fit itself, both timed in this run
+    y = np.round((clean + rng.normal(0.0, NOISES[0], t.size)) / QUANTUM) * QUANTUM
+    fit_time = best_time(lambda: fit_damped_oscillation(t, y))
+    p, _, _, t_ref = _fit_core(t, y)
+    check_time = best_time(lambda: _adequacy(t, y, p, t_ref))
+    ok &= report(
+        "noise check / fit time",
+        check_time / fit_time,
+        "<= 0.25",
+        check_time / fit_time <= 0.25,
+        f"check {1e3 * check_time:.2f} ms, fit {1e3 * fit_time:.2f} ms ({t.size} samples)",
+    )
     ok &= report(
         "Monte Carlo wall time (s)",
         elapsed,
