@@ -447,7 +447,10 @@ def identify_arm(
     FitError
         A recording of the wrong kind, with the pendulum attached, the controller off, no
         ``Kp1`` or a nonzero ``Kp2``/``Kd2``; a fit that fails (the message names the
-        recording), or a set that cannot identify all three parameters.
+        recording), or a set that cannot identify all three parameters. ``recordings`` that is
+        not a sequence of Recordings (one Recording, None, a string; a generator is read once)
+        and lengths or masses that cannot be in m or kg (``l1=83``: the message says "83 mm,
+        pass l1=0.083").
     """
     if recordings is None or isinstance(recordings, str | bytes | dict) or (
             hasattr(recordings, "meta") and hasattr(recordings, "frame")):

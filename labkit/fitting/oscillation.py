@@ -299,6 +299,14 @@ def fit_damped_oscillation(
         before fitting), mismatched lengths, NaN/inf, non-increasing ``t``, fewer than 10
         samples, a constant signal, a clipped/saturated signal, a signal that does not
         oscillate (overdamped or diverging), or fewer than ``min_cycles`` visible cycles.
+        Also data the model does not explain beyond noise of their own spectrum: the fitted
+        oscillation must carry at least :func:`required_band_snr` times the residual's energy
+        (and the quantization noise's) in its own frequency band (:attr:`OscillationFit.
+        band_snr`); white noise, random walks and filtered noise stay far below it, every decay
+        of this lab far above (tests/test_fitting_noise.py). A record of a large-amplitude
+        pendulum or of two modes is refused by the same rule: use :func:`pendulum_damping`.
+        Times as datetime64/timedelta64 or beyond 1e7 s, ``|y| > 1e12`` (a unit slip) and a
+        ``t`` so far from 0 that the amplitude at ``t = 0`` is meaningless are refused too.
 
     Examples
     --------
