@@ -57,6 +57,7 @@ import numpy as np
 
 from ..params import DoublePendulumParams
 from ..simulate import VELOCITY_EPS, LinearFeedback, Plant, plant_rhs
+from . import System
 
 __all__ = [
     "NAME",
@@ -651,7 +652,9 @@ def system() -> dict[str, Any]:
     }
 
 
-#: The double pendulum's contract as a mapping (see :func:`system`); the merger turns it into
-#: ``System(**DOUBLE)``.
-DOUBLE: dict[str, Any] = system()
+#: The double pendulum as a system of the seam: the engine, design, the closed-loop
+#: evaluation, the explorer and the plots take it as ``system=DOUBLE``. The arm is coordinate
+#: 0; an evaluation tilts the first link (1); it balances about "up-up" (theta3 is relative, so
+#: up-up has theta3 = 0: the default rule "every wrapped angle at pi" would pick up-down).
+DOUBLE = System(**system(), arm=0, tilt=1, balance="up-up", nonnegative=("b1", "b2", "b3"))
 __all__ += ["DOUBLE"]
