@@ -211,9 +211,10 @@ def explorer_update(settings: ExplorerSettings, values: Mapping[str, Any]) -> Ex
     system = settings.system
     requested = None
     if mode == "poles":
-        pairs = range(1, system.n_coordinates + 1)
-        requested = design.poles_from_specs([values[f"zeta{i}"] for i in pairs],
-                                            [values[f"omega{i}"] for i in pairs])
+        # pair by pair in the sliders' order, so the readout lists them as the sliders do
+        requested = np.concatenate([
+            design.poles_from_specs([values[f"zeta{i}"]], [values[f"omega{i}"]])
+            for i in range(1, system.n_coordinates + 1)])
         A, B = system.linearize(p, system.balance, input="voltage")
         try:
             K = design.place(A, B, requested)[0]
@@ -280,6 +281,12 @@ def readout_html(result: ExplorerResult, *, measured_note: str = "") -> str:
     if measured_note:
         rows.append(html.escape(measured_note))
     return "<br>".join(rows)
+
+
+def _same_gains(a: Mapping[str, float], b: Mapping[str, float]) -> bool:
+    """The same design to the digits a student reads (relative 1e-9)."""
+    return a.keys() == b.keys() and all(math.isclose(a[k], b[k], rel_tol=1e-9, abs_tol=1e-12)
+                                        for k in a)
 
 
 def _damping_text(s: complex) -> str:
@@ -450,14 +457,17 @@ class Explorer:
 
         self.settings = settings
         self.measured = None
+        self._measured_note = ""
         self._syncing = False
         self._limits: dict[str, tuple] = {}
         self._background = None
         self.full_draws = 0
 
+        # each slider fills its column; the columns wrap below each other on a narrow page
+        # (a 1024 px window with the file browser open) instead of cutting the readouts off
         slider = {"continuous_update": True, "readout_format": ".2f",
                   "style": {"description_width": "8.5em"},
-                  "layout": w.Layout(width="24em")}
+                  "layout": w.Layout(width="100%", min_width="19em")}
         zeta_tip = ("damping ratio of the pair s^2 + 2 zeta omega_n s + omega_n^2; above 1 the "
                     "pair is two real poles, -omega_n (zeta -+ sqrt(zeta^2 - 1))")
         omega_tip = ("natural frequency of the pair, rad/s; with zeta > 1 the faster real pole "
@@ -479,7 +489,7 @@ class Explorer:
             span = _gain_span(k)
             self.sliders[name] = w.FloatSlider(
                 k, min=-span, max=span, step=span / 400, description=f"{name} ({units[name]})",
-                **(slider | {"readout_format": ".3f"}))
+                **(slider | {"readout_format": ".4f"}))  # the digits of the rig-gains line
         # degrees on the slider (0.05 deg steps: 5.75 deg is 0.1004 rad); the readout in rad
         self.sliders["tilt_deg"] = w.FloatSlider(
             values["tilt_deg"], min=0.5, max=60.0, step=0.05, description="tilt (deg)",
@@ -500,10 +510,15 @@ class Explorer:
             s.observe(self._on_change, names="value")
         self.mode.observe(self._on_change, names="value")
         self.button.on_click(self.run_on_rig)
-        poles_box = w.VBox([self.sliders[n] for n in self._pole_names])
-        gains_box = w.VBox([self.sliders[n] for n in self._gain_names])
+        column = {"flex": "1 1 19em", "max_width": "26em", "margin": "0 0.5em 0 0"}
+        poles_box = w.VBox([self.sliders[n] for n in self._pole_names],
+                           layout=w.Layout(**column))
+        gains_box = w.VBox([self.sliders[n] for n in self._gain_names],
+                           layout=w.Layout(**column))
         controls = w.HBox([poles_box, gains_box,
-                           w.VBox([self.sliders["tilt_deg"], self.mode, self.button])])
+                           w.VBox([self.sliders["tilt_deg"], self.mode, self.button],
+                                  layout=w.Layout(**column))],
+                          layout=w.Layout(flex_flow="row wrap", width="100%"))
         figure_widget = self.figure.canvas if canvas == "ipympl" else w.HTML()
         self.widget = w.VBox([controls, self.readout, figure_widget])
         self._mode_seen = self.mode.value
@@ -634,9 +649,17 @@ class Explorer:
     def update(self) -> ExplorerResult:
         """Recompute from the slider values and redraw (what every slider move calls)."""
         values = self.values()
+        previous = getattr(self, "result", None)
         result = explorer_update(self.settings, values)
         self.result = result
         pole_mode = values["mode"] == "poles"
+        switched = values["mode"] != self._mode_seen
+        note = ""
+        if switched and pole_mode and previous is not None and previous.gains is not None \
+                and result.gains is not None and not _same_gains(previous.gains, result.gains):
+            typed = ", ".join(f"{k} = {fmt(v, 4)}" for k, v in previous.gains.items())
+            note = (f"back in pole mode: the gains typed in gain mode ({typed}) were replaced "
+                    "by the pole design; switch to 'rig gains' and type them again to use them")
         for name in self._pole_names:
             self.sliders[name].disabled = not pole_mode
         for name in self._gain_names:
@@ -646,9 +669,14 @@ class Explorer:
         elif not pole_mode and self._mode_seen == "poles":
             self._respan_gains()  # entering gain mode: ranges around the present gains
         self._mode_seen = values["mode"]
-        self.measured = None
-        for line in self._meas.values():
-            line.set_data([], [])
+        keep = (self.measured is not None and previous is not None and switched
+                and previous.gains is not None and result.gains is not None
+                and _same_gains(previous.gains, result.gains)
+                and previous.tilt == result.tilt)
+        if not keep:  # the overlay belongs to the design it was measured with
+            self.measured = None
+            for line in self._meas.values():
+                line.set_data([], [])
         ev = result.evaluation
         if ev is not None:
             res = ev.response
@@ -664,7 +692,8 @@ class Explorer:
         else:
             for line in (*self._model.values(), self._poles_line):
                 line.set_data([], [])
-        self.readout.value = readout_html(result)
+        self.readout.value = readout_html(result, measured_note=note or (
+            self._measured_note if self.measured is not None else ""))
         self._redraw()
         return result
 
@@ -677,7 +706,10 @@ class Explorer:
                 if abs(k) > span:  # widen the range first, or the slider would clip the value
                     span = 2.0 * abs(k)
                     s.min, s.max = -span, span
-                    s.step = span / 400
+                # the browser snaps a slider's value to its step: in pole mode (greyed, set
+                # from the design) a fine step shows the gain the rig-gains line gives, to
+                # the digit a student types; entering gain mode sets the coarse step again
+                s.step = span * 1e-7
                 s.value = k
         finally:
             self._syncing = False
@@ -728,9 +760,9 @@ class Explorer:
         self._meas["pendulum"].set_data(t, _wrap(f["theta2"].to_numpy() - np.pi))
         self._meas["voltage"].set_data(t, f["u"].to_numpy())
         self.measured = rec
-        self.readout.value = readout_html(
-            result, measured_note=f"dashed: measured on {rec.meta.get('rig')} "
-            f"(max |phi| {np.max(np.abs(_wrap(f['theta2'].to_numpy() - np.pi))):.3f} rad)")
+        self._measured_note = (f"dashed: measured on {rec.meta.get('rig')} (max |phi| "
+                               f"{np.max(np.abs(_wrap(f['theta2'].to_numpy() - np.pi))):.3f} rad)")
+        self.readout.value = readout_html(result, measured_note=self._measured_note)
         self._redraw()
         return rec
 

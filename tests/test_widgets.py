@@ -232,3 +232,42 @@ def test_model_lines_share_one_colour_and_the_circle_is_marked_off_scale(ex):
     assert ex._offscale.get_visible()  # design A: axes at about +-15 1/s, circle at 50
     ex.sliders["omega2"].value = 45.0
     assert not ex._offscale.get_visible()
+
+
+def test_readout_lists_the_pole_pairs_in_the_sliders_order(ex):
+    ex.sliders["omega1"].value = 20.0  # pair 1 now the faster one: still listed first
+    row = [r for r in ex.readout.value.split("<br>") if "closed-loop poles" in r][0]
+    first = complex(*design.poles_from_specs([ex.sliders["zeta1"].value], [20.0])[0:1])
+    assert row.index(f"{first.real:+.3f}") < row.index(f"{-0.9 * 12.0:+.3f}")
+    zetas = row.split("damping ratios")[1]
+    assert zetas.index("0.70") < zetas.index("0.90")
+
+
+def test_greyed_gain_sliders_show_the_rig_gains_to_the_typed_digit(ex):
+    ex.sliders["omega1"].value = 7.5
+    for name, k in ex.result.gains.items():
+        s = ex.sliders[name]
+        # the browser snaps a value to its slider's step: fine enough to change no digit
+        assert s.step <= 1e-6 * max(abs(s.min), abs(s.max))
+        assert s.readout_format == ".4f" and f"{s.value:.4f}" == f"{k:.4f}"
+    ex.mode.value = "gains"  # the coarse step for keyboard moves again
+    assert all(ex.sliders[n].step == pytest.approx(ex.sliders[n].max / 400)
+               for n in ex.result.gains)
+
+
+def test_mode_switches_keep_the_overlay_and_say_when_typed_gains_are_replaced(params):
+    ex = widgets.explorer(params, canvas="agg", rig_url="sim://?student=class-rig")
+    ex.button.click()
+    assert ex.measured is not None
+    ex.mode.value = "gains"  # the same design: the measured overlay stays
+    assert ex.measured is not None and len(ex._meas["arm"].get_xdata()) > 0
+    assert "measured on" in ex.readout.value
+    ex.sliders["Kp1"].value = ex.sliders["Kp1"].value * 0.5  # a hand edit: a new design
+    assert ex.measured is None
+    typed = ex.result.gains
+    ex.mode.value = "poles"
+    assert "were replaced by the pole design" in ex.readout.value
+    assert f"Kp1 = {typed['Kp1']:+.4f}" in ex.readout.value
+    ex.mode.value = "gains"
+    ex.mode.value = "poles"  # nothing typed this time: no note
+    assert "were replaced" not in ex.readout.value
