@@ -76,6 +76,9 @@ _MAX_LEN = 64
 class IdentityError(ValueError):
     """A student id or a roster is not usable; the message says what and where."""
 
+    def _render_traceback_(self) -> list[str]:  # IPython shows this one line, no traceback
+        return [f"\x1b[31m{type(self).__name__}\x1b[0m: {self}"]
+
 
 @dataclass(frozen=True)
 class Student:

@@ -264,8 +264,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "solution's gains and whether they balance that rig.")
     ap.add_argument("students", nargs="*", metavar="ID", help="student ids")
     ap.add_argument("--roster", metavar="FILE",
-                    help="roster file (text or CSV); default: the ids given, or LABKIT_ROSTER / "
-                    "the course configuration's roster when no id is given")
+                    help="roster file (text or CSV; default: LABKIT_ROSTER or the course "
+                    "configuration's roster, if any): its ids, or the ids given checked "
+                    "against it")
     ap.add_argument("--csv", metavar="FILE", help="also write the table as CSV ('-': stdout "
                     "only, instead of the table)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
@@ -275,7 +276,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.jobs < 1:
             raise identity.IdentityError(f"--jobs must be >= 1, got {args.jobs}")
-        roster_file = args.roster or (None if args.students else identity.roster_path())
+        roster_file = args.roster or identity.roster_path()  # given ids are checked too
         roster = identity.load_roster(roster_file) if roster_file else None
         if args.students:
             ids = [identity.normalize_id(s, where="student id") for s in args.students]

@@ -5,7 +5,9 @@ between nbgrader markers (``### BEGIN SOLUTION`` / ``### END SOLUTION``) in cell
 nbgrader solution cells, and hidden checks between ``### BEGIN HIDDEN TESTS`` /
 ``### END HIDDEN TESTS`` in nbgrader grade cells. A student notebook is the solution run
 through nbgrader's own preprocessors (ClearSolutions, ClearHiddenTests, ClearOutput) and
-normalized so that generating it twice gives the same bytes.
+normalized so that generating it twice gives the same bytes. Check cells (nbgrader grade
+cells and read-only cells) are locked as nbgrader's ``LockCells`` locks them: Jupyter's
+``editable: false`` and ``deletable: false`` (solution cells are only undeletable).
 
 Nothing a student wrote is overwritten silently: every generated notebook carries the hash of
 its own content in its metadata, and :func:`release` refuses to replace a notebook whose
@@ -83,7 +85,7 @@ def student_version(solution, *, source_name: str = "") -> object:
         A solution region outside an nbgrader solution cell, a hidden-test region outside a
         grade cell, unbalanced markers, or a grade cell without points.
     """
-    from nbgrader.preprocessors import ClearHiddenTests, ClearOutput, ClearSolutions
+    from nbgrader.preprocessors import ClearHiddenTests, ClearOutput, ClearSolutions, LockCells
 
     nb = copy.deepcopy(solution)
     where = source_name or "notebook"
@@ -96,6 +98,7 @@ def student_version(solution, *, source_name: str = "") -> object:
         ClearSolutions(code_stub={"python": CODE_STUB}, text_stub=TEXT_STUB, enforce_metadata=True),
         ClearHiddenTests(enforce_metadata=True),
         ClearOutput(),
+        LockCells(),  # grade and read-only cells: not editable, not deletable (as nbgrader does)
     ]
     for pre in preprocessors:
         pre.log.disabled = True  # we raise our own message with the notebook's name

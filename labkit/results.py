@@ -66,6 +66,9 @@ _STD_REQUIRED = ("m1", "b1", "Km", "b2")
 class ResultsError(ValueError):
     """A results file is missing, malformed or someone else's; the message names the file."""
 
+    def _render_traceback_(self) -> list[str]:  # IPython shows this one line, no traceback
+        return [f"\x1b[31m{type(self).__name__}\x1b[0m: {self}"]
+
 
 @dataclass(frozen=True)
 class Saved:

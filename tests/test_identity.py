@@ -110,3 +110,11 @@ def test_roster_from_course_config(tmp_path):
 
 def test_class_rig_id_is_the_datasets_one():
     assert identity.CLASS_RIG == datasets.CLASS_RIG
+
+
+def test_errors_render_as_one_line_in_a_notebook():
+    from labkit.results import ResultsError
+
+    for exc in (IdentityError("student id 'x' is not on the roster"), ResultsError("f: bad")):
+        lines = exc._render_traceback_()
+        assert len(lines) == 1 and str(exc) in lines[0]

@@ -242,3 +242,20 @@ def test_nbval_strict_mode_catches_a_changed_output(tmp_path):
     nbformat.write(nb, str(tmp_path / "n.ipynb"))
     bad = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert bad.returncode == 1, bad.stdout + bad.stderr
+
+
+@pytest.mark.parametrize("path", SOLUTIONS, ids=lambda p: p.name)
+def test_check_cells_are_read_only_and_nbgrader_locked(path):
+    solution, student = read(path), read(ROOT / "notebooks" / path.name)
+    checked = 0
+    for sol, stu in zip(solution.cells, student.cells, strict=True):
+        meta = sol.metadata.get("nbgrader", {})
+        if meta.get("solution"):
+            assert stu.metadata.get("deletable") is False and "editable" not in stu.metadata
+        elif meta.get("grade") or meta.get("locked"):
+            assert meta.get("locked") is True, sol.id  # nbgrader checks them for changes
+            assert stu.metadata.get("editable") is False and stu.metadata.get("deletable") is False
+            checked += 1
+        else:
+            assert "editable" not in stu.metadata and "deletable" not in stu.metadata
+    assert checked >= 1
