@@ -117,3 +117,15 @@ def test_cli_roster_gives_every_student_with_a_progress_bar(tmp_path, capsys, no
     assert lines[0].startswith("student,m1,") and [ln.split(",")[0] for ln in lines[1:]] == [
         "jdoe", "bchen"]
     assert "2/2" in captured.err and "s/student" in captured.err
+
+
+def test_the_key_solves_exercise_2_as_the_solution_notebook_does():
+    import json
+    from pathlib import Path
+
+    nb = json.loads((Path(__file__).resolve().parents[1] / "solutions"
+                     / "03_controller_design.ipynb").read_text())
+    cell = next(c for c in nb["cells"]
+                if c.get("metadata", {}).get("nbgrader", {}).get("grade_id") == "ex2-poles")
+    zeta, omega = ", ".join(map(str, key.SOLUTION_ZETA)), ", ".join(map(str, key.SOLUTION_OMEGA))
+    assert f"my_poles = design.poles_from_specs([{zeta}], [{omega}])" in "".join(cell["source"])
