@@ -447,12 +447,47 @@ def _files(folder: Path) -> dict[str, Callable[[], bytes]]:
     return makers
 
 
-def _rounded(value: Any, digits: int = 12) -> Any:
-    """``value`` with every float rounded to ``digits`` significant digits, recursively.
+#: Relative tolerance within which a regenerated identified-parameters file is the same as
+#: the stored one. The recordings are integers of encoder counts and regenerate bit for bit;
+#: the identified parameters come out of iterative least-squares fits whose last digits depend
+#: on the machine (the CPU's vector instructions in the compiled simulation and in the linear
+#: algebra: one machine gave b2 = 1.12827142045e-5, another 1.1282714165e-5, 3.5e-9 apart, and
+#: the standard errors, from the fits' Jacobians, up to 3.3e-7 apart). 1e-5 is far below every
+#: parameter's standard error (above 1e-3 relative) and changes no digit a notebook prints.
+IDENTIFIED_RTOL = 1e-5
 
-    The fits' last bits depend on the memory alignment of the arrays (SIMD paths of the
-    linear algebra), so full precision would not regenerate bit for bit; 12 digits do.
-    """
+
+def _close(a: Any, b: Any, rtol: float) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        return (isinstance(a, int | float) and isinstance(b, int | float)
+                and not isinstance(a, bool) and not isinstance(b, bool)
+                and math.isclose(a, b, rel_tol=rtol, abs_tol=1e-300))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k], rtol) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y, rtol) for x, y in zip(a, b, strict=True))
+    return a == b
+
+
+def same_content(name: str, old: bytes, new: bytes) -> bool:
+    """Whether ``old`` (a file in ``data/``) is what ``make data`` makes now (``new``).
+
+    Byte for byte for the recordings; for :data:`IDENTIFIED_JSON` every number within
+    :data:`IDENTIFIED_RTOL` (relative) and everything else equal."""
+    if old == new:
+        return True
+    if name != IDENTIFIED_JSON:
+        return False
+    try:
+        a, b = json.loads(old.decode("utf-8")), json.loads(new.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError):
+        return False
+    return _close(a, b, IDENTIFIED_RTOL)
+
+
+def _rounded(value: Any, digits: int = 12) -> Any:
+    """``value`` with every float rounded to ``digits`` significant digits, recursively
+    (the file stays readable; :func:`same_content` decides whether it is up to date)."""
     if isinstance(value, float):
         return float(f"{value:.{digits}g}")
     if isinstance(value, dict):
@@ -558,7 +593,8 @@ def regenerate(folder: str | Path | None = None, *, check: bool = False,
     for name, new in made.items():
         target = folder / name
         old = target.read_bytes() if target.is_file() else None
-        if old == new:
+        if old is not None and same_content(name, old, new):
+            made[name] = old  # the file as it is (the manifest then records its bytes)
             continue
         changed.append(name)
         if old is not None and manifest.get(name) != _sha256(old):

@@ -24,8 +24,9 @@ def test_make_data_regenerates_every_file_bit_for_bit(tmp_path):
     expected = [c.file for c in datasets.captures()] + [
         datasets.REAL_FREE_SWING, datasets.IDENTIFIED_JSON]
     assert sorted(written) == sorted(expected)
-    for name in expected:
-        assert (tmp_path / name).read_bytes() == (DATA / name).read_bytes(), (
+    for name in expected:  # the recordings byte for byte, the fitted numbers to 1e-5
+        assert datasets.same_content(name, (DATA / name).read_bytes(),
+                                     (tmp_path / name).read_bytes()), (
             f"data/{name} is not what `make data` makes: run it and commit the result")
     assert datasets.regenerate(tmp_path, raw_from=DATA) == []  # nothing changes a second time
     # a damaged file is found by --check and repaired by a rewrite
@@ -386,3 +387,17 @@ def test_the_shipped_data_folder_records_what_was_generated():
     assert sorted(manifest) == sorted(datasets.names() + [datasets.IDENTIFIED_JSON])
     for name, digest in manifest.items():
         assert datasets._sha256((DATA / name).read_bytes()) == digest, name
+
+
+def test_identified_file_is_up_to_date_within_the_fits_last_digits_only():
+    name = datasets.IDENTIFIED_JSON
+    stored = (DATA / name).read_bytes()
+    doc = json.loads(stored)
+    b2 = doc["params"]["b2"]
+    near = json.dumps({**doc, "params": {**doc["params"], "b2": b2 * (1 + 3.5e-9)}}).encode()
+    assert datasets.same_content(name, stored, near)  # another CPU's last digits
+    far = json.dumps({**doc, "params": {**doc["params"], "b2": b2 * (1 + 1e-4)}}).encode()
+    assert not datasets.same_content(name, stored, far)  # a real change is stale
+    moved = json.dumps({**doc, "student": "someone-else"}).encode()
+    assert not datasets.same_content(name, stored, moved)
+    assert not datasets.same_content("free_swing_sim_trial01.csv", b"a,b\n1,2\n", b"a,b\n1,3\n")
