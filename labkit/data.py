@@ -106,7 +106,9 @@ line). This module does I/O and validation only, no numerics.
 
 from __future__ import annotations
 
+import array
 import csv
+import io
 import math
 import os
 import re
@@ -130,11 +132,16 @@ __all__ = [
     "FORMAT_ID",
     "FREE_SWING_TXT_HEADER",
     "GAIN_NAMES",
+    "INT_MAX",
+    "META_MAX",
     "META_UNITS",
+    "RATE_TOLERANCE",
     "REQUIRED_META",
     "Recording",
     "RecordingError",
+    "RecordingTypeError",
     "RecordingWriter",
+    "TEXT_MAX",
     "columns_for",
     "format_recording",
     "import_free_swing_txt",
@@ -210,6 +217,21 @@ _KINDS: dict[str, str] = {
     "notes": "str",
 }
 _FLOAT_RANGE = {"m0": ">= 0", "r0": ">= 0", "l1": "> 0", "rate": "> 0"}
+#: Upper bounds of the numeric metadata (SI), with what a larger value most likely is. A
+#: benchtop rig's loop runs at a few kHz at most, and its masses and lengths are those of a
+#: bench, not of a building.
+META_MAX: dict[str, float] = {"rate": 1e6, "m0": 10.0, "r0": 10.0, "l1": 10.0}
+_TOO_LARGE = {
+    "rate": "a sample rate above 1 MHz is beyond any rig's loop",
+    "m0": "a mass in g instead of kg? (50 g = 0.05 kg)",
+    "r0": "a length in mm or cm instead of m? (85 mm = 0.085 m)",
+    "l1": "a length in mm or cm instead of m? (85 mm = 0.085 m)",
+}
+#: Whole-number metadata (``trial``, ``seed``, ``frames_lost``) are ``0 <= value < INT_MAX``
+#: (2**128: the range of ``numpy.random.SeedSequence().entropy``).
+INT_MAX = 2**128
+#: Longest text value of the metadata, characters.
+TEXT_MAX = 100_000
 _NONEMPTY_STR = {"source", "labkit_version"}
 # keys that describe the file, not the run: handled by the reader/writer, never in meta
 _FILE_KEYS = ("format", "rows")
@@ -241,6 +263,31 @@ class RecordingError(ValueError):
         super().__init__(where + message)
 
 
+class RecordingTypeError(RecordingError, TypeError):
+    """An argument of the wrong type: a :class:`RecordingError` that is also a TypeError."""
+
+
+def _flag(name: str, value: Any) -> bool:
+    """``value`` as a bool; RecordingTypeError unless it is one (``"no"`` is not False)."""
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise RecordingTypeError(f"{name} must be True or False, got {value!r}")
+
+
+def _as_path(value: Any, what: str) -> Path:
+    """``value`` as a Path; RecordingTypeError/RecordingError naming ``what`` otherwise."""
+    if not isinstance(value, str | os.PathLike):
+        raise RecordingTypeError(
+            f"{what} must be a file name (str or path-like), got {type(value).__name__}")
+    try:
+        path = Path(value)
+    except TypeError as exc:  # a PathLike giving bytes
+        raise RecordingTypeError(f"{what} must be a file name (str or path-like): {exc}") from None
+    if "\x00" in str(path):
+        raise RecordingError(f"{what} {str(path)!r} is not a valid file name (it holds NUL)")
+    return path
+
+
 def columns_for(pendulum: bool) -> tuple[str, ...]:
     """Columns of a recording, in canonical order.
 
@@ -255,7 +302,7 @@ def columns_for(pendulum: bool) -> tuple[str, ...]:
         ``("t", "theta1", "theta2", "theta1_dot", "theta2_dot", "u")`` with the pendulum,
         ``("t", "theta1", "theta1_dot", "u")`` without. Units in :data:`COLUMNS`.
     """
-    return tuple(COLUMNS) if pendulum else _NO_PENDULUM
+    return tuple(COLUMNS) if _flag("pendulum", pendulum) else _NO_PENDULUM
 
 
 # ----------------------------------------------------------------------------- metadata values
@@ -268,8 +315,21 @@ def _bad(key: str, expected: str, value: Any) -> str:
 def _check_text(key: str, value: Any) -> str:
     if not isinstance(value, str):
         raise RecordingError(_bad(key, "text (str)", value))
+    if len(value) > TEXT_MAX:
+        raise RecordingError(
+            f"metadata {key} is {len(value)} characters long; text values hold at most "
+            f"{TEXT_MAX} (put long notes in a file beside the recording)"
+        )
     if "\n" in value or "\r" in value:
         raise RecordingError(f"metadata {key} must be a single line of text, got {value!r}")
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raise RecordingError(
+            f"metadata {key} holds {value[exc.start]!r} at position {exc.start}, a lone "
+            "surrogate that UTF-8 cannot encode (text decoded with errors='surrogateescape'?"
+            "): the file could not be written; remove or replace it"
+        ) from None
     return _TRAILING.sub("", value).strip()
 
 
@@ -280,12 +340,20 @@ def _normalize_value(key: str, value: Any) -> Any:
         unit = META_UNITS[key]
         if isinstance(value, bool) or not isinstance(value, Real):
             raise RecordingError(_bad(key, f"a real number in {unit}", value))
-        value = float(value)
+        try:
+            value = float(value)
+        except (OverflowError, ValueError, TypeError):  # e.g. an int of 400 digits
+            value = math.inf
         if not math.isfinite(value):
             raise RecordingError(_bad(key, f"a finite number in {unit}", value))
         rule = _FLOAT_RANGE.get(key)
         if (rule == ">= 0" and value < 0) or (rule == "> 0" and value <= 0):
             raise RecordingError(f"metadata {key} must be {rule} {unit}, got {value!r}")
+        if key in META_MAX and value > META_MAX[key]:
+            raise RecordingError(
+                f"metadata {key} must be at most {META_MAX[key]:g} {unit}, got {value!r} "
+                f"{unit}: {_TOO_LARGE[key]}"
+            )
         return value
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, Integral):
@@ -293,6 +361,11 @@ def _normalize_value(key: str, value: Any) -> Any:
         value = int(value)
         if value < 0:
             raise RecordingError(f"metadata {key} must be >= 0, got {value!r}")
+        if value >= INT_MAX:
+            raise RecordingError(
+                f"metadata {key} must be below 2**128 ({len(str(INT_MAX))} digits), got a "
+                f"number of {len(str(value))} digits"
+            )
         return value
     if kind in ("bool", "onoff"):
         if isinstance(value, bool | np.bool_):
@@ -394,6 +467,55 @@ def _check_columns(cols: list[Any], pendulum: bool) -> None:
         )
 
 
+#: Largest relative difference between the step of the time stamps and ``1 / rate`` that is
+#: taken for jitter (or rounded time stamps); see :func:`_check_timing`.
+RATE_TOLERANCE = 0.05
+_UNIT_SLIPS = (  # (steps / nominal step, what it suggests)
+    (1e3, "t looks like it is in milliseconds: t must be in s (divide it by 1000)"),
+    (1e6, "t looks like it is in microseconds: t must be in s (divide it by 1e6)"),
+    (1e9, "t looks like it is in nanoseconds (numpy datetime64/timedelta64 values read as "
+          "numbers?): t must be in s (divide it by 1e9)"),
+    (1e-3, "rate looks like it is in kHz: rate must be in Hz (multiply it by 1000)"),
+    (60.0, "t looks like it is in minutes: t must be in s (multiply it by 60)"),
+)
+
+
+def _check_timing(t: np.ndarray, rate: float) -> None:
+    """Raise RecordingError unless the time stamps ``t`` (s) are ``1 / rate`` apart.
+
+    They agree when at least half of the steps, or their mean (frames lost make it longer,
+    rounded time stamps do not move it), are within :data:`RATE_TOLERANCE` of ``1 / rate``:
+    jitter, rounding and a few lost frames pass, a wrong rate or unit does not.
+    """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        steps = np.diff(t)
+        off = np.abs(steps * rate - 1.0)
+        mean = (float(t[-1]) - float(t[0])) / (len(t) - 1)
+        if (2 * np.count_nonzero(off <= RATE_TOLERANCE) >= len(steps)
+                or abs(mean * rate - 1.0) <= RATE_TOLERANCE):
+            return
+        median = float(np.median(steps))
+        ratio = median * rate
+        measured = 1.0 / median
+    hint = "correct the rate (Hz) or t (s)"
+    for factor, slip in _UNIT_SLIPS:
+        if abs(ratio / factor - 1.0) <= 0.1:
+            hint = slip
+            break
+    else:
+        k = round(ratio) if math.isfinite(ratio) else 0
+        if k >= 2 and abs(ratio - k) <= RATE_TOLERANCE * k:
+            hint = (f"the samples are {k} nominal steps apart (one loop sample in {k} "
+                    f"kept?): rate must be the file's own sample rate, {rate / k:.6g} Hz")
+        elif ratio < 1.0:
+            hint = (f"rate must be the file's own sample rate, about {measured:.6g} Hz, or t "
+                    "must be in s")
+    raise RecordingError(
+        f"metadata rate is {rate:.6g} Hz (samples {1.0 / rate:.6g} s apart), but the time "
+        f"stamps t are {median:.6g} s apart (median step, {measured:.6g} Hz): {hint}"
+    )
+
+
 def _normalize_frame(frame: Any, pendulum: bool) -> pd.DataFrame:
     """Validated float64 copy of ``frame`` in canonical column order (raises RecordingError)."""
     if not isinstance(frame, pd.DataFrame):
@@ -402,6 +524,13 @@ def _normalize_frame(frame: Any, pendulum: bool) -> pd.DataFrame:
     _check_columns(list(frame.columns), pendulum)
     for c in names:
         dtype = frame[c].dtype
+        if c == "t" and (pd.api.types.is_datetime64_any_dtype(dtype)
+                         or pd.api.types.is_timedelta64_dtype(dtype)):
+            raise RecordingError(
+                f"column t must hold seconds as numbers, but its dtype is {dtype} (time "
+                "stamps, counted in ns): convert it, e.g. t = (t - t[0]) / "
+                "numpy.timedelta64(1, 's')"
+            )
         if pd.api.types.is_bool_dtype(dtype) or not (
             pd.api.types.is_float_dtype(dtype) or pd.api.types.is_integer_dtype(dtype)
         ):
@@ -457,8 +586,10 @@ class Recording:
 
     def __post_init__(self) -> None:
         meta = _normalize_meta(self.meta)
+        frame = _normalize_frame(self.frame, meta["pendulum"])
+        _check_timing(frame["t"].to_numpy(), meta["rate"])
         object.__setattr__(self, "meta", meta)
-        object.__setattr__(self, "frame", _normalize_frame(self.frame, meta["pendulum"]))
+        object.__setattr__(self, "frame", frame)
 
     __hash__ = None  # type: ignore[assignment]  # a DataFrame is mutable
 
@@ -533,10 +664,24 @@ class Recording:
         return self.frame[["theta1", "theta1_dot"]].to_numpy()
 
 
+def _checked_recording(values: np.ndarray, names: list[str], meta: dict) -> Recording:
+    """A Recording of rows read from a file and already checked (finite, ``t`` increasing;
+    ``meta`` normalized): only the time stamps against the rate are left to check. No copy
+    of ``values`` when the columns are in canonical order."""
+    canonical = columns_for(meta["pendulum"])
+    if list(names) != list(canonical):
+        values = values[:, [names.index(c) for c in canonical]]
+    _check_timing(values[:, 0], meta["rate"])
+    rec = object.__new__(Recording)
+    object.__setattr__(rec, "meta", meta)
+    object.__setattr__(rec, "frame", pd.DataFrame(values, columns=list(canonical), copy=False))
+    return rec
+
+
 # ------------------------------------------------------------------------- metadata on disk
 
 _NUMBER_RE = re.compile(r"([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)(.*)\Z")
-_INT_RE = re.compile(r"[+-]?\d{1,30}\Z")
+_INT_RE = re.compile(r"[+-]?\d{1,39}\Z")  # 2**128 has 39 digits
 _TRUE = ("true", "yes", "1")
 _FALSE = ("false", "no", "0")
 
@@ -633,7 +778,8 @@ def format_recording(rec: Recording) -> str:
         refuse: they are validated again here, so no file is written that cannot be read.
     """
     if not isinstance(rec, Recording):
-        raise TypeError(f"format_recording needs a Recording, got {type(rec).__name__}")
+        raise RecordingTypeError(
+            f"format_recording needs a Recording, got {type(rec).__name__}")
     try:
         meta = _normalize_meta(rec.meta)
         frame = _normalize_frame(rec.frame, meta["pendulum"])
@@ -740,6 +886,16 @@ def _atomic_write(path: Path, chunks: Iterable[bytes | tuple[Path, int]]) -> Non
 
 # ------------------------------------------------------------------------------- the parser
 
+_BOM = b"\xef\xbb\xbf"
+#: Longest metadata or header line read, bytes: a longer one is not a recording's.
+_MAX_LINE = 1 << 20
+_CHUNK = 1 << 20  # bytes read at a time from the data rows
+# The bytes of the data rows that labkit writes (the shortest repr of finite floats): pandas'
+# C reader parses exactly these as Python's float() does, and only these are given to it.
+# Anything else (spaces, tabs, quotes, letters, lone CRs, other bytes) goes through the
+# line-by-line pass, which is the definition of the format and names what is wrong.
+_PLAIN_ROW_BYTES = b"0123456789.eE+-,\n"
+
 
 def _split_meta_line(line: str) -> str:
     """The ``# key: value`` text of a metadata line, undoing spreadsheet padding/quoting."""
@@ -754,40 +910,50 @@ def _split_meta_line(line: str) -> str:
     return _TRAILING.sub("", line)
 
 
-class _Lines:
-    """The lines of a file being parsed, with its name for error messages."""
+def _sniff(head: bytes) -> str | None:
+    """What a file that is plainly not UTF-8 text is, from its first bytes; None otherwise."""
+    if head.startswith((b"PK\x03\x04", b"PK\x05\x06")):
+        return "a zip archive (an Excel .xlsx or LibreOffice .ods workbook?), not a text file"
+    if head.startswith(b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1"):
+        return "an OLE2 compound file (an old Excel .xls workbook?), not a text file"
+    if head.startswith(b"\x1f\x8b"):
+        return "gzip-compressed, not a text file"
+    if head.startswith((b"\xff\xfe\x00\x00", b"\x00\x00\xfe\xff")):
+        return "UTF-32 text (it starts with a UTF-32 byte-order mark), not UTF-8 text"
+    even, odd = head[0::2], head[1::2]
+    if len(head) >= 4:
+        nul_even, nul_odd = even.count(0) / len(even), odd.count(0) / max(len(odd), 1)
+        bom = {b"\xff\xfe": "little", b"\xfe\xff": "big"}.get(head[:2])
+        for order, text_nuls, other in (("little", nul_odd, nul_even), ("big", nul_even,
+                                                                          nul_odd)):
+            if text_nuls >= 0.3 and other < 0.05 and bom in (None, order):
+                mark = "with" if bom else "without"
+                return (f"UTF-16 text ({order}-endian, {mark} a byte-order mark), not UTF-8 "
+                        "text")
+    return None
 
-    def __init__(self, data: bytes, name: str) -> None:
+
+def _decode_line(raw: bytes, cut: bool, src: _Source, index: int) -> str | None:
+    """Line ``index`` (0-based) as text without its CR; None if it is cut off and not UTF-8."""
+    try:
+        return raw.decode("utf-8").removesuffix("\r")
+    except UnicodeDecodeError as exc:
+        if cut:
+            return None
+        message = f"not UTF-8 text ({exc.reason} at column {exc.start + 1})"
+        raise src.err(message, index + 1) from None
+
+
+class _Source:
+    """A binary file being parsed, with its name for error messages."""
+
+    def __init__(self, fh: Any, name: str) -> None:
+        self.fh = fh
         self.name = name
-        self.raw = data.split(b"\n")
-        self.unterminated = self.raw[-1] != b""  # the last line has no line break
-        if not self.unterminated:
-            self.raw.pop()
-        self.n = len(self.raw)
-        try:  # fast path: the whole file is UTF-8 (0x0A never occurs inside a UTF-8 sequence)
-            self.decoded: list[str] | None = data.decode("utf-8").split("\n")[: self.n]
-        except UnicodeDecodeError:
-            self.decoded = None
 
     def err(self, message: str, line: int | None = None) -> RecordingError:
         """A RecordingError naming the file and (1-based) ``line``."""
         return RecordingError(message, path=self.name, line=line)
-
-    def is_cut(self, i: int) -> bool:
-        """Whether line ``i`` (0-based) is the last one and lacks its line break."""
-        return self.unterminated and i == self.n - 1
-
-    def text(self, i: int) -> str | None:
-        """Line ``i`` (0-based) as text; None if it is the cut-off last line and not UTF-8."""
-        if self.decoded is not None:
-            return self.decoded[i].removesuffix("\r")
-        try:
-            return self.raw[i].decode("utf-8").removesuffix("\r")
-        except UnicodeDecodeError as exc:
-            if self.is_cut(i):
-                return None
-            message = f"not UTF-8 text ({exc.reason} at column {exc.start + 1})"
-            raise self.err(message, i + 1) from None
 
 
 def _parse_meta_value(key: str, value_text: str) -> Any:
@@ -805,46 +971,77 @@ def _parse_meta_value(key: str, value_text: str) -> Any:
     return _normalize_value(key, _parse_value(key, value_text))
 
 
-def _parse_metadata(lines: _Lines) -> tuple[dict[str, Any], dict[str, int], int]:
-    """Metadata values (file keys included), the line of each key, and the header's index."""
+def _parse_metadata(
+    src: _Source,
+) -> tuple[dict[str, Any], dict[str, int], int, str, bool]:
+    """Read the metadata lines and the column header from ``src.fh``.
+
+    Returns the metadata values (file keys included), the line of each key, the header's
+    0-based line index, its text and whether it is cut off (the file ends inside it). The
+    file is left positioned at the first data row.
+    """
     values: dict[str, Any] = {}
     key_line: dict[str, int] = {}
-    for i in range(lines.n):
-        text = lines.text(i)
+    blank_so_far = True  # every byte so far is ASCII white space: an "empty" file
+    i = 0
+    while True:
+        raw = src.fh.readline(_MAX_LINE + 1)
+        if not raw:
+            if blank_so_far:
+                raise src.err("the file is empty")
+            raise src.err(
+                "no column header after the metadata (the file is truncated or has no data); "
+                "expected a line like " + ",".join(COLUMNS)
+            )
+        cut = not raw.endswith(b"\n")
+        if cut and (len(raw) > _MAX_LINE or (i == 0 and re.search(rb"\r[^\r]", raw))):
+            if re.search(rb"\r[^\r]", raw):
+                raise src.err(
+                    "the lines of this file end in CR only (the old Mac OS convention), so it "
+                    "reads as one line; labkit reads LF (Unix) or CR LF (Windows) line ends: "
+                    "save it again with one of those"
+                )
+            raise src.err(
+                f"line {i + 1} is longer than {_MAX_LINE} bytes without a line break: not a "
+                "labkit recording (a binary file, or one without line breaks?)"
+            )
+        if not cut:
+            raw = raw[:-1]
+        if blank_so_far and raw.strip():
+            blank_so_far = False
+        text = _decode_line(raw, cut, src, i)
         if text is None:
-            raise lines.err("the file ends in the middle of this line (truncated, no data)", i + 1)
+            raise src.err("the file ends in the middle of this line (truncated, no data)", i + 1)
         stripped = text.strip()
         if not stripped or stripped == "#":
+            i += 1
             continue
         if not (stripped.startswith("#") or stripped.startswith('"#')):
-            return values, key_line, i
+            return values, key_line, i, text, cut
         try:
             body = _split_meta_line(stripped)
         except RecordingError as exc:
-            raise lines.err(str(exc), i + 1) from None
+            raise src.err(str(exc), i + 1) from None
         m = re.match(r"#\s*([^:]*?)\s*:(.*)\Z", body)
         if m is None:
-            raise lines.err(f"expected a metadata line '# key: value', got {text!r}", i + 1)
+            raise src.err(f"expected a metadata line '# key: value', got {text!r}", i + 1)
         key, value_text = m.group(1), m.group(2).strip()
         if not _KEY_RE.match(key):
-            raise lines.err(
+            raise src.err(
                 f"metadata key {key!r} is not valid: use letters, digits and _ "
                 "(not starting with a digit)",
                 i + 1,
             )
         if key in key_line:
-            raise lines.err(
+            raise src.err(
                 f"metadata key {key} appears twice (first on line {key_line[key]})", i + 1
             )
         try:
             values[key] = _parse_meta_value(key, value_text)
         except RecordingError as exc:
-            raise lines.err(str(exc), i + 1) from None
+            raise src.err(str(exc), i + 1) from None
         key_line[key] = i + 1
-    raise lines.err(
-        "no column header after the metadata (the file is truncated or has no data); "
-        "expected a line like " + ",".join(COLUMNS)
-    )
+        i += 1
 
 
 def _row_problem(text: str, names: list[str]) -> tuple[list[float] | None, str | None]:
@@ -868,6 +1065,200 @@ def _row_problem(text: str, names: list[str]) -> tuple[list[float] | None, str |
                 return None, f"column {name} is empty"
             return None, f"column {name}: {cell.strip()!r} is not a number"
     raise AssertionError("unreachable: some cell failed to parse")  # pragma: no cover
+
+
+class _PlainRows:
+    """The data rows as a binary stream for pandas' C reader.
+
+    It hands on complete lines only (the last line, if it lacks its line break, is kept in
+    :attr:`tail` for the line-by-line rules of a cut line), with CR LF made LF, and it stops
+    (``plain`` False, end of stream) at the first byte outside ``_PLAIN_ROW_BYTES``.
+    """
+
+    def __init__(self, fh: Any) -> None:
+        self._fh = fh
+        self.tail = b""
+        self.plain = True
+
+    def __iter__(self) -> _PlainRows:  # pandas takes an object with read and __iter__
+        return self
+
+    def __next__(self) -> bytes:
+        raise StopIteration
+
+    def read(self, size: int = -1) -> bytes:
+        while self.plain:
+            chunk = self._fh.read(_CHUNK)
+            if not chunk:
+                return b""
+            buf = self.tail + chunk if self.tail else chunk
+            end = buf.rfind(b"\n") + 1
+            if end == 0:
+                self.tail = buf
+                if len(buf) > _MAX_LINE:  # one huge line: the line-by-line pass judges it
+                    self.plain = False
+                continue
+            out, self.tail = buf[:end], buf[end:]
+            if b"\r" in out:
+                out = out.replace(b"\r\n", b"\n")
+            if out.translate(None, _PLAIN_ROW_BYTES):
+                self.plain = False
+                return b""
+            return out
+        return b""
+
+
+def _plain_rows(fh: Any, ncol: int) -> tuple[np.ndarray, bytes] | None:
+    """The complete data rows by pandas' C reader, shape (n, ncol), and the cut-off last
+    line (``b""`` if none); None if the line-by-line pass must judge the rows: a byte other
+    than those labkit writes, a cell that is not a number, a row of another length."""
+    rows = _PlainRows(fh)
+    try:
+        frame = pd.read_csv(rows, header=None, dtype=np.float64, na_filter=False,
+                            quoting=csv.QUOTE_NONE, engine="c")
+    except pd.errors.EmptyDataError:  # nothing but blank lines
+        frame = None
+    except (ValueError, OverflowError):  # pandas' ParserError is a ValueError too
+        return None
+    rest = b"".join(iter(rows.read, b""))  # pandas reads to the end; make sure of it
+    if not rows.plain or rest.strip(b"\n"):
+        return None
+    if frame is None:
+        return np.empty((0, ncol)), rows.tail
+    if frame.shape[1] != ncol:
+        return None
+    return frame.to_numpy(dtype=np.float64), rows.tail
+
+
+def _count_newlines(fh: Any, start: int) -> int:
+    fh.seek(start)
+    count = 0
+    while chunk := fh.read(_CHUNK):
+        count += chunk.count(b"\n")
+    return count
+
+
+def _line_rows(
+    src: _Source, first: int, names: list[str], labkit_written: bool
+) -> tuple[np.ndarray, array.array, int | None]:
+    """The data rows line by line from the file's position (line index ``first``, 0-based).
+
+    Returns the rows, shape (n, len(names)), the 1-based line of each, and the line where
+    the file is cut off (None if it is not). Raises RecordingError naming the first bad line.
+    """
+    values = array.array("d")
+    row_lines = array.array("q")
+    cut_line = None
+    for i, raw in enumerate(src.fh, start=first):
+        cut = not raw.endswith(b"\n")
+        text = _decode_line(raw if cut else raw[:-1], cut, src, i)
+        if text is None:
+            cut_line = i + 1
+            break
+        if not text.strip():
+            continue
+        row, problem = _row_problem(text, names)
+        if cut and (problem is not None or labkit_written):
+            cut_line = i + 1
+            break
+        if problem is not None:
+            raise src.err(f"data row {problem}", i + 1)
+        values.extend(row)
+        row_lines.append(i + 1)
+    rows = np.frombuffer(values, dtype=np.float64) if values else np.empty(0)
+    return rows.reshape(-1, len(names)), row_lines, cut_line
+
+
+def _parse(fh: Any, name: str, allow_incomplete: bool) -> Recording:
+    """Read a recording from the binary file ``fh`` (seekable), called ``name``."""
+    src = _Source(fh, name)
+    start = fh.tell()
+    head = fh.read(4096)
+    what = _sniff(head)
+    if what is not None:
+        raise src.err(
+            f"this file is {what}; a recording is a UTF-8 text (CSV) file, see the format in "
+            "the docstring of labkit.data (export a spreadsheet as CSV UTF-8)"
+        )
+    fh.seek(start + (len(_BOM) if head.startswith(_BOM) else 0))
+
+    # --- metadata and header
+    values, key_line, h, header, header_cut = _parse_metadata(src)
+    declared = values.pop("rows", None)
+    values.pop("format", None)
+    try:
+        meta = _normalize_meta(values)
+    except RecordingError as exc:
+        raise src.err(str(exc)) from None
+    header = header.strip()
+    if header_cut:
+        raise src.err("the file ends inside the column header (truncated, no data)", h + 1)
+    names = [c.strip() for c in header.split(",")]
+    try:
+        _check_columns(names, meta["pendulum"])
+    except RecordingError as exc:
+        raise src.err(f"bad column header {header!r}: {exc}", h + 1) from None
+
+    # --- data rows: pandas' C reader, the line-by-line pass where it must judge
+    labkit_written = meta.get("incomplete", False) or declared is not None
+    body = fh.tell()
+    plain = _plain_rows(fh, len(names))
+    row_lines = None
+    cut_line: int | None = None
+    if plain is not None:
+        rows, tail = plain
+        if tail:  # the last line lacks its line break: the line-by-line rules decide
+            line = h + 2 + _count_newlines(fh, body)
+            text = _decode_line(tail, True, src, line - 1)
+            if text is None:
+                cut_line = line
+            elif text.strip():
+                row, problem = _row_problem(text, names)
+                if problem is not None or labkit_written:
+                    cut_line = line
+                else:
+                    rows = np.vstack([rows, row])
+        if _first_bad_row(rows, tuple(names)) is not None:
+            plain = None  # the line-by-line pass names the line
+    if plain is None:
+        fh.seek(body)
+        rows, row_lines, cut_line = _line_rows(src, h + 1, names, labkit_written)
+
+    # --- truncation
+    n = len(rows)
+    if declared is not None and n > declared:
+        raise src.err(
+            f"the file declares rows: {declared} but has {n} data rows "
+            f"(edited by hand? correct or delete the rows line, line {key_line['rows']})"
+        )
+    if cut_line is not None or (declared is not None and n < declared):
+        if not allow_incomplete:
+            if cut_line is not None:
+                what = "the file ends in the middle of this line (it is truncated"
+                what += ", and marked incomplete)" if meta.get("incomplete") else ")"
+            else:
+                what = (
+                    f"the file declares rows: {declared} but has only {n} data rows "
+                    "(it is truncated)"
+                )
+            raise src.err(
+                f"{what}; load it with allow_incomplete=True to get the {n} complete rows",
+                cut_line,
+            )
+        meta["incomplete"] = True
+    if n < 2:
+        raise src.err(f"a recording needs at least 2 data rows, the file has {n}")
+
+    # --- values
+    if row_lines is not None:
+        bad = _first_bad_row(rows, tuple(names))
+        if bad is not None:
+            row_index, message = bad.split("|", 1)
+            raise src.err(message, row_lines[int(row_index)])
+    try:
+        return _checked_recording(rows, names, meta)
+    except RecordingError as exc:
+        raise src.err(str(exc)) from None
 
 
 def parse_recording(
@@ -902,93 +1293,27 @@ def parse_recording(
     not parse, or the file was written by labkit (it has a ``rows`` line or is marked
     ``incomplete``: labkit ends every line with a line break). A hand-written file may
     lack the final line break.
+
+    The data rows are parsed by pandas' C reader when they hold only the characters labkit
+    writes (digits, ``.``, ``e``, ``E``, ``+``, ``-``, commas, line breaks), which it reads
+    exactly as Python's ``float``; any other row goes through a line-by-line pass that
+    names the line and what is wrong. Both give the same values, bit for bit.
     """
     if isinstance(data, str):
         data = data.encode("utf-8", errors="surrogatepass")
     if not isinstance(data, bytes | bytearray):
-        raise TypeError(f"parse_recording needs bytes or str, got {type(data).__name__}")
-    data = bytes(data).removeprefix(b"\xef\xbb\xbf")
-    if not data.strip():
-        raise RecordingError("the file is empty", path=name)
-    lines = _Lines(data, name)
-
-    # --- metadata and header
-    values, key_line, h = _parse_metadata(lines)
-    declared = values.pop("rows", None)
-    values.pop("format", None)
-    try:
-        meta = _normalize_meta(values)
-    except RecordingError as exc:
-        raise lines.err(str(exc)) from None
-    header = lines.text(h).strip()
-    if lines.is_cut(h):
-        raise lines.err("the file ends inside the column header (truncated, no data)", h + 1)
-    names = [c.strip() for c in header.split(",")]
-    try:
-        _check_columns(names, meta["pendulum"])
-    except RecordingError as exc:
-        raise lines.err(f"bad column header {header!r}: {exc}", h + 1) from None
-
-    # --- data rows
-    labkit_written = meta.get("incomplete", False) or declared is not None
-    rows: list[list[float]] = []
-    row_lines: list[int] = []
-    cut_line: int | None = None
-    for i in range(h + 1, lines.n):
-        text = lines.text(i)
-        if text is None:
-            cut_line = i + 1
-            break
-        if not text.strip():
-            continue
-        row, problem = _row_problem(text, names)
-        if lines.is_cut(i) and (problem is not None or labkit_written):
-            cut_line = i + 1
-            break
-        if problem is not None:
-            raise lines.err(f"data row {problem}", i + 1)
-        rows.append(row)
-        row_lines.append(i + 1)
-
-    # --- truncation
-    n = len(rows)
-    if declared is not None and n > declared:
-        raise lines.err(
-            f"the file declares rows: {declared} but has {n} data rows "
-            f"(edited by hand? correct or delete the rows line, line {key_line['rows']})"
-        )
-    if cut_line is not None or (declared is not None and n < declared):
-        if not allow_incomplete:
-            if cut_line is not None:
-                what = "the file ends in the middle of this line (it is truncated"
-                what += ", and marked incomplete)" if meta.get("incomplete") else ")"
-            else:
-                what = (
-                    f"the file declares rows: {declared} but has only {n} data rows "
-                    "(it is truncated)"
-                )
-            raise lines.err(
-                f"{what}; load it with allow_incomplete=True to get the {n} complete rows",
-                cut_line,
-            )
-        meta["incomplete"] = True
-    if n < 2:
-        raise lines.err(f"a recording needs at least 2 data rows, the file has {n}")
-
-    # --- values
-    array = np.array(rows, dtype=np.float64)
-    bad = _first_bad_row(array, tuple(names))
-    if bad is not None:
-        row_index, message = bad.split("|", 1)
-        raise lines.err(message, row_lines[int(row_index)])
-    try:
-        return Recording(pd.DataFrame(array, columns=names), meta)
-    except RecordingError as exc:  # not expected after the checks above
-        raise lines.err(str(exc)) from None
+        raise RecordingTypeError(
+            f"parse_recording needs bytes or str, got {type(data).__name__}")
+    if not isinstance(name, str):
+        raise RecordingTypeError(f"name must be a str, got {type(name).__name__}")
+    return _parse(io.BytesIO(bytes(data)), name, _flag("allow_incomplete", allow_incomplete))
 
 
 def load_recording(path: str | os.PathLike, *, allow_incomplete: bool = False) -> Recording:
     """Read a recording file (format in the module docstring).
+
+    The file is read as a stream: memory use is about that of the result (8 bytes per
+    value), not of the file's text.
 
     Parameters
     ----------
@@ -1008,13 +1333,18 @@ def load_recording(path: str | os.PathLike, *, allow_incomplete: bool = False) -
     ------
     RecordingError
         The file is not a valid recording: missing or unknown columns, non-numeric cells,
-        NaN/inf, time not strictly increasing, wrong units or bad values in the metadata, an
-        empty or truncated file. The message names the file, the line and the problem.
+        NaN/inf, time not strictly increasing, a sample rate that does not match the time
+        stamps, wrong units or bad values in the metadata, an empty or truncated file, a
+        spreadsheet workbook or UTF-16 text instead of UTF-8 CSV. The message names the
+        file, the line and the problem.
     FileNotFoundError
-        The file does not exist.
+        The file does not exist (other ``OSError`` for a folder or a file that cannot be
+        read; the message names the path).
     """
-    path = Path(path)
-    return parse_recording(path.read_bytes(), name=str(path), allow_incomplete=allow_incomplete)
+    path = _as_path(path, "path")
+    allow_incomplete = _flag("allow_incomplete", allow_incomplete)
+    with open(path, "rb") as fh:
+        return _parse(fh, str(path), allow_incomplete)
 
 
 # ------------------------------------------------------------------------ incremental writer

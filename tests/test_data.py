@@ -14,7 +14,7 @@ from datetime import datetime
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -560,33 +560,56 @@ _texts = st.text(
 )
 _nonempty = _texts.filter(lambda s: data._check_text("x", s) != "")  # as the loader cleans it
 _finite = st.floats(allow_nan=False, allow_infinity=False)
-_nonneg = st.floats(min_value=0.0, allow_infinity=False)
-_positive = st.floats(min_value=0.0, exclude_min=True, allow_infinity=False)
 _keys = st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,12}", fullmatch=True).filter(
     lambda k: k not in data._KINDS and k not in ("format", "rows")
 )
+_whole = st.integers(0, data.INT_MAX - 1)  # trial, seed, frames_lost: the whole range
+
+
+def _in(lo, hi, **kw):
+    return st.floats(min_value=lo, max_value=hi, allow_nan=False, allow_infinity=False, **kw)
 
 
 @st.composite
-def recordings(draw):
+def time_stamps(draw, rate, n):
+    """n time stamps (s) 1/rate apart: jitter, a lost frame now and then, any offset."""
+    steps = np.array(draw(st.lists(
+        st.one_of(_in(1 - data.RATE_TOLERANCE / 2, 1 + data.RATE_TOLERANCE / 2), st.just(1.0)),
+        min_size=n - 1, max_size=n - 1)))
+    lost = draw(st.lists(st.integers(0, n - 2), max_size=(n - 1) // 3, unique=True))
+    steps[lost] += 1.0  # a lost frame: twice the step
+    k = np.concatenate([[0.0], np.cumsum(steps)])
+    offset = draw(_in(-1e3, 1e3))
+    t = (k + offset) / rate
+    assume(np.isfinite(t).all() and (np.diff(t) > 0).all())
+    return t
+
+
+@st.composite
+def recordings(draw, max_rows=25):
     pendulum = draw(st.booleans())
-    t = draw(st.lists(_finite, min_size=2, max_size=25, unique=True).map(sorted))
+    rate = draw(st.one_of(_in(1e-300, data.META_MAX["rate"], exclude_min=True),
+                          st.sampled_from([100.0, 500.0, 1000.0, data.META_MAX["rate"]])))
+    n = draw(st.integers(2, max_rows))
+    t = draw(time_stamps(rate, n))
     ncol = len(columns_for(pendulum))
-    values = draw(arrays(np.float64, (len(t), ncol - 1), elements=_finite))
+    values = draw(arrays(np.float64, (n, ncol - 1), elements=_finite))
     frame = pd.DataFrame(np.column_stack([t, values]), columns=list(columns_for(pendulum)))
     optional = {
         "Kp1": _finite, "Kp2": _finite, "Kd1": _finite, "Kd2": _finite,
         "theta2_reference": st.sampled_from(["down", "up"]), "controller": st.booleans(),
-        "m0": _nonneg, "r0": _nonneg, "l1": _positive,
-        "rig": st.tuples(st.sampled_from(["sim", "serial"]), _nonempty)
-        .map(lambda p: f"{p[0]}:{data._check_text('x', p[1])}"),
-        "created": st.datetimes().map(datetime.isoformat),
+        "m0": _in(0.0, data.META_MAX["m0"]), "r0": _in(0.0, data.META_MAX["r0"]),
+        "l1": _in(0.0, data.META_MAX["l1"], exclude_min=True),
+        "rig": st.tuples(st.from_regex(r"[A-Za-z][A-Za-z0-9_-]{0,10}", fullmatch=True),
+                         _nonempty).map(lambda p: f"{p[0]}:{data._check_text('x', p[1])}"),
+        "created": st.one_of(st.datetimes(timezones=st.none() | st.timezones()),
+                             st.datetimes().map(datetime.isoformat)),
         "labkit_version": _nonempty,
-        "trial": st.integers(0, 10**18), "seed": st.integers(0, 2**64),
-        "incomplete": st.booleans(), "frames_lost": st.integers(0, 10**6), "notes": _texts,
+        "trial": _whole, "seed": _whole, "frames_lost": _whole,
+        "incomplete": st.booleans(), "notes": _texts,
     }
     meta = draw(st.fixed_dictionaries(
-        {"experiment": st.sampled_from(EXPERIMENTS), "rate": _positive,
+        {"experiment": st.sampled_from(EXPERIMENTS), "rate": st.just(rate),
          "source": _nonempty},
         optional=optional,
     ))
