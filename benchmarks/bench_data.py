@@ -11,8 +11,8 @@ written by :func:`labkit.data.save_recording`), loaded in fresh interpreters, al
 Targets, as ratios measured in this run (3 rounds each, the best of each kind):
 
 * load time <= 2x the baseline's;
-* peak memory (the process's peak resident set above its size after the imports) <= 2x the
-  baseline's.
+* peak memory (the process's peak resident set, ``VmHWM``, above its size after the
+  imports) <= 2x the baseline's.
 
 The loaded values must equal pandas' bit for bit. The file is written first (about 10-30 s:
 ``repr`` of 6e6 floats); the whole module runs in about a minute.
@@ -38,23 +38,26 @@ RATE = 500.0
 ROUNDS = 3
 
 _CHILD = r"""
-import json, resource, sys, time
+import json, sys, time
 import numpy as np, pandas as pd
 import labkit.data
 
-def rss_mb():
-    with open("/proc/self/statm") as fh:
-        return int(fh.read().split()[1]) * resource.getpagesize() / 1e6
+def status_mb(field):  # VmRSS now, VmHWM its peak (Linux; reset by exec, unlike ru_maxrss)
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) / 1e3
 
 kind, path = sys.argv[1], sys.argv[2]
-before = rss_mb()
+before = status_mb("VmRSS")
 t0 = time.perf_counter()
 if kind == "pandas":
-    values = pd.read_csv(path, comment="#").to_numpy()
+    frame = pd.read_csv(path, comment="#")
 else:
-    values = labkit.data.load_recording(path).frame.to_numpy()
+    frame = labkit.data.load_recording(path).frame
 elapsed = time.perf_counter() - t0
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3 - before  # kB on Linux
+peak = status_mb("VmHWM") - before
+values = frame.to_numpy()
 print(json.dumps({"seconds": elapsed, "peak_mb": peak, "shape": list(values.shape),
                   "digest": __import__("hashlib").sha256(values.tobytes()).hexdigest()}))
 """

@@ -108,11 +108,11 @@ from __future__ import annotations
 
 import array
 import csv
+import errno
 import io
 import math
 import os
 import re
-import shutil
 import stat
 import tempfile
 import time
@@ -131,6 +131,9 @@ __all__ = [
     "EXPERIMENTS",
     "FORMAT_ID",
     "FREE_SWING_TXT_HEADER",
+    "FREE_SWING_TXT_MAX_ANGLE",
+    "FREE_SWING_TXT_MAX_BYTES",
+    "FREE_SWING_TXT_MAX_DURATION",
     "GAIN_NAMES",
     "INT_MAX",
     "META_MAX",
@@ -141,6 +144,7 @@ __all__ = [
     "RecordingError",
     "RecordingTypeError",
     "RecordingWriter",
+    "SYNC_INTERVAL_MAX",
     "TEXT_MAX",
     "columns_for",
     "format_recording",
@@ -230,6 +234,8 @@ _TOO_LARGE = {
 #: Whole-number metadata (``trial``, ``seed``, ``frames_lost``) are ``0 <= value < INT_MAX``
 #: (2**128: the range of ``numpy.random.SeedSequence().entropy``).
 INT_MAX = 2**128
+#: Longest ``sync_interval`` of a :class:`RecordingWriter`, s.
+SYNC_INTERVAL_MAX = 3600.0
 #: Longest text value of the metadata, characters.
 TEXT_MAX = 100_000
 _NONEMPTY_STR = {"source", "labkit_version"}
@@ -664,17 +670,17 @@ class Recording:
         return self.frame[["theta1", "theta1_dot"]].to_numpy()
 
 
-def _checked_recording(values: np.ndarray, names: list[str], meta: dict) -> Recording:
-    """A Recording of rows read from a file and already checked (finite, ``t`` increasing;
-    ``meta`` normalized): only the time stamps against the rate are left to check. No copy
-    of ``values`` when the columns are in canonical order."""
-    canonical = columns_for(meta["pendulum"])
-    if list(names) != list(canonical):
-        values = values[:, [names.index(c) for c in canonical]]
-    _check_timing(values[:, 0], meta["rate"])
+def _checked_recording(frame: pd.DataFrame, meta: dict) -> Recording:
+    """A Recording of rows read from a file and already checked (float64, finite, ``t``
+    increasing; ``meta`` normalized): only the time stamps against the rate are left to
+    check. The values are not copied."""
+    canonical = list(columns_for(meta["pendulum"]))
+    if list(frame.columns) != canonical:
+        frame = frame[canonical]
+    _check_timing(frame["t"].to_numpy(), meta["rate"])
     rec = object.__new__(Recording)
     object.__setattr__(rec, "meta", meta)
-    object.__setattr__(rec, "frame", pd.DataFrame(values, columns=list(canonical), copy=False))
+    object.__setattr__(rec, "frame", frame)
     return rec
 
 
@@ -803,8 +809,10 @@ def save_recording(rec: Recording, path: str | os.PathLike, *, overwrite: bool =
     path : str or path-like
         Destination file, conventionally ``*.csv``.
     overwrite : bool, optional
-        Replace an existing file (atomically, via a temporary file in the same folder).
-        Default False: an existing file is never touched.
+        Replace an existing file (atomically, via a temporary file in the same folder: the
+        old file stays intact until the new one is complete). Even then a read-only file, a
+        symbolic link, a folder or any other non-regular file is never replaced: that is an
+        error. Default False: an existing file is never touched.
 
     Returns
     -------
@@ -814,27 +822,91 @@ def save_recording(rec: Recording, path: str | os.PathLike, *, overwrite: bool =
     Raises
     ------
     FileExistsError
-        If ``path`` exists and ``overwrite`` is False.
+        If ``path`` exists and ``overwrite`` is False, or it is a symbolic link (with
+        ``overwrite``: save to the file it points to, or remove the link).
+    PermissionError
+        ``overwrite`` and ``path`` is read-only (make it writable to replace it), or the
+        folder cannot be written.
+    OSError
+        Writing failed (e.g. ``ENOSPC``, a full disk): the message names ``path``; nothing
+        of the new file is left behind and an old file is unchanged.
+    RecordingError
+        The recording is no longer valid (see :func:`format_recording`); nothing is written.
     """
-    path = Path(path)
+    path = _as_path(path, "path")
+    overwrite = _flag("overwrite", overwrite)
     data = format_recording(rec).encode("utf-8")
     if overwrite:
+        _check_replaceable(path)
         _atomic_write(path, [data])
         return path
     try:
-        fh = open(path, "xb")
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0),
+                     0o666)
     except FileExistsError:
         raise FileExistsError(
-            f"{path}: the file exists; save_recording never overwrites a recording unless "
-            "you pass overwrite=True (or choose another name)"
+            errno.EEXIST,
+            "the file exists; save_recording never overwrites a recording unless you pass "
+            "overwrite=True (or choose another name)", str(path),
         ) from None
     try:
-        with fh:
-            fh.write(data)
-    except BaseException:
+        try:
+            _write_all(fd, data)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except BaseException as exc:
         path.unlink(missing_ok=True)  # never leave half a file we created
+        if isinstance(exc, OSError):
+            raise _named(exc, path, "writing the recording; nothing was kept") from None
         raise
     return path
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    """Write all of ``data`` to the file descriptor ``fd`` (``os.write`` may write less)."""
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _named(exc: OSError, path: Path, doing: str) -> OSError:
+    """The same kind of OSError as ``exc``, naming the user's ``path`` (not a temporary
+    file) and what labkit was doing."""
+    reason = exc.strerror or str(exc)
+    return OSError(exc.errno, f"{reason} while {doing}", str(path))
+
+
+def _check_replaceable(path: Path) -> None:
+    """Raise unless ``path`` is absent or a regular file that its owner may write."""
+    try:
+        info = path.lstat()
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise _named(exc, path, "checking the file to replace") from None
+    if stat.S_ISLNK(info.st_mode):
+        target = os.readlink(path)
+        raise FileExistsError(
+            errno.EEXIST,
+            f"the path is a symbolic link (to {target}); save_recording(overwrite=True) "
+            f"replaces files, not links: save to the file it points to ({path.resolve()}) "
+            f"or remove the link first", str(path),
+        )
+    if stat.S_ISDIR(info.st_mode):
+        raise IsADirectoryError(errno.EISDIR, "the path is a folder, not a file",
+                                str(path))
+    if not stat.S_ISREG(info.st_mode):
+        raise FileExistsError(
+            errno.EEXIST, "the path is not a regular file (a device, pipe or socket); "
+            "save_recording does not replace it", str(path))
+    if not info.st_mode & 0o222 or not os.access(path, os.W_OK):
+        raise PermissionError(
+            errno.EACCES,
+            f"the file is read-only (mode {stat.filemode(info.st_mode)}); "
+            f"save_recording(overwrite=True) does not replace a read-only file: make it "
+            f"writable first (chmod u+w) if you mean to replace it", str(path),
+        )
 
 
 def _new_file_mode(path: Path) -> int:
@@ -864,23 +936,32 @@ def _atomic_write(path: Path, chunks: Iterable[bytes | tuple[Path, int]]) -> Non
     (``mkstemp`` alone would leave it readable by its owner only).
     """
     mode = _new_file_mode(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        os.chmod(tmp, mode)
-        with os.fdopen(fd, "wb") as out:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise _named(exc, path, "creating a temporary file beside it; nothing was written"
+                     ) from None
+    try:
+        try:
+            os.chmod(tmp, mode)
             for chunk in chunks:
                 if isinstance(chunk, bytes):
-                    out.write(chunk)
+                    _write_all(fd, chunk)
                 else:
                     src, offset = chunk
                     with open(src, "rb") as fh:
                         fh.seek(offset)
-                        shutil.copyfileobj(fh, out)
-            out.flush()
-            os.fsync(out.fileno())
+                        while block := fh.read(_CHUNK):
+                            _write_all(fd, block)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise _named(exc, path, "writing the file; the file at that path (if any) is "
+                         "unchanged and the temporary file was removed") from None
         raise
 
 
@@ -1079,6 +1160,7 @@ class _PlainRows:
         self._fh = fh
         self.tail = b""
         self.plain = True
+        self._done = False
 
     def __iter__(self) -> _PlainRows:  # pandas takes an object with read and __iter__
         return self
@@ -1087,29 +1169,28 @@ class _PlainRows:
         raise StopIteration
 
     def read(self, size: int = -1) -> bytes:
-        while self.plain:
-            chunk = self._fh.read(_CHUNK)
-            if not chunk:
-                return b""
-            buf = self.tail + chunk if self.tail else chunk
-            end = buf.rfind(b"\n") + 1
-            if end == 0:
-                self.tail = buf
-                if len(buf) > _MAX_LINE:  # one huge line: the line-by-line pass judges it
-                    self.plain = False
-                continue
-            out, self.tail = buf[:end], buf[end:]
-            if b"\r" in out:
-                out = out.replace(b"\r\n", b"\n")
-            if out.translate(None, _PLAIN_ROW_BYTES):
-                self.plain = False
-                return b""
-            return out
-        return b""
+        if self._done or not self.plain:
+            return b""
+        chunk = self._fh.read(_CHUNK)
+        if chunk[-1:] != b"\n":
+            chunk += self._fh.readline(_MAX_LINE)  # complete the last line
+            if chunk[-1:] != b"\n":  # the end of the file, or a line of 1 MiB
+                self._done = True
+                if self._fh.read(1):
+                    self.plain = False  # the line-by-line pass judges such a line
+                    return b""
+                end = chunk.rfind(b"\n") + 1
+                chunk, self.tail = chunk[:end], chunk[end:]
+        if b"\r" in chunk:
+            chunk = chunk.replace(b"\r\n", b"\n")
+        if chunk.translate(None, _PLAIN_ROW_BYTES):
+            self.plain = False
+            return b""
+        return chunk
 
 
-def _plain_rows(fh: Any, ncol: int) -> tuple[np.ndarray, bytes] | None:
-    """The complete data rows by pandas' C reader, shape (n, ncol), and the cut-off last
+def _plain_rows(fh: Any, names: list[str]) -> tuple[pd.DataFrame, bytes] | None:
+    """The complete data rows by pandas' C reader, columns ``names``, and the cut-off last
     line (``b""`` if none); None if the line-by-line pass must judge the rows: a byte other
     than those labkit writes, a cell that is not a number, a row of another length."""
     rows = _PlainRows(fh)
@@ -1117,17 +1198,23 @@ def _plain_rows(fh: Any, ncol: int) -> tuple[np.ndarray, bytes] | None:
         frame = pd.read_csv(rows, header=None, dtype=np.float64, na_filter=False,
                             quoting=csv.QUOTE_NONE, engine="c")
     except pd.errors.EmptyDataError:  # nothing but blank lines
-        frame = None
+        frame = pd.DataFrame(np.empty((0, len(names))))
     except (ValueError, OverflowError):  # pandas' ParserError is a ValueError too
         return None
     rest = b"".join(iter(rows.read, b""))  # pandas reads to the end; make sure of it
-    if not rows.plain or rest.strip(b"\n"):
+    if not rows.plain or rest.strip(b"\n") or frame.shape[1] != len(names):
         return None
-    if frame is None:
-        return np.empty((0, ncol)), rows.tail
-    if frame.shape[1] != ncol:
-        return None
-    return frame.to_numpy(dtype=np.float64), rows.tail
+    frame.columns = names
+    return frame, rows.tail
+
+
+def _rows_ok(frame: pd.DataFrame) -> bool:
+    """Whether every value is finite and ``t`` strictly increases (column by column: no
+    2-D copy)."""
+    if not all(np.isfinite(frame[c].to_numpy()).all() for c in frame.columns):
+        return False
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bool((np.diff(frame["t"].to_numpy()) > 0).all())
 
 
 def _count_newlines(fh: Any, start: int) -> int:
@@ -1202,11 +1289,11 @@ def _parse(fh: Any, name: str, allow_incomplete: bool) -> Recording:
     # --- data rows: pandas' C reader, the line-by-line pass where it must judge
     labkit_written = meta.get("incomplete", False) or declared is not None
     body = fh.tell()
-    plain = _plain_rows(fh, len(names))
+    plain = _plain_rows(fh, names)
     row_lines = None
     cut_line: int | None = None
     if plain is not None:
-        rows, tail = plain
+        frame, tail = plain
         if tail:  # the last line lacks its line break: the line-by-line rules decide
             line = h + 2 + _count_newlines(fh, body)
             text = _decode_line(tail, True, src, line - 1)
@@ -1217,15 +1304,17 @@ def _parse(fh: Any, name: str, allow_incomplete: bool) -> Recording:
                 if problem is not None or labkit_written:
                     cut_line = line
                 else:
-                    rows = np.vstack([rows, row])
-        if _first_bad_row(rows, tuple(names)) is not None:
+                    frame = pd.concat([frame, pd.DataFrame([row], columns=names)],
+                                      ignore_index=True)
+        if not _rows_ok(frame):
             plain = None  # the line-by-line pass names the line
     if plain is None:
         fh.seek(body)
         rows, row_lines, cut_line = _line_rows(src, h + 1, names, labkit_written)
+        frame = pd.DataFrame(rows, columns=names, copy=False)
 
     # --- truncation
-    n = len(rows)
+    n = len(frame)
     if declared is not None and n > declared:
         raise src.err(
             f"the file declares rows: {declared} but has {n} data rows "
@@ -1256,7 +1345,7 @@ def _parse(fh: Any, name: str, allow_incomplete: bool) -> Recording:
             row_index, message = bad.split("|", 1)
             raise src.err(message, row_lines[int(row_index)])
     try:
-        return _checked_recording(rows, names, meta)
+        return _checked_recording(frame, meta)
     except RecordingError as exc:
         raise src.err(str(exc)) from None
 
@@ -1386,10 +1475,20 @@ class RecordingWriter:
     def __init__(
         self, path: str | os.PathLike, meta: Mapping[str, Any], *, sync_interval: float = 0.5
     ) -> None:
-        self.path = Path(path)
+        self.path = _as_path(path, "path")
+        if not isinstance(meta, Mapping):
+            raise RecordingTypeError(f"meta must be a dict, got {type(meta).__name__}")
         self._meta = _normalize_meta(dict(meta))
         self.columns: tuple[str, ...] = columns_for(self._meta["pendulum"])
+        if (isinstance(sync_interval, bool) or not isinstance(sync_interval, Real)
+                or not 0.0 <= sync_interval <= SYNC_INTERVAL_MAX):
+            raise RecordingError(
+                f"sync_interval must be a number of seconds from 0 to {SYNC_INTERVAL_MAX:g} "
+                f"(how long appended rows may wait for a sync to disk), got {sync_interval!r}"
+            )
         self.sync_interval = float(sync_interval)
+        self._first_t: float | None = None
+        self._steps_off = 0  # steps differing from 1 / rate by more than RATE_TOLERANCE
         partial = {**self._meta, "incomplete": True}
         head = "\n".join([*_meta_lines(partial, rows=None), ",".join(self.columns)]) + "\n"
         head_bytes = head.encode("utf-8")
@@ -1431,9 +1530,11 @@ class RecordingWriter:
         return RecordingError(message, path=str(self.path))
 
     def _write(self, data: bytes) -> None:
-        view = memoryview(data)
-        while view:
-            view = view[self._fh.write(view) :]
+        try:
+            _write_all(self._fh.fileno(), data)
+        except OSError as exc:
+            raise _named(exc, self.path, "appending to the recording (the rows written "
+                         "before are kept)") from None
 
     def append(self, sample: Sequence[float] | Mapping[str, float]) -> None:
         """Write one sample.
@@ -1496,21 +1597,38 @@ class RecordingWriter:
             k = int(row) - (self._last_t is not None)
             raise self._err(f"sample {self._rows + k}: {message}; nothing was written")
         self._write(_data_text(arr).encode("ascii"))
+        t = arr[:, 0] if self._last_t is None else np.concatenate([[self._last_t], arr[:, 0]])
+        with np.errstate(over="ignore", invalid="ignore"):
+            off = np.abs(np.diff(t) * self._meta["rate"] - 1.0) > RATE_TOLERANCE
+        self._steps_off += int(np.count_nonzero(off))
+        if self._first_t is None:
+            self._first_t = float(arr[0, 0])
         self._rows += len(arr)
         self._last_t = float(arr[-1, 0])
         now = time.monotonic()
         if now - self._last_sync >= self.sync_interval:
-            os.fsync(self._fh.fileno())
+            self._sync()
             self._last_sync = now
+
+    def _sync(self) -> None:
+        try:
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            raise _named(exc, self.path, "syncing the recording to disk") from None
 
     def update_meta(self, **changes: Any) -> None:
         """Change metadata for the complete file, e.g. ``frames_lost=3`` or ``notes``.
 
-        ``pendulum`` cannot change (it fixes the columns). Validated at once.
+        ``pendulum`` (it fixes the columns) and ``rate`` (the rows written are spaced by
+        it) cannot change. Validated at once.
         """
-        if "pendulum" in changes and bool(changes["pendulum"]) != self._meta["pendulum"]:
+        new = _normalize_meta({**self._meta, **changes})
+        if new["pendulum"] != self._meta["pendulum"]:
             raise self._err("pendulum cannot change while recording (it fixes the columns)")
-        self._meta = _normalize_meta({**self._meta, **changes})
+        if new["rate"] != self._meta["rate"]:
+            raise self._err("rate cannot change while recording (the rows written are "
+                            "spaced by it)")
+        self._meta = new
 
     def abort(self) -> None:
         """Stop writing and keep the partial file (marked ``incomplete: true``)."""
@@ -1518,7 +1636,7 @@ class RecordingWriter:
             return
         self._closed = True
         try:
-            os.fsync(self._fh.fileno())
+            self._sync()
         finally:
             self._fh.close()
 
@@ -1543,6 +1661,15 @@ class RecordingWriter:
                 f"only {self._rows} sample(s) were written and a recording needs at least 2; "
                 "the partial file is kept (incomplete: true)"
             )
+        if 2 * self._steps_off > self._rows - 1:  # the loader's test, without the rows
+            try:
+                _check_timing(load_recording(self.path, allow_incomplete=True).t,
+                              self._meta["rate"])
+            except RecordingError as exc:
+                raise self._err(
+                    f"the partial file is kept (incomplete: true), but it will not load: "
+                    f"{str(exc).removeprefix(f'{self.path}: ')}; edit its '# rate:' line"
+                ) from None
         head = "\n".join(
             [*_meta_lines(self._meta, rows=self._rows), ",".join(self.columns)]
         ) + "\n"
@@ -1627,9 +1754,9 @@ def list_recordings(
     pattern : str, optional
         Glob pattern of the files (default ``"*.csv"``).
     errors : {"raise", "report"}, optional
-        ``"raise"`` (default): a file that is not a valid recording raises its
-        :class:`RecordingError`. ``"report"``: it gets a row with the message in an
-        ``error`` column (empty for good files).
+        ``"raise"`` (default): a file that is not a valid recording (or cannot be read)
+        raises its :class:`RecordingError` (or ``OSError``). ``"report"``: it gets a row
+        with the message in an ``error`` column (empty for good files).
 
     Returns
     -------
@@ -1638,18 +1765,27 @@ def list_recordings(
         (V/rad), ``m0`` (kg), ``trial``, ``rows``, ``duration`` (s), ``rate`` (Hz),
         ``incomplete`` (and ``error``); NaN/NA where a file lacks a value.
     """
-    if errors not in ("raise", "report"):
-        raise ValueError(f"errors must be 'raise' or 'report', got {errors!r}")
-    folder = Path(folder)
+    if not isinstance(errors, str) or errors not in ("raise", "report"):
+        raise RecordingError(f"errors must be 'raise' or 'report', got {errors!r}")
+    folder = _as_path(folder, "folder")
+    if not isinstance(pattern, str) or not pattern or os.path.isabs(pattern):
+        raise RecordingError(
+            f"pattern must be a glob pattern relative to the folder, e.g. '*.csv', got "
+            f"{pattern!r}")
     if not folder.is_dir():
-        raise NotADirectoryError(f"{folder}: not a folder")
+        raise NotADirectoryError(errno.ENOTDIR, "not a folder", str(folder))
+    try:
+        paths = sorted(folder.glob(pattern))
+    except (ValueError, NotImplementedError) as exc:
+        raise RecordingError(f"pattern {pattern!r} is not a glob pattern labkit can use "
+                             f"({exc})") from None
     records = []
-    for path in sorted(folder.glob(pattern)):
+    for path in paths:
         if not path.is_file():
             continue
         try:
             rec = load_recording(path, allow_incomplete=True)
-        except RecordingError as exc:
+        except (RecordingError, OSError) as exc:
             if errors == "raise":
                 raise
             records.append({"file": path.name, "error": str(exc)})
@@ -1673,16 +1809,22 @@ def list_recordings(
 #: Header of the free-swing text layout read by :func:`import_free_swing_txt`.
 FREE_SWING_TXT_HEADER: tuple[str, ...] = ("trigger_start_deg", "sample_rate", "duration_sec")
 _PLAIN_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
+#: Largest free-swing text file read, bytes, and longest duration its line 2 may announce, s.
+FREE_SWING_TXT_MAX_BYTES = 200 * 10**6
+FREE_SWING_TXT_MAX_DURATION = 1e5
+#: Largest pendulum angle (less ``zero_deg``) the importer takes, deg (about 2800 turns).
+FREE_SWING_TXT_MAX_ANGLE = 1e6
 
 
 def _txt_number(text: str, what: str, path: str, line: int) -> float:
     cell = text.strip()
     if not _PLAIN_NUMBER.match(cell):
-        raise RecordingError(f"{what} must be a decimal number, got {cell!r}", path=path,
-                             line=line)
+        raise RecordingError(f"{what} must be a decimal number, got {_shorten(cell)!r}",
+                             path=path, line=line)
     value = float(cell)
     if not math.isfinite(value):
-        raise RecordingError(f"{what} must be finite, got {cell!r}", path=path, line=line)
+        raise RecordingError(f"{what} must be finite, got {_shorten(cell)!r}", path=path,
+                             line=line)
     return value
 
 
@@ -1759,29 +1901,55 @@ def import_free_swing_txt(
     FileNotFoundError
         The file does not exist.
     """
-    path = Path(path)
+    path = _as_path(path, "path")
     name = str(path)
-    if sign not in (1, -1) or isinstance(sign, bool):
-        raise ValueError(f"sign must be +1 or -1, got {sign!r}")
+    if isinstance(sign, bool) or not isinstance(sign, Integral) or sign not in (1, -1):
+        raise RecordingError(f"sign must be +1 or -1, got {sign!r}")
     if isinstance(zero_deg, bool) or not isinstance(zero_deg, Real) or not math.isfinite(
         zero_deg
     ):
-        raise ValueError(f"zero_deg must be a finite number of degrees, got {zero_deg!r}")
+        raise RecordingError(f"zero_deg must be a finite number of degrees, got {zero_deg!r}")
+    allow_incomplete = _flag("allow_incomplete", allow_incomplete)
+    layout = f"one angle per line after the header '{', '.join(FREE_SWING_TXT_HEADER)}'"
+    size = path.stat().st_size
+    if size > FREE_SWING_TXT_MAX_BYTES:
+        raise RecordingError(
+            f"the file has {size} bytes; a free-swing text file ({layout}) of "
+            f"{FREE_SWING_TXT_MAX_BYTES // 10**6} MB or more is not one (millions of angles)",
+            path=name)
+    raw = path.read_bytes().removeprefix(_BOM)  # a BOM, as load_recording takes it
+    what = _sniff(raw[:4096])
+    if what is not None:
+        raise RecordingError(
+            f"not a UTF-8 text file: this file is {what}; save it as UTF-8 text ({layout})",
+            path=name)
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise RecordingError(f"not a UTF-8 text file ({exc})", path=name) from None
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise RecordingError(
+            f"not a UTF-8 text file ({exc.reason} at byte {exc.start}, line {line}); save it "
+            f"as UTF-8 text ({layout})", path=name) from None
+    if "\n" not in text and re.search(r"\r[^\r]", text):
+        raise RecordingError(
+            "the lines of this file end in CR only (the old Mac OS convention), so it reads "
+            "as one line; save it again with LF (Unix) or CR LF (Windows) line ends",
+            path=name)
     lines = text.split("\n")
     if lines and lines[-1] == "":
         lines.pop()
     lines = [ln[:-1] if ln.endswith("\r") else ln for ln in lines]
-    if not lines:
+    if not lines or not text.strip():
         raise RecordingError("the file is empty", path=name)
     header = tuple(c.strip() for c in lines[0].split(","))
     if header != FREE_SWING_TXT_HEADER:
+        padded = len(header) > 3 and header[:3] == FREE_SWING_TXT_HEADER and not any(
+            header[3:])
+        hint = (": the header is padded with empty cells (trailing commas, as a spreadsheet "
+                "writes them); remove them, from line 2 too" if padded else "")
         raise RecordingError(
-            f"expected the header '{', '.join(FREE_SWING_TXT_HEADER)}', got {lines[0]!r}",
-            path=name, line=1,
+            f"expected the header '{', '.join(FREE_SWING_TXT_HEADER)}', got "
+            f"{_shorten(lines[0])!r}{hint}", path=name, line=1,
         )
     if len(lines) < 2:
         raise RecordingError(
@@ -1792,7 +1960,7 @@ def import_free_swing_txt(
     if len(cells) != 3:
         raise RecordingError(
             f"line 2 must hold 3 comma-separated values ({', '.join(FREE_SWING_TXT_HEADER)}), "
-            f"got {lines[1]!r}", path=name, line=2,
+            f"got {_shorten(lines[1])!r}", path=name, line=2,
         )
     trigger, rate, duration = (
         _txt_number(c, w, name, 2) for c, w in zip(cells, FREE_SWING_TXT_HEADER, strict=True)
@@ -1801,6 +1969,12 @@ def import_free_swing_txt(
         raise RecordingError(
             f"sample_rate and duration_sec must be > 0, got {rate!r} Hz and {duration!r} s",
             path=name, line=2,
+        )
+    if rate > META_MAX["rate"] or duration > FREE_SWING_TXT_MAX_DURATION:
+        raise RecordingError(
+            f"sample_rate must be at most {META_MAX['rate']:g} Hz and duration_sec at most "
+            f"{FREE_SWING_TXT_MAX_DURATION:g} s, got {rate!r} Hz and {duration!r} s (a "
+            "unit slip? sample_rate is in Hz, duration_sec in s)", path=name, line=2,
         )
     expected = round(rate * duration)
     body = lines[2:]
@@ -1829,8 +2003,16 @@ def import_free_swing_txt(
         )
     if n < 2:
         raise RecordingError(f"a recording needs at least 2 angles, the file has {n}", path=name)
+    with np.errstate(over="ignore", invalid="ignore"):
+        shifted = angles - float(zero_deg)
+    if not (np.abs(shifted) <= FREE_SWING_TXT_MAX_ANGLE).all():
+        k = int(np.argmax(~(np.abs(shifted) <= FREE_SWING_TXT_MAX_ANGLE)))
+        raise RecordingError(
+            f"the angle {angles[k]!r} deg less zero_deg = {float(zero_deg)!r} deg is beyond "
+            f"+-{FREE_SWING_TXT_MAX_ANGLE:g} deg (a pendulum angle in degrees is far smaller; "
+            "encoder counts or another unit?)", path=name, line=k + 3)
     t = np.arange(n) / rate
-    theta2 = sign * np.deg2rad(angles - float(zero_deg))
+    theta2 = sign * np.deg2rad(shifted)
     zeros = np.zeros(n)
     frame = pd.DataFrame({
         "t": t, "theta1": zeros, "theta2": theta2, "theta1_dot": zeros,
@@ -1852,5 +2034,13 @@ def import_free_swing_txt(
     }
     if n < expected:
         info["incomplete"] = True
-    return Recording(frame, {"experiment": "free_swing", "rate": rate, "pendulum": True,
-                             "source": source, **info, **meta})
+    try:
+        return Recording(frame, {"experiment": "free_swing", "rate": rate, "pendulum": True,
+                                 "source": source, **info, **meta})
+    except RecordingError as exc:
+        raise RecordingError(str(exc), path=name) from None
+
+
+def _shorten(text: str, limit: int = 120) -> str:
+    """``text`` cut to ``limit`` characters for an error message."""
+    return text if len(text) <= limit else text[:limit] + f"... ({len(text)} characters)"

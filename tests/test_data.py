@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import signal
@@ -742,3 +743,454 @@ def test_atomic_writes_get_the_permissions_of_a_normal_save(tmp_path):
     mode = {p.name: p.stat().st_mode & 0o777 for p in tmp_path.iterdir()}
     assert mode == {"plain.csv": 0o644, "over.csv": 0o644, "fresh.csv": 0o644,
                     "w.csv": 0o644, "kept.csv": 0o640}
+
+
+# ------------------------------------------------- issue 16: pandas' C reader, same messages
+
+_cells = st.one_of(
+    _finite.map(repr),  # what labkit writes
+    st.sampled_from(["0", "-0", "1.", ".5", "+1e3", "00012", "1E-5", "1e400", "-1e400",
+                     "5e-324", "9007199254740993", "0.1000000000000000055511151231257827"]),
+    st.sampled_from([" 1", "1 ", "\t1", "1\t", "+94E\t6", "1_0", "nan", "inf", "-Infinity",
+                     "NaN", "", " ", '"1"', "1e", ".", "-", "e5", "0x10", "1d5", "\u0665",
+                     "1.5\x00", "1\r2", "\x0b1"]),
+)
+
+
+@st.composite
+def data_bodies(draw):
+    """Data rows over the characters labkit writes and the ones it must refuse."""
+    ncol = 4
+    n = draw(st.integers(0, 40))
+    lines = []
+    for k in range(n):
+        kind = draw(st.sampled_from(["row"] * 8 + ["short", "long", "blank", "spaces"]))
+        if kind == "blank":
+            lines.append("")
+            continue
+        if kind == "spaces":
+            lines.append(draw(st.sampled_from([" ", "\t", " \t "])))
+            continue
+        width = {"row": ncol, "short": ncol - 1, "long": ncol + 1}[kind]
+        t = repr(k / 500.0) if draw(st.integers(0, 9)) else draw(_cells)
+        lines.append(",".join([t] + [draw(_cells) for _ in range(width - 1)]))
+    ending = draw(st.sampled_from(["\n", "\r\n"]))
+    text = ending.join(lines) + (ending if draw(st.booleans()) else "")
+    return text
+
+
+def _expected(header_lines: int, body: str):
+    """What the format's rules say about ``body``: (rows, None) or (None, bad line)."""
+    names = ["t", "theta1", "theta1_dot", "u"]
+    rows, where = [], []
+    pieces = body.split("\n")
+    for i, piece in enumerate(pieces):
+        line = header_lines + 1 + i
+        text = piece.removesuffix("\r")
+        if not text.strip():
+            continue
+        cells = text.split(",")
+        if len(cells) != len(names):
+            return None, line
+        try:
+            if "_" in text or not text.isascii():
+                raise ValueError
+            rows.append([float(c) for c in cells])
+        except ValueError:
+            return None, line
+        where.append(line)
+    values = np.array(rows, dtype=np.float64).reshape(-1, 4)
+    if len(values) < 2:
+        return None, None
+    bad = ~np.isfinite(values)
+    if bad.any():
+        return None, where[int(np.argwhere(bad)[0][0])]
+    steps = np.diff(values[:, 0])
+    if not (steps > 0).all():
+        return None, where[int(np.argmax(~(steps > 0))) + 1]
+    return values, None
+
+
+_HEAD = "# experiment: other\n# rate: 500 Hz\n# pendulum: false\n# source: oracle\n"
+
+
+@settings(max_examples=400, deadline=None)
+@given(data_bodies())
+def test_the_c_reader_takes_exactly_what_the_format_allows(body):
+    """Against an oracle of the format's rules: the same values bit for bit, or an error
+    naming the same bad line (the C reader never accepts or changes what the rules do not)."""
+    text = _HEAD + "t,theta1,theta1_dot,u\n" + body
+    values, line = _expected(5, body)
+    error = None
+    try:
+        rec = parse_recording(text, name=NAME)
+    except RecordingError as exc:
+        error = exc
+    if error is not None:
+        message = str(error)
+        assert values is None or "rate" in message, (message, body)
+        if line is not None and "rate" not in message:
+            assert error.line == line, (message, line, body)
+        return
+    assert values is not None, body
+    assert np.array_equal(rec.frame.to_numpy().view(np.int64), values.view(np.int64))
+
+
+def _big(n=20_000, pendulum=True):
+    rng = np.random.default_rng(3)
+    cols = columns_for(pendulum)
+    values = rng.normal(size=(n, len(cols))) * 10.0 ** rng.integers(-8, 8, (n, len(cols)))
+    values[:, 0] = np.arange(n) / 500.0
+    return Recording(pd.DataFrame(values, columns=list(cols)), meta_for(pendulum, Kp1=1.0))
+
+
+def test_large_files_load_exactly_and_name_a_bad_line_deep_inside(tmp_path):
+    rec = _big()
+    path = save_recording(rec, tmp_path / "big.csv")
+    back = load_recording(path)
+    assert back == rec and same_bits(back.frame, rec.frame)
+    text = path.read_bytes()
+    lines = text.split(b"\n")
+    header = next(i for i, ln in enumerate(lines) if ln.startswith(b"t,"))
+    for k, bad, match in ((15_000, b"0.1 ", None), (17_321, b"nan", "theta1 is nan"),
+                          (19_000, b"x", r"theta1: 'x' is not a number")):
+        edited = list(lines)
+        cells = edited[header + 1 + k].split(b",")
+        cells[1] = bad  # b"0.1 ": a space is legal, but not what the C reader is given
+        edited[header + 1 + k] = b",".join(cells)
+        blob = b"\n".join(edited)
+        if match is None:  # the line-by-line pass takes it, with the same values
+            got = parse_recording(blob, name=NAME)
+            assert got.frame["theta1"].iloc[k] == 0.1 and len(got) == len(rec)
+        else:
+            raises_here(blob, match, line=header + 2 + k)
+    # CR LF line ends, cut in the middle of the last line
+    crlf = text.replace(b"\n", b"\r\n")
+    assert same_bits(parse_recording(crlf, name=NAME).frame, rec.frame)
+    cut = crlf[:-7]
+    raises_here(cut, "ends in the middle of this line", line=cut.count(b"\n") + 1)
+    partial = parse_recording(cut, name=NAME, allow_incomplete=True)
+    assert len(partial) == len(rec) - 1 and partial.incomplete
+    # a lone CR inside a row is not a line break (the C reader would take it for one)
+    row = lines[header + 5]
+    lone = text.replace(row + b"\n", row.replace(b",", b"\r", 1) + b"\n", 1)
+    raises_here(lone, "has 5 cells, expected 6", line=header + 6)
+
+
+# ----------------------------------------------------- issue 11: rate against time stamps
+
+
+def test_rate_is_checked_against_the_time_stamps(tmp_path):
+    frame = frame_for(True, n=50)  # 2 ms apart
+    with pytest.raises(RecordingError, match=r"rate is 50 Hz \(samples 0\.02 s apart\), but "
+                       r"the time stamps t are 0\.002 s apart.*500 Hz"):
+        Recording(frame, meta_for(True, rate=50.0))
+    # the same in a file: the message names the file
+    text = format_recording(rec_for(True, n=50)).replace("# rate: 500.0 Hz", "# rate: 50.0 Hz")
+    err = raises_here(text, r"rate is 50 Hz.*0\.002 s apart")
+    assert err.line is None
+    # unit slips are named
+    ms = frame.assign(t=frame["t"] * 1000.0)
+    with pytest.raises(RecordingError, match="t looks like it is in milliseconds"):
+        Recording(ms, meta_for(True))
+    with pytest.raises(RecordingError, match="rate looks like it is in kHz"):
+        Recording(frame, meta_for(True, rate=0.5))
+    decimated = frame.assign(t=frame["t"] * 5)
+    with pytest.raises(RecordingError, match=r"5 nominal steps apart.*100 Hz"):
+        Recording(decimated, meta_for(True))
+    stamps = frame.assign(t=pd.to_timedelta(frame["t"], unit="s"))
+    with pytest.raises(RecordingError, match=r"column t must hold seconds.*timedelta64"):
+        Recording(stamps, meta_for(True))
+    # jitter, rounded time stamps and lost frames are not a mismatch
+    rng = np.random.default_rng(0)
+    jitter = frame.assign(t=frame["t"] + rng.uniform(-4e-5, 4e-5, 50))
+    Recording(jitter, meta_for(True))
+    Recording(frame.assign(t=np.round(np.arange(50) / 300.0, 3)), meta_for(True, rate=300.0))
+    lost = frame.drop(index=[5, 9, 20, 33]).reset_index(drop=True)
+    Recording(lost, meta_for(True))
+
+
+def test_writer_says_at_close_when_the_rate_does_not_match(tmp_path):
+    path = tmp_path / "w.csv"
+    w = RecordingWriter(path, meta_for(False, rate=50.0))
+    w.extend(frame_for(False, n=20).to_numpy())  # 2 ms apart
+    with pytest.raises(RecordingError, match=r"w\.csv: the partial file is kept.*rate is 50 Hz"
+                       r".*0\.002 s apart.*'# rate:'"):
+        w.close()
+    assert b"# incomplete: true" in path.read_bytes()
+    assert len(parse_recording(path.read_bytes().replace(b"50.0 Hz", b"500.0 Hz"),
+                               allow_incomplete=True)) == 20
+    with pytest.raises(RecordingError, match="rate cannot change"):
+        with RecordingWriter(tmp_path / "v.csv", meta_for(False)) as v:
+            v.update_meta(rate=100.0)
+
+
+# ------------------------------------------------------ issue 11: labkit reads what it writes
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(rec=recordings(max_rows=6), seed=_whole, trial=_whole)
+def test_make_meta_save_load_round_trip(tmp_path, rec, seed, trial):
+    extra = {k: v for k, v in rec.meta.items()
+             if k not in ("experiment", "rate", "pendulum", "source", "created")}
+    meta = make_meta(rec.kind, rate=rec.rate, pendulum=rec.pendulum, source=rec.meta["source"],
+                     created=rec.meta.get("created"), **{**extra, "seed": seed, "trial": trial})
+    made = Recording(rec.frame, meta)
+    path = tmp_path / "rt.csv"
+    save_recording(made, path, overwrite=True)
+    back = load_recording(path)
+    assert back == made and [type(v) for v in back.meta.values()] == [
+        type(made.meta[k]) for k in back.meta]
+
+
+def test_a_seed_sequence_entropy_round_trips_and_the_limits_are_said(tmp_path):
+    entropy = np.random.SeedSequence().entropy
+    for seed in (entropy, data.INT_MAX - 1, 10**37):
+        rec = rec_for(True, seed=seed, trial=seed, frames_lost=seed)
+        assert load_recording(save_recording(rec, tmp_path / f"{seed}.csv")) == rec
+    with pytest.raises(RecordingError, match=r"seed must be below 2\*\*128 \(39 digits\), "
+                       "got a number of 39 digits"):
+        make_meta("other", rate=500, pendulum=True, source="s", seed=data.INT_MAX)
+    raises_here(GOOD.replace("# Kp1: 2.0 V/rad", f"# seed: {data.INT_MAX}"), "below 2\\*\\*128",
+                line=5)
+
+
+def test_a_lone_surrogate_is_named_before_anything_is_written(tmp_path):
+    bad = "swept Kp1 \udcff by hand"
+    with pytest.raises(RecordingError, match=r"metadata notes holds '\\udcff' at position 10, "
+                       "a lone surrogate"):
+        make_meta("other", rate=500, pendulum=True, source="s", notes=bad)
+    rec = rec_for(True)
+    rec.meta["notes"] = bad
+    with pytest.raises(RecordingError, match="notes holds"):
+        save_recording(rec, tmp_path / "a.csv")
+    with pytest.raises(RecordingError, match="my_key holds"):
+        RecordingWriter(tmp_path / "w.csv", meta_for(True, my_key="\ud800"))
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"m0": 50.0}, r"m0 must be at most 10 kg, got 50\.0 kg: a mass in g instead of kg"),
+        ({"l1": 85.0}, r"l1 must be at most 10 m.*in mm or cm"),
+        ({"r0": 8.5e3}, r"r0 must be at most 10 m"),
+        ({"rate": 1e7}, r"rate must be at most 1e\+06 Hz"),
+        ({"Kp1": 10**400}, r"Kp1 must be a finite number"),
+        ({"notes": "x" * (data.TEXT_MAX + 1)}, r"notes is 100001 characters long"),
+    ],
+)
+def test_absurd_metadata_values_are_refused(changes, match):
+    with pytest.raises(RecordingError, match=match):
+        Recording(frame_for(True), {**meta_for(True), **changes})
+
+
+def test_absurd_sizes_in_a_file_are_refused():
+    raises_here(GOOD.replace("0.05 kg", "50 kg"), "g instead of kg", line=7)
+    long_line = "# notes: " + "x" * (data._MAX_LINE + 10) + "\n"
+    raises_here(long_line + GOOD, "longer than 1048576 bytes", line=None)
+    raises_here("x" * (data._MAX_LINE + 10), "longer than")
+    with pytest.raises(RecordingError, match="sync_interval"):
+        RecordingWriter("never-made.csv", meta_for(True), sync_interval=float("nan"))
+    assert not os.path.exists("never-made.csv")
+
+
+# ------------------------------------------------------------- issue 11: overwriting files
+
+
+def test_overwrite_never_replaces_a_read_only_file_or_a_link(tmp_path):
+    old, new = rec_for(True), rec_for(True, seed=9)
+    ro = save_recording(old, tmp_path / "ro.csv")
+    os.chmod(ro, 0o444)
+    before = ro.read_bytes()
+    with pytest.raises(PermissionError, match=r"read-only \(mode -r--r--r--\).*chmod u\+w"):
+        save_recording(new, ro, overwrite=True)
+    assert ro.read_bytes() == before
+    target = save_recording(old, tmp_path / "target.csv")
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    with pytest.raises(FileExistsError, match=r"symbolic link \(to .*target\.csv\).*not links"):
+        save_recording(new, link, overwrite=True)
+    assert link.is_symlink() and target.read_bytes() == before
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        save_recording(new, link)  # without overwrite: the link is an existing file
+    dangling = tmp_path / "dangling.csv"
+    dangling.symlink_to(tmp_path / "nowhere.csv")
+    with pytest.raises(FileExistsError, match="symbolic link"):
+        save_recording(new, dangling, overwrite=True)
+    with pytest.raises(IsADirectoryError, match="folder"):
+        save_recording(new, tmp_path, overwrite=True)
+    assert sorted(os.listdir(tmp_path)) == ["dangling.csv", "link.csv", "ro.csv", "target.csv"]
+
+
+def _full_disk_after(monkeypatch, nbytes):
+    """os.write fails with ENOSPC once ``nbytes`` bytes went to files (not stdout/stderr)."""
+    real = os.write
+    written = [0]
+
+    def write(fd, chunk):
+        if fd <= 2:
+            return real(fd, chunk)
+        if written[0] + len(chunk) > nbytes:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        written[0] += len(chunk)
+        return real(fd, chunk)
+
+    monkeypatch.setattr(os, "write", write)
+
+
+def test_a_full_disk_names_the_file_and_keeps_the_old_one(tmp_path, monkeypatch):
+    path = save_recording(rec_for(True), tmp_path / "r.csv")
+    before = path.read_bytes()
+    _full_disk_after(monkeypatch, 100)
+    with pytest.raises(OSError, match=r"No space left on device while writing the file; the "
+                       r"file at that path.*unchanged.*r\.csv'") as info:
+        save_recording(rec_for(True, seed=2), path, overwrite=True)
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(path)
+    assert ".tmp" not in str(info.value)
+    assert path.read_bytes() == before and os.listdir(tmp_path) == ["r.csv"]
+    with pytest.raises(OSError, match=r"No space left.*nothing was kept.*new\.csv'"):
+        save_recording(rec_for(True), tmp_path / "new.csv")
+    assert os.listdir(tmp_path) == ["r.csv"]
+    monkeypatch.undo()
+    with RecordingWriter(tmp_path / "w.csv", meta_for(False)) as w:
+        w.append([0.0, 0.0, 0.0, 0.0])
+        _full_disk_after(monkeypatch, 0)
+        with pytest.raises(OSError, match=r"No space left on device while appending.*w\.csv'"):
+            w.append([0.002, 0.0, 0.0, 0.0])
+        monkeypatch.undo()
+        w.abort()
+    assert len(parse_recording((tmp_path / "w.csv").read_bytes() + b"0.002,0,0,0\n")) == 2
+
+
+# ------------------------------------------------------- issue 11: files that are not text
+
+
+@pytest.mark.parametrize(
+    ("blob", "match"),
+    [
+        (b"PK\x03\x04\x14\x00\x06\x00" + bytes(200), r"zip archive \(an Excel \.xlsx"),
+        (b"\xd0\xcf\x11\xe0\xa1\xb1\x1a\xe1" + bytes(200), r"old Excel \.xls"),
+        (GOOD.encode("utf-16-le"), r"UTF-16 text \(little-endian, without a byte-order mark"),
+        (GOOD.encode("utf-16"), r"UTF-16 text \(little-endian, with a byte-order mark"),
+        (GOOD.encode("utf-16-be"), r"UTF-16 text \(big-endian, without"),
+        (GOOD.replace("\n", "\r").encode(), r"end in CR only"),
+    ],
+)
+def test_files_that_are_not_utf8_csv_say_what_they_are(tmp_path, blob, match):
+    raises_here(blob, match)
+    path = tmp_path / "sheet.csv"
+    path.write_bytes(blob)
+    with pytest.raises(RecordingError, match=match):
+        load_recording(path)
+
+
+# ------------------------------------------------- issue 11: any input, labkit's own error
+
+
+def _only_labkit_errors(fn, *args, **kw):
+    """fn(...) returns, or raises a RecordingError (or, for the file system, an OSError)
+    with a message; anything else fails the test."""
+    message = None
+    try:
+        return fn(*args, **kw)
+    except (RecordingError, OSError) as exc:
+        message = str(exc)
+    assert message.strip()
+    return None
+
+
+_anything = st.one_of(
+    st.none(), st.booleans(), st.integers(), st.floats(), st.text(max_size=8),
+    st.binary(max_size=8), st.lists(st.integers(), max_size=3),
+    st.sampled_from([np.nan, np.float64(1.0), np.bool_(True), np.array([1.0, 2.0]), object(),
+                     pd.DataFrame(), 10**400, "on", "yes", "Hz"]),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(_anything)
+def test_columns_for_any_input(value):
+    got = _only_labkit_errors(columns_for, value)
+    if got is not None:
+        assert got == (tuple(COLUMNS) if value else data._NO_PENDULUM)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(st.sampled_from(list(data._KINDS) + ["x", "rows", "bad key"]),
+                       _anything, max_size=6), _anything, _anything)
+def test_make_meta_and_recording_any_input(extra, rate, pendulum):
+    extra.pop("experiment", None)
+    for key in ("rate", "pendulum", "source", "created"):
+        extra.pop(key, None)
+    meta = _only_labkit_errors(make_meta, "other", rate=rate, pendulum=pendulum, source="s",
+                               **extra)
+    if meta is not None:
+        rec = _only_labkit_errors(Recording, frame_for(meta["pendulum"], n=4),
+                                  {**meta, "rate": 500.0})
+        if rec is not None:
+            assert parse_recording(format_recording(rec)) == rec
+
+
+_frames = st.one_of(
+    _anything,
+    st.builds(lambda n, k: pd.DataFrame(np.zeros((n, 6)), columns=list(COLUMNS)).assign(
+        t=np.arange(n) / k), st.integers(0, 4), st.sampled_from([500.0, 50.0, 5e5, 0.5])),
+    st.sampled_from([frame_for(True).astype(object), frame_for(True).astype("float32"),
+                     frame_for(True).assign(theta1=pd.array([1, None, 2, 3, 4, 5], dtype="Int64")),
+                     frame_for(True).set_index("t"),
+                     frame_for(True).assign(t=pd.to_datetime(frame_for(True)["t"], unit="s")),
+                     frame_for(True).astype(complex), frame_for(True).rename(columns=str.upper),
+                     frame_for(True).assign(u=pd.Categorical([0, 1, 0, 1, 0, 1]))]),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(_frames, _anything)
+def test_recording_and_format_any_input(frame, other):
+    rec = _only_labkit_errors(Recording, frame, meta_for(True))
+    if rec is not None:
+        assert parse_recording(format_recording(rec)) == rec
+    _only_labkit_errors(Recording, frame_for(True), other)
+    _only_labkit_errors(format_recording, other)
+
+
+@settings(max_examples=100, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(path=_anything, flag=_anything, blob=st.binary(max_size=60))
+def test_load_save_parse_list_any_input(tmp_path, path, flag, blob):
+    _only_labkit_errors(load_recording, path)
+    _only_labkit_errors(parse_recording, path)
+    _only_labkit_errors(parse_recording, blob, name=path)
+    _only_labkit_errors(parse_recording, blob, allow_incomplete=flag)
+    _only_labkit_errors(load_recording, tmp_path / "none.csv", allow_incomplete=flag)
+    _only_labkit_errors(save_recording, rec_for(True), tmp_path / "a.csv", overwrite=flag)
+    _only_labkit_errors(save_recording, path, tmp_path / "b.csv")
+    _only_labkit_errors(list_recordings, tmp_path, pattern=path)
+    _only_labkit_errors(list_recordings, tmp_path, errors=path)
+    _only_labkit_errors(list_recordings, path)
+    (tmp_path / "c.csv").write_bytes(blob)
+    table = list_recordings(tmp_path, errors="report")
+    assert set(table["file"]) >= {"c.csv"}
+
+
+@settings(max_examples=100, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(meta=_anything, interval=_anything, samples=st.lists(_anything, max_size=3),
+       mapping=st.dictionaries(st.sampled_from(list(COLUMNS) + ["x"]), _anything, max_size=6))
+def test_writer_any_input(tmp_path, meta, interval, samples, mapping):
+    path = tmp_path / "w.csv"
+    path.unlink(missing_ok=True)
+    _only_labkit_errors(RecordingWriter, path, meta)
+    w = _only_labkit_errors(RecordingWriter, path, meta_for(True), sync_interval=interval)
+    if w is None:
+        w = RecordingWriter(path, meta_for(True))
+    for sample in samples:
+        _only_labkit_errors(w.append, sample)
+    _only_labkit_errors(w.append, mapping)
+    _only_labkit_errors(w.extend, samples)
+    _only_labkit_errors(w.update_meta, notes=meta)
+    _only_labkit_errors(w.close)
+    assert _only_labkit_errors(load_recording, path, allow_incomplete=True) is not None or (
+        w.rows < 2)

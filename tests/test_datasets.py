@@ -6,6 +6,8 @@ import shutil
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from uncertainties import ufloat
 
 from labkit import checks, datasets, fitting
@@ -386,3 +388,100 @@ def test_the_shipped_data_folder_records_what_was_generated():
     assert sorted(manifest) == sorted(datasets.names() + [datasets.IDENTIFIED_JSON])
     for name, digest in manifest.items():
         assert datasets._sha256((DATA / name).read_bytes()) == digest, name
+
+
+# ------------------------------------------------ issue 11: the importer's files and bounds
+
+
+def test_importer_takes_a_bom_as_load_recording_does(tmp_path):
+    lines = [x for x in raw_lines() if x != ""]
+    p = tmp_path / "bom.txt"
+    p.write_bytes(b"\xef\xbb\xbf" + ("\n".join(lines) + "\n").encode())
+    got, want = import_free_swing_txt(p, source="t"), import_free_swing_txt(RAW, source="t")
+    assert got.frame.equals(want.frame)
+    assert {**got.meta, "imported_from": ""} == {**want.meta, "imported_from": ""}
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda L: "\n".join([L[0] + ",,,", L[1] + ",,,"] + [x + ",,," for x in L[2:]]),
+         r"line 1: .*padded with empty cells \(trailing commas"),
+        (lambda L: "\r".join(L) + "\r", r"end in CR only.*LF \(Unix\) or CR LF"),
+        (lambda L: ("\n".join(L) + "\n").encode("utf-16-le"),
+         r"not a UTF-8 text file: this file is UTF-16 text \(little-endian, without a "
+         r"byte-order mark\).*save it as UTF-8 text"),
+        (lambda L: ("\n".join(L) + "\n").encode("utf-16"), r"UTF-16 text \(little-endian, with "),
+        (lambda L: b"PK\x03\x04\x14\x00\x06\x00" + bytes(300),
+         r"zip archive \(an Excel \.xlsx or LibreOffice \.ods workbook\?\).*save it as UTF-8"),
+        (lambda L: "\n".join(L[:1] + ["90, 1e300, 5"] + L[2:]) + "\n",
+         r"line 2: sample_rate must be at most 1e\+06 Hz.*1e\+300 Hz"),
+        (lambda L: "\n".join(L[:1] + ["90, 1000, 1e300"] + L[2:]) + "\n",
+         r"line 2: .*duration_sec at most 100000 s"),
+        (lambda L: "\n".join(L[:3] + ["1" * 400] + L[4:]) + "\n",
+         r"line 4: the pendulum angle \(deg\) must be finite"),
+        (lambda L: b"\xc3(" + "\n".join(L).encode(), r"not a UTF-8 text file \(invalid .* line 1"),
+    ],
+)
+def test_importer_says_what_a_file_is_and_what_would_be_right(tmp_path, make, message):
+    lines = [x for x in raw_lines() if x != ""]
+    blob = make(lines)
+    p = tmp_path / "swing.txt"
+    p.write_bytes(blob if isinstance(blob, bytes) else blob.encode())
+    with pytest.raises(RecordingError, match=message) as info:
+        import_free_swing_txt(p, source="test")
+    assert str(info.value).startswith(str(p) + ": ")
+    assert len(str(info.value)) < 600  # never the whole file in the message
+
+
+def test_importer_arguments_are_checked(tmp_path):
+    for kw, match in (({"sign": np.array([1])}, "sign must be"), ({"sign": True}, "sign"),
+                      ({"zero_deg": "0"}, "zero_deg"),
+                      ({"zero_deg": 1e308}, r"beyond \+-1e\+06 deg"),
+                      ({"allow_incomplete": "yes"}, "allow_incomplete must be True or False"),
+                      ({"rig": "nowhere"}, "rig must be of the form"),
+                      ({"trial": -1}, "trial must be >= 0")):
+        with pytest.raises(RecordingError, match=match) as info:
+            import_free_swing_txt(RAW, source="t", **kw)
+        assert not str(info.value).startswith("Traceback")
+    with pytest.raises(RecordingError, match="path must be a file name"):
+        import_free_swing_txt(3, source="t")
+
+
+_swing_head = "trigger_start_deg, sample_rate, duration_sec\n90, 100, 0.05\n"
+
+
+@st.composite
+def swing_files(draw):
+    """Small free-swing files, mutated the way hands and tools damage files."""
+    base = bytearray((_swing_head + "".join(f"{-90 + k * 0.088:.2f}\n" for k in range(5)))
+                     .encode())
+    for _ in range(draw(st.integers(0, 4))):
+        op = draw(st.sampled_from(["flip", "insert", "delete"]))
+        pos = draw(st.integers(0, len(base) - 1))
+        if op == "flip":
+            base[pos] = draw(st.integers(0, 255))
+        elif op == "insert":
+            base[pos:pos] = draw(st.sampled_from([b",", b"\n", b"\r", b" ", b"nan", b"-",
+                                                  b"e999", b"\xff", b"1", b"\x00",
+                                                  b"\xef\xbb\xbf"]))
+        else:
+            del base[pos : pos + draw(st.integers(1, 6))]
+    return bytes(base)
+
+
+@settings(max_examples=300, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(blob=st.one_of(swing_files(), st.binary(max_size=200)), incomplete=st.booleans())
+def test_importer_any_file_gives_a_recording_or_its_own_error(tmp_path, blob, incomplete):
+    p = tmp_path / "any.txt"
+    p.write_bytes(blob)
+    message = None
+    try:
+        rec = import_free_swing_txt(p, source="fuzz", allow_incomplete=incomplete)
+    except RecordingError as exc:
+        message = str(exc)
+    if message is None:
+        assert rec.kind == "free_swing" and len(rec) >= 2 and np.isfinite(rec.state()).all()
+    else:
+        assert message.startswith(str(p) + ": ") and len(message) < 600
