@@ -46,7 +46,14 @@ Rules
    hanging down, ``pi`` upright.
 3. Then one row per sample: decimal numbers (``1.5``, ``-2e-3``), all finite, ``t`` strictly
    increasing; at least 2 rows. Blank lines are ignored. Lines end with ``\\n`` or
-   ``\\r\\n``; labkit ends every line with one, a hand-written file may omit the last.
+   ``\\r\\n`` (a file whose lines end in ``\\r`` alone is refused as such); labkit ends
+   every line with one, a hand-written file may omit the last. The file is UTF-8 text (a
+   leading byte-order mark is ignored); a spreadsheet workbook (``.xlsx``, ``.xls``) or UTF-16
+   text is refused with a message that says what it is.
+   The time stamps must agree with ``rate``: at least half of the steps of ``t``, or their
+   mean, within 5 % (:data:`RATE_TOLERANCE`) of ``1 / rate``. Jitter, rounded time stamps
+   and a few lost frames pass; a wrong rate does not, and the message names the rate, the
+   measured step and the likely slip (``t`` in ms, ``rate`` in kHz, one sample in k kept).
 4. Two keys describe the file rather than the run and are not part of ``Recording.meta``:
    ``format`` (``labkit-recording 1``; optional, checked if present) and ``rows`` (optional;
    labkit writes it, and a file with fewer data rows than it declares is reported as
@@ -57,6 +64,11 @@ Rules
    has fewer rows than ``rows`` says, :func:`load_recording` refuses it, naming the line,
    and ``load_recording(path, allow_incomplete=True)`` returns the complete rows with
    ``meta["incomplete"] = True``.
+6. Limits, so that no file or value asks for something absurd: a metadata line holds at most
+   1 MiB, a text value at most :data:`TEXT_MAX` characters, a whole number is below
+   :data:`INT_MAX` (``2**128``, the range of ``numpy.random.SeedSequence().entropy``), and
+   ``rate``, ``m0``, ``r0``, ``l1`` are at most :data:`META_MAX` (1 MHz, 10 kg, 10 m: larger
+   values are unit slips, and the message says which).
 
 The file opens in a spreadsheet (the metadata lands in column A) and in pandas:
 ``pandas.read_csv(path, comment="#")``.
@@ -70,7 +82,7 @@ key               unit / type  meaning
 ================  ===========  =============================================================
 experiment        text         one of ``arm_oscillation``, ``free_swing``, ``free_response``,
                                ``closed_loop``, ``open_loop``, ``other``
-rate              Hz           nominal sample rate (> 0)
+rate              Hz           sample rate (> 0, <= 1e6) of the steps of ``t``
 pendulum          bool         pendulum attached (theta2 columns present)
 source            text         how the recording was made (free text, non-empty)
 Kp1, Kp2          V/rad        proportional gains of the rig PD law, handout eq. (17)
@@ -78,17 +90,17 @@ Kd1, Kd2          V s/rad      derivative gains of handout eq. (17)
 theta2_reference  text         ``down`` or ``up``: equilibrium the PD law's theta2 is
                                measured from
 controller        on/off       whether the PD law was running
-m0                kg           added mass on the arm (handout eq. (22)), >= 0
-r0                m            radius at which m0 sits, >= 0
-l1                m            arm length (> 0)
+m0                kg           added mass on the arm (handout eq. (22)), 0 to 10
+r0                m            radius at which m0 sits, 0 to 10
+l1                m            arm length (> 0, <= 10)
 rig               text         ``kind:id``, e.g. ``sim:class-2026``, ``serial:/dev/ttyACM0``
 created           text         ISO 8601 time stamp, e.g. ``2026-09-14T10:31:07+00:00``
 labkit_version    text         labkit version that wrote the file
-trial             int          trial number (>= 0)
+trial             int          trial number (0 <= trial < 2**128)
 incomplete        bool         a partial recording (e.g. the rig disconnected)
-frames_lost       int          samples lost in transmission (>= 0)
+frames_lost       int          samples lost in transmission (0 to 2**128 - 1)
 notes             text         free text
-seed              int          random seed of a simulated run (>= 0)
+seed              int          random seed of a simulated run (0 to 2**128 - 1)
 ================  ===========  =============================================================
 
 Any other key is kept as text (forward compatible). Text values are single lines; leading
@@ -102,6 +114,14 @@ Functions
 :class:`RecordingWriter` that appends samples as they arrive (used by the serial rig), and
 :func:`import_free_swing_txt`, the importer of a real free-swing text file (one angle per
 line). This module does I/O and validation only, no numerics.
+
+Reading and writing: :func:`load_recording` streams the file through pandas' C reader (about
+as fast as ``pandas.read_csv``, memory about that of the result); rows with anything but the
+characters labkit writes go through a line-by-line pass that names the line and what is
+wrong, with the same values. :func:`save_recording` never replaces a file unless asked, and
+then never a read-only file or a symbolic link; a failed write (a full disk) names the file and
+leaves an old one as it was. labkit reads back everything it writes (a property test holds it
+to that over the whole range of every field).
 """
 
 from __future__ import annotations
@@ -971,6 +991,7 @@ _BOM = b"\xef\xbb\xbf"
 #: Longest metadata or header line read, bytes: a longer one is not a recording's.
 _MAX_LINE = 1 << 20
 _CHUNK = 1 << 20  # bytes read at a time from the data rows
+_PLAIN_MIN_BYTES = 1 << 16  # data rows of fewer bytes go through the line-by-line pass
 # The bytes of the data rows that labkit writes (the shortest repr of finite floats): pandas'
 # C reader parses exactly these as Python's float() does, and only these are given to it.
 # Anything else (spaces, tabs, quotes, letters, lone CRs, other bytes) goes through the
@@ -1289,7 +1310,10 @@ def _parse(fh: Any, name: str, allow_incomplete: bool) -> Recording:
     # --- data rows: pandas' C reader, the line-by-line pass where it must judge
     labkit_written = meta.get("incomplete", False) or declared is not None
     body = fh.tell()
-    plain = _plain_rows(fh, names)
+    size = fh.seek(0, os.SEEK_END) - body
+    fh.seek(body)
+    # small files: the line-by-line pass is quicker than setting up the C reader
+    plain = _plain_rows(fh, names) if size >= _PLAIN_MIN_BYTES else None
     row_lines = None
     cut_line: int | None = None
     if plain is not None:
@@ -1383,10 +1407,11 @@ def parse_recording(
     ``incomplete``: labkit ends every line with a line break). A hand-written file may
     lack the final line break.
 
-    The data rows are parsed by pandas' C reader when they hold only the characters labkit
-    writes (digits, ``.``, ``e``, ``E``, ``+``, ``-``, commas, line breaks), which it reads
-    exactly as Python's ``float``; any other row goes through a line-by-line pass that
-    names the line and what is wrong. Both give the same values, bit for bit.
+    The data rows (of files above 64 KiB) are parsed by pandas' C reader when they hold
+    only the characters labkit writes (digits, ``.``, ``e``, ``E``, ``+``, ``-``, commas,
+    line breaks), which it reads exactly as Python's ``float``; other rows, and those of
+    smaller files, go through a line-by-line pass that names the line and what is wrong.
+    Both give the same values, bit for bit.
     """
     if isinstance(data, str):
         data = data.encode("utf-8", errors="surrogatepass")

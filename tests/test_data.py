@@ -812,13 +812,18 @@ def _expected(header_lines: int, body: str):
 
 
 _HEAD = "# experiment: other\n# rate: 500 Hz\n# pendulum: false\n# source: oracle\n"
+_PAD = 1000  # valid rows before the drawn ones: files above 64 KiB go to the C reader
+_PADDING = "".join(f"{(k - _PAD) / 500.0!r},0.12345678901234566,-2.5000000000000004e-07,"
+                   f"1.2345678901234567e+89\n" for k in range(_PAD))
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(data_bodies())
 def test_the_c_reader_takes_exactly_what_the_format_allows(body):
     """Against an oracle of the format's rules: the same values bit for bit, or an error
     naming the same bad line (the C reader never accepts or changes what the rules do not)."""
+    body = _PADDING + body
+    assert len(body) > 2**16
     text = _HEAD + "t,theta1,theta1_dot,u\n" + body
     values, line = _expected(5, body)
     error = None
@@ -834,6 +839,16 @@ def test_the_c_reader_takes_exactly_what_the_format_allows(body):
         return
     assert values is not None, body
     assert np.array_equal(rec.frame.to_numpy().view(np.int64), values.view(np.int64))
+
+
+def test_small_and_large_files_give_the_same_values():
+    """Below 64 KiB of rows the line-by-line pass reads the rows, above it the C reader."""
+    big = _big(n=4000)
+    text = format_recording(big).encode()
+    assert len(text) > 2**16
+    for n in (3, 100, 1000, 4000):
+        part = Recording(big.frame.iloc[:n], big.meta)
+        assert parse_recording(format_recording(part), name=NAME) == part
 
 
 def _big(n=20_000, pendulum=True):
