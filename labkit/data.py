@@ -598,8 +598,11 @@ class Recording:
     ------
     RecordingError
         If a column is missing or unknown, a value is not numeric or not finite, time does
-        not strictly increase, there are fewer than 2 rows, or a metadata value has the
-        wrong type or range. The message names the column, row or key.
+        not strictly increase (or is not in seconds: datetime/timedelta values), there are
+        fewer than 2 rows, the time stamps are not ``1 / rate`` apart (rule 3 of the
+        format: the message names the rate, the measured step and the likely unit slip),
+        or a metadata value has the wrong type or range (:data:`META_MAX`,
+        :data:`INT_MAX`, :data:`TEXT_MAX`). The message names the column, row or key.
 
     Notes
     -----
@@ -802,6 +805,7 @@ def format_recording(rec: Recording) -> str:
         If the recording's ``meta`` or ``frame`` was changed after it was made (they are a
         dict and a DataFrame, so they can be) into something :func:`load_recording` would
         refuse: they are validated again here, so no file is written that cannot be read.
+        (:class:`RecordingTypeError` if ``rec`` is not a Recording.)
     """
     if not isinstance(rec, Recording):
         raise RecordingTypeError(
@@ -1488,7 +1492,17 @@ class RecordingWriter:
         Metadata as for :class:`Recording` (validated now). ``meta["pendulum"]`` fixes the
         columns, see :attr:`columns`.
     sync_interval : float, optional
-        Seconds between ``os.fsync`` calls (default 0.5); 0 syncs after every append.
+        Seconds between ``os.fsync`` calls (default 0.5), from 0 (sync after every append)
+        to :data:`SYNC_INTERVAL_MAX`.
+
+    Raises
+    ------
+    RecordingError
+        Bad metadata or ``sync_interval`` (nothing is created).
+    FileExistsError
+        The file exists.
+    OSError
+        Creating or writing the file failed; the message names the file.
 
     Examples
     --------
@@ -1676,7 +1690,9 @@ class RecordingWriter:
         Raises
         ------
         RecordingError
-            Fewer than 2 samples were written; the partial file is kept.
+            Fewer than 2 samples were written, or their time stamps do not match
+            ``meta["rate"]`` (as :func:`load_recording` would say); the partial file is
+            kept.
         """
         if self._closed:
             return self.path
@@ -1745,6 +1761,12 @@ def make_meta(
     -------
     dict
         Normalized metadata, ready for :class:`Recording` or :class:`RecordingWriter`.
+
+    Raises
+    ------
+    RecordingError
+        A value of the wrong type or out of its range (the message names the key); e.g. a
+        ``seed`` of 2**128 or more, or text that UTF-8 cannot encode (a lone surrogate).
     """
     if created is None:
         created = datetime.now(timezone.utc).isoformat(timespec="seconds")  # noqa: UP017
@@ -1920,9 +1942,14 @@ def import_free_swing_txt(
     Raises
     ------
     RecordingError
-        A wrong header, a bad value on line 2, an angle that is not a finite decimal number
-        (in degrees), a blank line before the last angle, too many or (unless
-        ``allow_incomplete``) too few angles. The message names the file and the line.
+        A wrong header (one padded with trailing commas is named as such), a bad value on
+        line 2 (``sample_rate`` above 1 MHz or ``duration_sec`` above
+        :data:`FREE_SWING_TXT_MAX_DURATION` included), an angle that is not a finite decimal
+        number (in degrees) or beyond :data:`FREE_SWING_TXT_MAX_ANGLE`, a blank line before
+        the last angle, too many or (unless ``allow_incomplete``) too few angles; a file that
+        is not UTF-8 text says what it is (a zip archive such as an ``.xlsx`` workbook,
+        UTF-16 text, CR-only line ends). A UTF-8 byte-order mark is accepted, as by
+        :func:`load_recording`. The message names the file and the line.
     FileNotFoundError
         The file does not exist.
     """
