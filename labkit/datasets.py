@@ -47,6 +47,7 @@ import numpy as np
 from uncertainties import correlated_values
 
 from . import data as _data
+from .data import import_free_swing_txt  # the importer of the real file's layout
 from .params import PendulumParams
 
 __all__ = [
@@ -68,6 +69,7 @@ __all__ = [
     "load_group",
     "make_recording",
     "import_real_free_swing",
+    "import_free_swing_txt",
     "identify_class_rig",
     "load_identified",
     "regenerate",
@@ -287,7 +289,7 @@ def import_real_free_swing(folder: str | Path | None = None) -> _data.Recording:
     hanging angle (within a few degrees of the encoder's zero on that rig).
     """
     raw = path(REAL_FREE_SWING_RAW, folder)
-    return _data.import_free_swing_txt(
+    return import_free_swing_txt(
         raw, source=_REAL_ORIGIN, rig="real:jensen-benard", trial=1, licence="MIT",
         origin_repository="jensen-benard/rotary-inverted-pendulum",
         origin_commit="1f3bb8046d5af4cc32c2965cad34336f1e13e43a",

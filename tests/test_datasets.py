@@ -393,6 +393,10 @@ def test_the_shipped_data_folder_records_what_was_generated():
 # ------------------------------------------------ issue 11: the importer's files and bounds
 
 
+def test_the_importer_is_also_a_name_of_datasets():
+    assert datasets.import_free_swing_txt is import_free_swing_txt
+
+
 def test_importer_takes_a_bom_as_load_recording_does(tmp_path):
     lines = [x for x in raw_lines() if x != ""]
     p = tmp_path / "bom.txt"
