@@ -522,3 +522,31 @@ def fit_versus_angle(ax, angles, fits, *, threshold=None, channel="theta2", lege
 
 
 __all__ += ["prediction_overlay", "fit_versus_angle", "VERIFICATION_STYLES"]
+
+
+__all__ += ["animation_html"]
+
+
+def animation_html(anim, **kwargs) -> str:
+    """A matplotlib animation as self-contained HTML/JavaScript for a notebook cell.
+
+    ``anim.to_jshtml(**kwargs)`` (frames embedded as PNG) without the stylesheet link that
+    matplotlib adds for its buttons' icons: it points at a CDN, which a lab without internet
+    access cannot reach (the page then logs a failed request). JupyterLab ships the same icon
+    font, so the buttons keep their icons there; in an exported report they show as plain
+    buttons.
+
+    Parameters
+    ----------
+    anim : matplotlib.animation.Animation
+    **kwargs
+        Passed to ``to_jshtml`` (``fps``, ``embed_frames``, ``default_mode``).
+
+    Returns
+    -------
+    str
+    """
+    import re
+
+    html = anim.to_jshtml(**kwargs)
+    return re.sub(r"<link[^>]*https?://[^>]*>\s*", "", html)

@@ -467,7 +467,7 @@ class Explorer:
         # (a 1024 px window with the file browser open) instead of cutting the readouts off
         slider = {"continuous_update": True, "readout_format": ".2f",
                   "style": {"description_width": "8.5em"},
-                  "layout": w.Layout(width="100%", min_width="19em")}
+                  "layout": w.Layout(width="auto", min_width="19em")}
         zeta_tip = ("damping ratio of the pair s^2 + 2 zeta omega_n s + omega_n^2; above 1 the "
                     "pair is two real poles, -omega_n (zeta -+ sqrt(zeta^2 - 1))")
         omega_tip = ("natural frequency of the pair, rad/s; with zeta > 1 the faster real pole "

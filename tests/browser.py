@@ -55,11 +55,15 @@ SNAPSHOT_JS = r"""
       .map(p => p.textContent.trim());
   const ind = root.querySelector('.jp-Notebook-ExecutionIndicator');
   const kn = root.querySelector('.jp-KernelName');
-  // an element is shown when it has a size, its text is not cut, and the point at its centre
-  // and both ends of its text belong to it (not hidden by an overflowing parent or overlapped)
+  // an element is shown when it has a size, its text is not cut, and the points at both ends
+  // and the middle of its text belong to it (not hidden by an overflowing parent or overlapped)
   const shown = el => {
-    const r = el.getBoundingClientRect();
-    if (r.width < 2 || r.height < 2 || el.scrollWidth > el.clientWidth + 1) return false;
+    const box = el.getBoundingClientRect();
+    if (box.width < 2 || box.height < 2 || el.scrollWidth > el.clientWidth + 1) return false;
+    const range = document.createRange();  // where the text itself is drawn
+    range.selectNodeContents(el);
+    const r = range.getBoundingClientRect();
+    if (r.width < 1) return false;
     const y = r.top + r.height / 2;
     return [r.left + 1, r.left + r.width / 2, r.right - 1].every(x => {
       const hit = document.elementFromPoint(x, y);
@@ -192,6 +196,20 @@ class JupyterLab:
         finally:
             client.stop_channels()
 
+    def shutdown_kernels(self) -> None:
+        """Shut down every kernel of this server (after a test: a closed page leaves its
+        kernel running)."""
+        base = f"http://127.0.0.1:{self.port}/api/kernels"
+        headers = {"Authorization": f"token {self.token}"}
+        with urllib.request.urlopen(urllib.request.Request(base, headers=headers),
+                                    timeout=10) as resp:
+            kernels = json.loads(resp.read())
+        for kernel in kernels:
+            req = urllib.request.Request(f"{base}/{kernel['id']}", method="DELETE",
+                                         headers=headers)
+            with urllib.request.urlopen(req, timeout=30):
+                pass
+
     def stop(self) -> None:
         if self.proc.poll() is None:
             self.proc.terminate()  # exactly this process: it shuts its kernels down
@@ -245,7 +263,10 @@ class NotebookPage:
 
     def open(self, timeout: float = 120.0) -> None:
         quoted = "/".join(urllib.parse.quote(p) for p in self.path.split("/"))
-        self.page.goto(self.lab.url(f"lab/tree/{quoted}"), wait_until="domcontentloaded")
+        # a workspace of its own: no tabs restored from an earlier page of the same server
+        workspace = f"w{secrets.token_hex(6)}"
+        self.page.goto(self.lab.url(f"lab/workspaces/{workspace}/tree/{quoted}"),
+                       wait_until="domcontentloaded")
         self.page.wait_for_selector(".jp-NotebookPanel:not(.lm-mod-hidden)",
                                     timeout=timeout * 1000)
 

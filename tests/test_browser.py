@@ -7,6 +7,7 @@ always runs these). Screenshots go to the test's output folder (printed on failu
 
 from __future__ import annotations
 
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -21,8 +22,9 @@ if browser_support.CHROMIUM is None:
 playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
 
 REPO = Path(__file__).resolve().parents[1]
-NOTEBOOKS = sorted(f"{folder}/{nb.name}" for folder in ("notebooks", "solutions")
-                   for nb in (REPO / folder).glob("*.ipynb"))
+# the student notebooks, as students run them; the solutions run under nbval (strict) in
+# the same test run, and a browser run of each would double the suite's time on 2 cores
+NOTEBOOKS = sorted(f"notebooks/{nb.name}" for nb in (REPO / "notebooks").glob("*.ipynb"))
 EXPLORER = "notebooks/03_controller_design.ipynb"
 VIEWPORTS = {"1024x768": (1024, 768), "1400x1000": (1400, 1000)}
 
@@ -73,6 +75,7 @@ def test_notebook_runs_in_the_browser(chromium, lab, path, tmp_path):
         assert nb.errors() == [], f"{path}: screenshots in {tmp_path}"
     finally:
         context.close()
+        lab.shutdown_kernels()
 
 
 def _readouts(s):
@@ -92,6 +95,12 @@ def test_explorer_as_a_student_uses_it(chromium, lab, viewport, tmp_path):
         s = nb.snapshot()
         hidden = [x["label"] for x in s["sliders"] if not x["readoutShown"]]
         assert hidden == [], f"slider values hidden or cut off at {viewport}: {hidden}"
+        # pole mode: the greyed gain sliders show what the readout says to type into the rig
+        line = next(t["text"] for t in s["texts"] if "rig gains" in t["text"])
+        typed = {m[1]: float(m[2]) for m in re.finditer(r"(K[pd]\d) = ([+-]?\d+\.\d+)", line)}
+        shown = {x["label"].split()[0]: float(x["readout"].replace("\u2212", "-"))
+                 for x in s["sliders"] if x["label"].startswith("K")}
+        assert typed and shown == typed
 
         # keyboard: five presses on the tilt slider change its value, the plot and the text
         before = nb.snapshot()
@@ -122,3 +131,4 @@ def test_explorer_as_a_student_uses_it(chromium, lab, viewport, tmp_path):
         assert nb.errors() == []
     finally:
         context.close()
+        lab.shutdown_kernels()
