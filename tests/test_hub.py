@@ -10,7 +10,9 @@ from pathlib import Path
 import hubclient
 import pytest
 
+from labkit import results
 from labkit.hub import provision_home
+from labkit.rig import hidden_truth
 
 pytest.importorskip("jupyterhub", reason="JupyterHub is not installed (pip install jupyterhub)")
 
@@ -60,9 +62,21 @@ def test_three_students_each_get_their_own_home_and_rig(hub):
     assert {u.lower() for u in STUDENTS} <= users  # the hub normalises names to lower case
     for user in STUDENTS:
         running.start_server(user.lower())
+    identified = {}
     for user in STUDENTS:
         name = user.lower()
         home = state / "homes" / name
         assert (home / "labkit-lab" / "01_system_identification.ipynb").exists()
         errors = running.run_notebook(name, "labkit-lab/01_system_identification.ipynb")
         assert errors == [], f"{name}: {errors}; hub log: {running.log}"
+        # live mode from the hub user name alone: the student's own rig and results file
+        own = results.load_identified(results.results_path(name, home / "labkit-lab"),
+                                      student=name)
+        identified[name] = own.params
+        assert sorted(p.name for p in (home / "labkit-lab").glob("identified_*.json")) == [
+            f"identified_{name}.json"]
+    # three rigs, three sets of parameters, each near its own rig's equivalent truth
+    assert len({p.m1 for p in identified.values()}) == len(STUDENTS)
+    for name, p in identified.items():
+        _, truth = hidden_truth(name)
+        assert abs(p.Km / truth.Km - 1) < 0.05, name
