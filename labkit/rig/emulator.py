@@ -67,13 +67,7 @@ from typing import Any
 
 import numpy as np
 
-from ..simulate import (
-    encoder_counts,
-    rig_pd_law,
-    saturate,
-    velocity_filter_coefficients,
-    velocity_filter_step,
-)
+from . import computer, spec
 from . import protocol as P
 from .sim import SIM_OPTIONS, parse_options, rig_truth, true_plant
 
@@ -141,8 +135,10 @@ class Firmware:
         ``log(text)`` for events (session start, watchdog, trips, resets).
     """
 
-    def __init__(self, *, rate: int, counts_per_rev: int = 2048, max_voltage: float = 10.0,
-                 velocity_cutoff: float = 50.0, delay: int = 1, noise: float = 0.25,
+    def __init__(self, *, rate: int, counts_per_rev: int = spec.COUNTS_PER_REV,
+                 max_voltage: float = spec.AMPLIFIER_LIMIT,
+                 velocity_cutoff: float = spec.VELOCITY_CUTOFF, delay: int = spec.LOOP_DELAY,
+                 noise: float = spec.ENCODER_NOISE,
                  seed: int | Sequence[int] = 0, pendulum: bool = True, device_id: int = 1,
                  safety: bool = True, log: Callable[[str], None] | None = None) -> None:
         if isinstance(rate, bool) or int(rate) != rate or not 1 <= rate <= 65535:
@@ -166,7 +162,7 @@ class Firmware:
         self._noise_i = 0
         self._step = _TWO_PI / self.counts_per_rev
         # Tustin discretization of wc s / (s + wc): the simulated rig's loop, labkit.rig.sim
-        self._coef = velocity_filter_coefficients(self.velocity_cutoff, self.rate)
+        self._coef = computer.velocity_filter_coefficients(self.velocity_cutoff, self.rate)
         self._rx = b""
         self._rx_discard = False
         # state kept across sessions: latched faults, encoder zero, filters
@@ -175,9 +171,8 @@ class Firmware:
         self._zero = [0, 0]
         self._raw = [0, 0]
         self._settle = True  # next tick initializes the velocity filters (no spike)
-        self._y = [0.0, 0.0]
-        self._v = [0.0, 0.0]
-        self._line = [0.0] * self.delay
+        # the rig computer's loop state (labkit.rig.computer): angles, rates, delay line
+        self._loop = computer.settled((0.0, 0.0), 0.0, self.delay)
         self.applied = 0.0
         self.now_us = 0
         self.last_rx_us = 0
@@ -209,7 +204,7 @@ class Firmware:
     def _zero_output(self) -> None:
         self.controller = False
         self.u_ff = 0.0
-        self._line = [0.0] * self.delay
+        self._loop = self._loop._replace(pending=(0.0,) * self.delay)
 
     def settle(self) -> None:
         """The rig was moved while nobody watched (the hand): restart the velocity filters
@@ -226,8 +221,9 @@ class Firmware:
         """What the firmware knows now (for the emulator's ``status`` command)."""
         th1, th2 = self.angles
         return {
-            "t_us": self.now_us, "theta1": th1, "theta2": th2, "theta1_dot": self._v[0],
-            "theta2_dot": self._v[1], "voltage": self.applied, "controller": self.controller,
+            "t_us": self.now_us, "theta1": th1, "theta2": th2,
+            "theta1_dot": self._loop.rates[0], "theta2_dot": self._loop.rates[1],
+            "voltage": self.applied, "controller": self.controller,
             "u_ff": self.u_ff, "gains": list(self.gains), "reference": self.reference,
             "clamp": self.clamp, **self.limits, "watchdog_timeout": self.watchdog_timeout,
             "streaming": self.streaming, "faults": int(self.faults),
@@ -317,7 +313,7 @@ class Firmware:
         self.counters["rx_frames"] += 1
         self.counters["sessions"] += 1
         self._idle()
-        self._line = [0.0] * self.delay
+        self._loop = self._loop._replace(pending=(0.0,) * self.delay)
         self._log(f"session {self.counters['sessions']}: HELLO (latched faults: "
                   f"{_cause_text(self.faults)})")
         return P.HelloReply(seq, FIRMWARE_VERSION, self.device_id, self.rate,
@@ -385,7 +381,9 @@ class Firmware:
                 if flag:
                     shift = self._raw[i] - self._zero[i]
                     self._zero[i] = self._raw[i]
-                    self._y[i] -= shift * self._step  # the filter sees no jump
+                    angles = list(self._loop.angles)
+                    angles[i] -= shift * self._step  # the filter sees no jump
+                    self._loop = self._loop._replace(angles=tuple(angles))
             return ack
         if isinstance(msg, P.ResetFault):
             remaining = self._causes_present() & latched
@@ -403,9 +401,10 @@ class Firmware:
         causes = 0
         if abs(th1) > self.limits["arm_angle_limit"]:
             causes |= P.Fault.ARM_ANGLE
-        if abs(self._v[0]) > self.limits["arm_speed_limit"]:
+        v1, v2 = self._loop.rates
+        if abs(v1) > self.limits["arm_speed_limit"]:
             causes |= P.Fault.ARM_SPEED
-        if abs(self._v[1]) > self.limits["pendulum_speed_limit"]:
+        if abs(v2) > self.limits["pendulum_speed_limit"]:
             causes |= P.Fault.PENDULUM_SPEED
         if self.estop:
             causes |= P.Fault.ESTOP
@@ -442,21 +441,20 @@ class Firmware:
             The encoded SAMPLE of this tick, if streaming and due.
         """
         self.now_us = now_us
-        # 1. encoders (jitter, quantization) and filtered velocities
+        # 1. encoders (jitter, quantization); 2. filtered velocities (labkit.rig.computer)
         noise = self._jitter()
         step = self._step
-        self._raw[0] = encoder_counts(x[0], step, noise[0] * step)
-        self._raw[1] = encoder_counts(x[1], step, noise[1] * step) if self.pendulum else 0
+        self._raw[0] = computer.encoder_counts(x[0], step, noise[0] * step)
+        self._raw[1] = (computer.encoder_counts(x[1], step, noise[1] * step) if self.pendulum
+                        else 0)
         y1 = step * (self._raw[0] - self._zero[0])
         y2 = step * (self._raw[1] - self._zero[1])
         if self._settle:
-            self._y = [y1, y2]
-            self._v = [0.0, 0.0]
+            self._loop = computer.settled((y1, y2), 0.0, 0)._replace(
+                pending=self._loop.pending)
             self._settle = False
-        self._v[0] = velocity_filter_step(self._coef, self._v[0], y1, self._y[0])
-        self._v[1] = velocity_filter_step(self._coef, self._v[1], y2, self._y[1])
-        self._y = [y1, y2]
-        v1, v2 = self._v
+        self._loop = computer.filter_rates(self._coef, self._loop, (y1, y2))
+        v1, v2 = self._loop.rates
         # 2. watchdog and trips
         if not self._wd_expired and now_us - self.last_rx_us > self.watchdog_timeout * 1e6:
             self._wd_expired = True
@@ -479,26 +477,27 @@ class Firmware:
                 self._log(f"trip {_cause_text(new)} at t = {now_us / 1e6:.3f} s "
                           f"(theta1 {y1:.3f} rad, theta1_dot {v1:.2f} rad/s, theta2_dot "
                           f"{v2:.2f} rad/s); motor 0 V, latched until RESET_FAULT")
-        # 3. the output
+        # 3. the output: the PD law (handout eq. (17), phi wrapped) or u_ff, never both
+        # (section 6); 4. the clamp and the delay line (labkit.rig.computer.output)
         flags = 0
-        # the PD law (handout eq. (17), phi wrapped) or u_ff, never both (section 6)
         if self.controller:
-            u_req = rig_pd_law(self.gains, y1, y2, v1, v2, self.reference)
+            u_req = computer.pd_law(self.gains, self._loop.angles, self._loop.rates,
+                                    computer.references(self.reference))
         else:
             u_req = self.u_ff
-        cmd = saturate(u_req, self.clamp if self.safety else self.max_voltage)
-        if cmd != u_req and self.safety:
-            flags |= P.Fault.CLAMPED
+        clamp = self.clamp if self.safety else self.max_voltage
         if self.faults & P.LATCHING_FAULTS:
             self._zero_output()
-            cmd = 0.0
             applied = 0.0
-        elif self.delay:
-            self._line.append(cmd)
-            applied = self._line.pop(0)
+            if self.safety and computer.saturate(u_req, clamp) != u_req:
+                flags |= P.Fault.CLAMPED
         else:
-            applied = cmd
-        applied = saturate(applied, self.max_voltage)  # the amplifier
+            tick = computer.output(self._loop, u_req, clamp)
+            self._loop = tick.state
+            applied = tick.applied
+            if tick.command != u_req and self.safety:
+                flags |= P.Fault.CLAMPED
+        applied = computer.saturate(applied, self.max_voltage)  # the amplifier
         self.applied = applied
         if overrun:
             flags |= P.Fault.OVERRUN

@@ -41,6 +41,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from . import spec as _spec
+
 __all__ = [
     "DEFAULT_VOLTAGE_CLAMP",
     "DEFAULT_WATCHDOG_TIMEOUT",
@@ -95,15 +97,16 @@ __all__ = [
 #: Protocol version carried in byte 0 of every frame body.
 PROTOCOL_VERSION = 1
 
-#: Voltage clamp a device applies after power-up and after every :class:`Hello`, in V (+-).
-DEFAULT_VOLTAGE_CLAMP = 5.0
+#: Voltage clamp a device applies after power-up and after every :class:`Hello`, in V (+-)
+#: (the rig's specification, :data:`labkit.rig.spec.SERIAL_VOLTAGE_CLAMP`).
+DEFAULT_VOLTAGE_CLAMP = _spec.SERIAL_VOLTAGE_CLAMP
 #: Watchdog timeout a device applies after power-up and after every :class:`Hello`, in s.
-DEFAULT_WATCHDOG_TIMEOUT = 0.2
+DEFAULT_WATCHDOG_TIMEOUT = _spec.WATCHDOG_TIMEOUT
 #: Watchdog timeouts every device must accept, in s (inclusive range).
-WATCHDOG_RANGE = (0.01, 1.0)
+WATCHDOG_RANGE = _spec.WATCHDOG_RANGE
 #: Recommended interval between host keepalives (:class:`Ping`), in s (a quarter of the
 #: default watchdog timeout, so three lost pings in a row are survived).
-KEEPALIVE_INTERVAL = 0.05
+KEEPALIVE_INTERVAL = _spec.KEEPALIVE_INTERVAL
 #: Time within which a device answers a command, in s; labkit's host waits this long.
 REPLY_TIMEOUT = 0.1
 #: The host resends HELLO this often (s) until a reply or ``HELLO_TIMEOUT`` (s) has passed.
@@ -111,15 +114,8 @@ HELLO_RETRY_INTERVAL = 0.25
 HELLO_TIMEOUT = 3.0
 
 #: The firmware's safe default limits, restored on every HELLO (PROTOCOL.md section 7):
-#: arm angle (rad), arm speed and pendulum speed (rad/s), as the emulator's firmware has
-#: them. The pendulum falling from upright reaches about 21 rad/s on the nominal rig, the
-#: arm at the 5 V clamp about 17 rad/s when it reaches the angle limit: normal experiments
-#: stay well inside.
-DEFAULT_LIMITS: dict[str, float] = {
-    "arm_angle_limit": 2.5,
-    "arm_speed_limit": 30.0,
-    "pendulum_speed_limit": 40.0,
-}
+#: arm angle (rad), arm speed and pendulum speed (rad/s); :data:`labkit.rig.spec.DEFAULT_LIMITS`.
+DEFAULT_LIMITS: dict[str, float] = dict(_spec.DEFAULT_LIMITS)
 
 
 # --------------------------------------------------------------------------------------

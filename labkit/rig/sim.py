@@ -44,18 +44,8 @@ import numpy as np
 import pandas as pd
 
 from ..params import PendulumParams
-from ..simulate import (
-    VELOCITY_EPS,
-    Plant,
-    encoder_counts,
-    lumped_plant,
-    rig_pd_law,
-    saturate,
-    simulate_plant,
-    velocity_filter_coefficients,
-    velocity_filter_step,
-)
-from . import Rig
+from ..simulate import VELOCITY_EPS, Plant, lumped_plant, simulate_plant
+from . import Rig, computer, spec
 from .options import SETUP_OPTIONS
 from .options import to_number as _to_number
 from .options import to_optional_length as _to_optional_length
@@ -297,14 +287,16 @@ def _to_student(value: Any, name: str) -> str | None:
 SIM_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
     "student": (_to_student, None, "student id: your own rig (default: the nominal rig)"),
     "seed": (_to_number(int, 0, False, ""), 0, "seed of the sensor noise (int >= 0)"),
-    "rate": (_to_number(float, 0, True, "Hz"), 500.0, "control loop and sample rate, Hz"),
-    "counts_per_rev": (_to_number(int, 4, False, ""), 2048, "encoder counts per revolution"),
-    "noise": (_to_number(float, 0, False, "counts"), 0.25,
+    "rate": (_to_number(float, 0, True, "Hz"), spec.LOOP_RATE,
+             "control loop and sample rate, Hz"),
+    "counts_per_rev": (_to_number(int, 4, False, ""), spec.COUNTS_PER_REV,
+                       "encoder counts per revolution"),
+    "noise": (_to_number(float, 0, False, "counts"), spec.ENCODER_NOISE,
               "encoder jitter before quantization, standard deviation in counts"),
-    "velocity_filter": (_to_number(float, 0, True, "rad/s"), 50.0,
+    "velocity_filter": (_to_number(float, 0, True, "rad/s"), spec.VELOCITY_CUTOFF,
                         "cut-off wc of the velocity estimate wc s/(s + wc), rad/s"),
-    "delay": (_to_number(int, 0, False, "samples"), 1, "loop delay, samples"),
-    "u_max": (_to_number(float, 0, True, "V"), 10.0, "amplifier saturation, V"),
+    "delay": (_to_number(int, 0, False, "samples"), spec.LOOP_DELAY, "loop delay, samples"),
+    "u_max": (_to_number(float, 0, True, "V"), spec.AMPLIFIER_LIMIT, "amplifier saturation, V"),
     "pendulum": SETUP_OPTIONS["pendulum"],
     "m0": SETUP_OPTIONS["m0"],
     "r0": (_to_optional_length, None, "radius of the added mass, m (default: the arm tip)"),
@@ -334,52 +326,43 @@ def parse_options(options: Mapping[str, Any]) -> dict[str, Any]:
 # ------------------------------------------------------------------------ the digital loop
 
 
-def _make_loop(*, steps, rate, step_angle, noise, wc, delay, u_max, gains, on, reference,
-               pendulum, voltage, pending, filt, first):
+def _make_loop(*, steps, rate, step_angle, noise, wc, u_max, gains, on, reference,
+               pendulum, voltage, loop, first):
     """The rig computer's loop as a stateful controller ``(t, x) -> u`` for simulate_plant.
 
-    Each call is one sample: read the encoders (jitter, then quantization), update the
-    velocity filters, compute the output (PD law of eq. (17), or the open-loop voltage),
-    saturate it and put it into the delay line; return the output the amplifier applies now.
-    The arithmetic is :mod:`labkit.simulate`'s rig-computer functions (shared with the
-    firmware emulator and PROTOCOL.md section 8). The measured values are stored in ``rec``
-    (one row per sample).
+    Each call is one sample: read the encoders (jitter, then quantization), then one
+    :func:`labkit.rig.computer.step` (velocity filters, the PD law of eq. (17) or the
+    open-loop voltage, the clamp, the delay line); return the output the amplifier applies
+    now. The measured values are stored in ``rec`` (one row per sample). ``loop`` is the
+    computer's :class:`~labkit.rig.computer.LoopState` at the start.
     """
     rec = np.empty((steps + 1, 5))  # theta1, theta2, theta1_dot, theta2_dot, u
-    coef = velocity_filter_coefficients(wc, rate)
-    line = list(pending)  # outputs computed but not yet applied (length = delay)
-    y1p, y2p, v1, v2 = filt
+    coef = computer.velocity_filter_coefficients(wc, rate)
+    refs = computer.references(reference)
+    pd_gains = gains if on else None
     k = 0
 
-    def loop(t: float, x: np.ndarray) -> float:
-        nonlocal k, y1p, y2p, v1, v2
+    def run(t: float, x: np.ndarray) -> float:
+        nonlocal k, loop
         if k == 0 and first is not None:  # continuing: this sample was the last one before
             rec[0] = first
             k = 1
             return float(first[4])
-        y1 = step_angle * encoder_counts(x[0], step_angle, noise[k, 0])
-        v1 = velocity_filter_step(coef, v1, y1, y1p)
-        y1p = y1
-        if pendulum:
-            y2 = step_angle * encoder_counts(x[1], step_angle, noise[k, 1])
-            v2 = velocity_filter_step(coef, v2, y2, y2p)
-            y2p = y2
-        else:
-            y2 = 0.0
-        if on:
-            cmd = rig_pd_law(gains, y1, y2, v1, v2, reference)  # handout eq. (17), in V
-        else:
-            cmd = voltage(t) if callable(voltage) else voltage
-        line.append(saturate(cmd, u_max))
-        u = line.pop(0)
-        rec[k] = (y1, y2, v1, v2, u)
+        y1 = step_angle * computer.encoder_counts(x[0], step_angle, noise[k, 0])
+        y2 = (step_angle * computer.encoder_counts(x[1], step_angle, noise[k, 1])
+              if pendulum else 0.0)
+        u_open = 0.0 if on else (voltage(t) if callable(voltage) else voltage)
+        tick = computer.step(coef, loop, (y1, y2), gains=pd_gains, refs=refs, u_open=u_open,
+                             clamp=u_max)
+        loop = tick.state
+        rec[k] = (y1, y2, loop.rates[0], loop.rates[1], tick.applied)
         k += 1
-        return u
+        return tick.applied
 
     def state():
-        return {"pending": tuple(line), "filt": (y1p, y2p, v1, v2), "first": rec[-1].copy()}
+        return {"loop": loop, "first": rec[-1].copy()}
 
-    return loop, rec, state
+    return run, rec, state
 
 
 # ---------------------------------------------------------------------------- the sim rig
@@ -453,7 +436,8 @@ class SimRig(Rig):
     def _output_zero(self) -> None:
         # the simulated amplifier has no hardware to switch off: 0 V is the rig's state
         if self._loop_state is not None:
-            self._loop_state["pending"] = (0.0,) * self._delay
+            loop = self._loop_state["loop"]
+            self._loop_state["loop"] = loop._replace(pending=(0.0,) * self._delay)
             first = self._loop_state["first"]
             first[4] = 0.0
 
@@ -506,29 +490,28 @@ class SimRig(Rig):
                 x0[1] = x0[3] = 0.0
             # held there before release: filters settled, the delay line holds the output
             # the computer computed from that (noise-free) reading
-            y1 = step_angle * encoder_counts(x0[0], step_angle)
-            y2 = step_angle * encoder_counts(x0[1], step_angle) if cfg["pendulum"] else 0.0
+            y1 = step_angle * computer.encoder_counts(x0[0], step_angle)
+            y2 = (step_angle * computer.encoder_counts(x0[1], step_angle) if cfg["pendulum"]
+                  else 0.0)
             if on:  # at rest: the velocity estimates are 0
-                cmd = rig_pd_law(gains, y1, y2, 0.0, 0.0, cfg["theta2_reference"])
+                cmd = computer.rig_pd_law(gains, y1, y2, 0.0, 0.0, cfg["theta2_reference"])
             else:
                 cmd = voltage(0.0) if callable(voltage) else voltage
-            cmd = saturate(cmd, self._u_max)
-            pending, filt, first = (cmd,) * self._delay, (y1, y2, 0.0, 0.0), None
+            cmd = computer.saturate(cmd, self._u_max)
+            loop, first = computer.settled((y1, y2), cmd, self._delay), None
         else:
             x0 = self._x.copy()
             if cfg["arm_held"]:
                 x0[2] = 0.0  # a hand that grabs the arm stops it
-            st = self._loop_state
-            pending, filt, first = st["pending"], st["filt"], st["first"]
-        loop, rec, state = _make_loop(
+            loop, first = self._loop_state["loop"], self._loop_state["first"]
+        run, rec, state = _make_loop(
             steps=steps, rate=rate, step_angle=step_angle, noise=noise, wc=self._wc,
-            delay=self._delay, u_max=self._u_max, gains=gains, on=on,
-            reference=cfg["theta2_reference"], pendulum=cfg["pendulum"], voltage=voltage,
-            pending=pending, filt=filt, first=first,
+            u_max=self._u_max, gains=gains, on=on, reference=cfg["theta2_reference"],
+            pendulum=cfg["pendulum"], voltage=voltage, loop=loop, first=first,
         )
         plant = true_plant(self._truth, pendulum=cfg["pendulum"], m0=cfg["m0"], r0=cfg["r0"],
                            arm_held=cfg["arm_held"])
-        true = simulate_plant(plant, x0, duration, loop, rate=rate, substeps=_SUBSTEPS)
+        true = simulate_plant(plant, x0, duration, run, rate=rate, substeps=_SUBSTEPS)
         self._x = np.array(true.iloc[-1][["theta1", "theta2", "theta1_dot", "theta2_dot"]],
                            dtype=np.float64)
         self._loop_state = state()
