@@ -80,6 +80,27 @@ class Emulator(Proc):
         return self.ask("status")
 
 
+#: The lab file of these tests: the clamp up to the emulator's 10 V and a watchdog up to 1 s
+#: (students may only tighten), approval off (tests/test_rig_approval.py tests it).
+LAB_TOML = """
+[limits]
+voltage_clamp = 10.0
+watchdog_timeout = 1.0
+
+[approval]
+required = false
+"""
+
+
+@pytest.fixture(autouse=True)
+def lab_file(tmp_path_factory, monkeypatch):
+    path = tmp_path_factory.getbasetemp() / "lab.toml"
+    if not path.exists():
+        path.write_text(LAB_TOML)
+    monkeypatch.setenv("LABKIT_LAB_CONFIG", str(path))
+    return path
+
+
 @pytest.fixture
 def procs():
     started = []
@@ -219,8 +240,9 @@ def test_open_errors_are_clear(shared, tmp_path):
         open_rig(shared.url, colour="red")
     with pytest.raises(ValueError, match="option watchdog_timeout must be >= 0.01"):
         open_rig(shared.url, watchdog_timeout=0.001)
-    with pytest.raises(ValueError, match="voltage_clamp = 12 V exceeds the rig's max_voltage "
-                                         "of 10 V"):
+    with pytest.raises(ValueError, match="voltage_clamp = 12 V would loosen a safety limit: "
+                                         "the most allowed is 10 V .the lab configuration "
+                                         "file .*lab.toml"):
         open_rig(shared.url, voltage_clamp=12)
     master, slave = os.openpty()  # a port with no firmware behind it
     try:
@@ -239,7 +261,7 @@ def test_open_errors_are_clear(shared, tmp_path):
 
 
 def test_voltage_clamp_on_the_host_and_on_the_rig(shared, tmp_path):
-    with open_rig(shared.url, recordings=tmp_path, pendulum=False) as rig:
+    with open_rig(shared.url, recordings=tmp_path, pendulum=False, voltage_clamp=5.0) as rig:
         rig.set_voltage(8.0)
         assert rig.voltage == 5.0 and shared.status()["u_ff"] == 5.0  # the host clamped it
         rec = rig.capture(0.02)
@@ -284,7 +306,7 @@ def test_a_trip_during_a_capture_latches_until_reset(emulator, tmp_path):
 
 def test_host_side_checks_stop_a_firmware_that_does_not_trip(emulator, tmp_path):
     emu = emulator("--disable-safety")
-    with open_rig(emu.url, recordings=tmp_path) as rig:
+    with open_rig(emu.url, recordings=tmp_path, voltage_clamp=5.0) as rig:
         rig.set_voltage(3.0)
         with pytest.raises(S.RigFault, match="host-side trip.*arm angle limit") as info:
             rig.capture(3.0)
@@ -314,7 +336,7 @@ def test_watchdog_trips_within_250_ms_when_the_host_goes_silent(emulator, procs)
     frozen = host(procs, """
         import os, signal, sys
         from labkit.rig import open_rig
-        rig = open_rig("serial://" + sys.argv[1])
+        rig = open_rig("serial://" + sys.argv[1], watchdog_timeout=0.2)
         rig.set_voltage(0.3)
         print("ready", flush=True)
         os.kill(os.getpid(), signal.SIGSTOP)  # a hung kernel: no keepalive any more
@@ -328,7 +350,7 @@ def test_watchdog_trips_within_250_ms_when_the_host_goes_silent(emulator, procs)
     assert 200_000 < silent <= 250_000
     frozen.kill()
     with open_rig(emu.url) as rig:  # a new kernel finds the fault and clears it
-        with pytest.raises(S.RigFault, match="WATCHDOG.*host went silent"):
+        with pytest.raises(S.RigFault, match="WATCHDOG.*heard nothing from this host"):
             rig.set_voltage(0.2)
         rig.reset_fault()
         rig.set_voltage(0.2)

@@ -28,12 +28,13 @@ from __future__ import annotations
 
 import abc
 import math
+import os
+import threading
 from collections.abc import Callable
 from numbers import Real
+from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qsl, urlsplit
-
-import pandas as pd
 
 from ..data import GAIN_NAMES, META_UNITS, Recording, make_meta
 
@@ -45,6 +46,12 @@ __all__ = [
     "hidden_truth",
     "rig_truth",
     "equivalent_params",
+    "active_clamp",
+    "approve",
+    "Approval",
+    "ApprovalError",
+    "real_rig_verdict",
+    "lab_config",
 ]
 
 _GAINS = GAIN_NAMES
@@ -87,6 +94,8 @@ class Rig(abc.ABC):
         self._voltage_source: float | Callable[[float], float] = 0.0
         self._closed = False
         self._trial = 0
+        self._capture_lock = threading.Lock()
+        self._capturing: str | None = None
         self._config = {"pendulum": True, "m0": 0.0, "r0": 0.0, "theta2_reference": "down",
                         "arm_held": False}
         self.configure(pendulum=pendulum, m0=m0, r0=r0, theta2_reference=theta2_reference,
@@ -103,8 +112,10 @@ class Rig(abc.ABC):
         """What can be measured with a ruler and a scale (l1, pendulum length and mass), SI."""
 
     @abc.abstractmethod
-    def _run_capture(self, duration: float, start: Any, trial: int) -> pd.DataFrame:
-        """Record ``duration`` s; return the frame (columns of :func:`labkit.data.columns_for`)."""
+    def _record(self, steps: int, start: Any, meta: dict[str, Any],
+                path: Path | None) -> Recording:
+        """Record ``steps`` samples after the first (``steps + 1`` rows) with ``meta``; save
+        to ``path`` if given. An exception that saved a file carries it in ``.path``."""
 
     @abc.abstractmethod
     def _output_zero(self) -> None:
@@ -169,11 +180,21 @@ class Rig(abc.ABC):
             new[key] = _real(value, f"gain {key}", _GAIN_UNITS[key])
         self._gains = new
 
-    def controller_on(self) -> None:
+    def controller_on(self, *, override: str | None = None) -> None:
         """Start the PD law (eq. (17)) with the present gains.
 
         The output is then the PD law's alone: the rig never adds an open-loop voltage to it
-        (the same rule on every back end, labkit/rig/PROTOCOL.md sections 6 and 8).
+        (the same rule on every back end, labkit/rig/PROTOCOL.md sections 6 and 8). The real
+        rig (``serial://``) runs balancing gains only with an approval record
+        (:func:`labkit.rig.approve`); the simulated rig needs none, and says in
+        :attr:`real_rig_verdict` (and the recordings' ``real_rig`` metadata) what the real
+        rig would say.
+
+        Parameters
+        ----------
+        override : str, optional
+            The real rig: a TA's reason to run gains without an approval record (written
+            into the recordings' metadata). Ignored by the simulated rig.
 
         Raises
         ------
@@ -282,9 +303,37 @@ class Rig(abc.ABC):
             return "open_loop"
         return "free_swing" if cfg["arm_held"] else "free_response"
 
+    def _steps(self, duration: Any) -> int:
+        duration = _real(duration, "duration", "s")
+        steps = round(duration * self._rate)
+        if duration <= 0 or steps < 1 or abs(steps - duration * self._rate) > 1e-6 * steps:
+            raise ValueError(
+                f"duration must be > 0 s and a whole number of samples at {self._rate:g} Hz "
+                f"(a multiple of {1 / self._rate:g} s), got {duration!r}"
+            )
+        return steps
+
+    def _capture_meta(self, kind: str, start: Any, notes: str, trial: int) -> dict[str, Any]:
+        """The recording's metadata (validated: a bad experiment or notes raises here)."""
+        cfg = self._config
+        return make_meta(
+            kind, rate=self._rate, pendulum=cfg["pendulum"], source=self._source(),
+            controller=self._on, **self._gains, theta2_reference=cfg["theta2_reference"],
+            m0=cfg["m0"], r0=cfg["r0"], l1=self.measurements()["l1"], rig=self.name,
+            trial=trial, seed=int(getattr(self, "seed", 0)),
+            notes=notes + (" (arm held still)" if cfg["arm_held"] else ""),
+        )
+
+    def _before_capture(self, path: Path | None) -> None:  # noqa: B027 - optional hook
+        """Checks a back end makes before anything is recorded (a live link, no fault)."""
+
     def capture(self, duration: float, *, start: Any = None, experiment: str | None = None,
-                notes: str = "") -> Recording:
+                notes: str = "", path: str | os.PathLike | None = None) -> Recording:
         """Record the rig for ``duration`` seconds.
+
+        The one capture path of every back end: the duration and the metadata are checked
+        first, one capture at a time runs per rig (a second, from another thread, is
+        refused), and any exception leaves the controller off and the motor at 0 V.
 
         Parameters
         ----------
@@ -303,40 +352,55 @@ class Rig(abc.ABC):
             with a voltage, else ``"free_swing"`` with the arm held, else ``"free_response"``.
         notes : str, optional
             Free text for ``meta["notes"]``.
+        path : str or path-like, optional
+            Also save the recording to this file (it must not exist: a capture never
+            overwrites a file). The serial rig always writes a file (default: a new one in
+            its ``recordings`` folder).
 
         Returns
         -------
         Recording
             Columns ``t, theta1, [theta2], theta1_dot, [theta2_dot], u`` (theta2 columns only
-            with the pendulum attached); meta with the gains, set-up, rate, rig name, trial.
+            with the pendulum attached); meta with the gains, set-up, rate, rig name, trial
+            (and ``file``, the file written, if any).
+
+        Raises
+        ------
+        RigError
+            The rig is closed, or a capture is already running on it.
+        FileExistsError
+            ``path`` exists.
         """
         self._check_open()
-        duration = _real(duration, "duration", "s")
-        steps = round(duration * self._rate)
-        if duration <= 0 or steps < 1 or abs(steps - duration * self._rate) > 1e-6 * steps:
-            raise ValueError(
-                f"duration must be > 0 s and a whole number of samples at {self._rate:g} Hz "
-                f"(a multiple of {1 / self._rate:g} s), got {duration!r}"
-            )
-        kind = experiment if experiment is not None else self._experiment()
-        cfg = self._config
-        trial = self._trial + 1
-        # the metadata first: a bad experiment or notes is refused before anything runs
-        meta = make_meta(
-            kind, rate=self._rate, pendulum=cfg["pendulum"], source=self._source(),
-            controller=self._on, **self._gains, theta2_reference=cfg["theta2_reference"],
-            m0=cfg["m0"], r0=cfg["r0"], l1=self.measurements()["l1"], rig=self.name,
-            trial=trial, seed=int(getattr(self, "seed", 0)),
-            notes=notes + (" (arm held still)" if cfg["arm_held"] else ""),
-        )
-        self._trial = trial
+        steps = self._steps(duration)
+        if path is not None:
+            path = Path(path)
+            if path.exists():
+                raise FileExistsError(f"{path}: the file exists; a capture never overwrites a "
+                                      "recording (choose another path, or leave path=None)")
+        if not self._capture_lock.acquire(blocking=False):
+            raise RigError(
+                f"a capture is already running on {self.name} (started by thread "
+                f"{self._capturing!r}); one rig records one stream at a time: wait for it to "
+                "end, then capture again")
         try:
-            frame = self._run_capture(duration, start, trial)
-        except BaseException:
-            self._trial -= 1
-            self.stop()
-            raise
-        return Recording(frame, meta)
+            self._capturing = threading.current_thread().name
+            self._before_capture(path)
+            kind = experiment if experiment is not None else self._experiment()
+            trial = self._trial + 1
+            # the metadata first: a bad experiment or notes is refused before anything runs
+            meta = self._capture_meta(kind, start, notes, trial)
+            self._trial = trial
+            try:
+                return self._record(steps, start, meta, path)
+            except BaseException as exc:
+                if getattr(exc, "path", None) is None:  # no file carries this trial number
+                    self._trial = trial - 1
+                self.stop()
+                raise
+        finally:
+            self._capturing = None
+            self._capture_lock.release()
 
     def stop(self) -> None:
         """Controller off and the motor at 0 V (works on a closed rig too)."""
@@ -443,7 +507,36 @@ def open_rig(url: str = "sim://", **options: Any) -> Rig:
     return BACKENDS[scheme](parts.netloc + parts.path, **from_url, **options)
 
 
+def active_clamp(rig: Rig | None = None) -> float:
+    """The voltage limit designs are judged against, V.
+
+    Parameters
+    ----------
+    rig : Rig, optional
+        An open rig: the serial rig's clamp in force (``rig.limits["voltage_clamp"]``), or
+        the simulated rig's amplifier saturation (``u_max``). None: the clamp the real rig
+        runs with in this lab (the lab configuration file's ``voltage_clamp``, else the safe
+        default :data:`labkit.rig.spec.SERIAL_VOLTAGE_CLAMP`, 5 V).
+
+    Returns
+    -------
+    float
+    """
+    if rig is None:
+        from .limits import lab_config
+
+        return float(lab_config().limits["voltage_clamp"])
+    limits = getattr(rig, "limits", None)
+    if isinstance(limits, dict) and "voltage_clamp" in limits:
+        return float(limits["voltage_clamp"])
+    u_max = getattr(rig, "_u_max", None)
+    if u_max is None:
+        raise TypeError(f"active_clamp: {rig!r} says neither a clamp nor a saturation")
+    return float(u_max)
+
+
 _FROM_SIM = ("equivalent_params", "hidden_truth", "rig_truth")
+_FROM_APPROVAL = ("approve", "Approval", "ApprovalError", "real_rig_verdict")
 
 
 def __getattr__(name: str) -> Any:
@@ -453,4 +546,12 @@ def __getattr__(name: str) -> Any:
         from . import sim
 
         return getattr(sim, name)
+    if name in _FROM_APPROVAL:
+        from . import approval
+
+        return getattr(approval, name)
+    if name == "lab_config":
+        from .limits import lab_config
+
+        return lab_config
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

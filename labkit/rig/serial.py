@@ -53,6 +53,7 @@ import math
 import os
 import signal
 import socket
+import subprocess
 import sys
 import tempfile
 import threading
@@ -65,11 +66,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 import serial  # pyserial
 
 from ..data import Recording, RecordingError, RecordingWriter, load_recording, make_meta
-from . import Rig, RigError
+from . import Rig, RigError, spec
+from . import approval as approval_mod
+from . import limits as limits_mod
 from . import protocol as P
 from .options import SETUP_OPTIONS, to_number, to_optional_length
 from .protocol import DEFAULT_LIMITS
@@ -96,6 +98,39 @@ LINK_TIMEOUT = 1.0
 #: Attempts per command (each waits :data:`labkit.rig.protocol.REPLY_TIMEOUT`, so a rig
 #: that answers nothing for 1 s is declared lost, like :data:`LINK_TIMEOUT`).
 COMMAND_ATTEMPTS = 10
+#: The keepalive feeder: a process of a few lines (no labkit, no numpy) that writes a PING to
+#: the rig's port every KEEPALIVE_INTERVAL while this process sends it heartbeats over a pipe.
+#: Why a process: a thread of this interpreter needs the GIL to send, and a cell holding it
+#: (a long NumPy call, a busy loop) or a busy machine that preempts the thread holding it
+#: silenced the keepalive for 0.2-0.7 s and tripped the watchdog with nothing wrong. The
+#: feeder stops feeding as soon as this process is gone (the pipe's end closes: the rig's
+#: watchdog then fires within its timeout, as before) or has been silent for
+#: labkit.rig.spec.HOST_STALL_LIMIT (a hung kernel: the watchdog fires that much later;
+#: meanwhile the firmware's own PD law, clamp and trips keep acting).
+FEEDER_CODE = """\
+import os, select, signal, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+port, pipe = int(sys.argv[1]), int(sys.argv[2])
+frame = bytes.fromhex(sys.argv[3])
+interval, stall = float(sys.argv[4]), float(sys.argv[5])
+heard = sent = time.monotonic()
+while True:
+    ready = select.select([pipe], [], [], interval / 4)[0]
+    now = time.monotonic()
+    if ready:
+        data = os.read(pipe, 4096)
+        if not data or b"q" in data:
+            break
+        heard = now
+    if now - heard > stall:
+        break
+    if now - sent >= interval:
+        try:
+            os.write(port, frame)
+        except OSError:
+            break
+        sent = now
+"""
 #: Seconds between two passes of a capture over the sample buffer (each pass writes the new
 #: samples to the file).
 _DRAIN_INTERVAL = 0.02
@@ -179,36 +214,62 @@ class PortBusy(RigError):
 
 
 def _folder(value: Any, name: str) -> Path:
+    """A folder option; None: ``recordings/`` in the working directory (beside the notebook:
+    a Jupyter kernel runs in its notebook's folder), made absolute when the rig opens."""
+    if value is None:
+        return (Path.cwd() / "recordings").resolve()
     if not isinstance(value, str | os.PathLike) or not str(value).strip():
         raise ValueError(f"option {name} must be a folder path, got {value!r}")
-    return Path(value)
+    return Path(value).expanduser().resolve()
+
+
+def _student(value: Any, name: str) -> str:
+    if not isinstance(value, str) or not value.strip() or "\n" in value:
+        raise ValueError(f"option {name} must be a one-line student id such as 'jdoe', got "
+                         f"{value!r}")
+    return value.strip()
+
+
+def _optional(convert: Callable[[Any, str], Any]) -> Callable[[Any, str], Any]:
+    """``convert``, with None (or empty text) meaning "the lab's value"."""
+    def optional(value: Any, name: str) -> Any:
+        if value is None or (isinstance(value, str) and not value.strip()):
+            return None
+        return convert(value, name)
+    return optional
 
 
 _WD_LOW, _WD_HIGH = P.WATCHDOG_RANGE
 
-#: Options of the serial rig: name -> (converter, default, description). The set-up options
-#: (``pendulum``, ``m0``, ``r0``, ``theta2_reference``, ``arm_held``) mean what they mean
-#: for the simulated rig and only describe the hardware in the metadata.
+#: Options of the serial rig: name -> (converter, default, description). Every default goes
+#: through its converter. The safety limits default to the lab's (:mod:`labkit.rig.limits`:
+#: the lab configuration file, else the safe defaults of :mod:`labkit.rig.spec`); a value
+#: given here may only tighten them. The set-up options (``pendulum``, ``m0``, ``r0``,
+#: ``theta2_reference``, ``arm_held``) mean what they mean for the simulated rig and only
+#: describe the hardware in the metadata.
 SERIAL_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
-    "voltage_clamp": (to_number(float, 0.0, True, "V"), P.DEFAULT_VOLTAGE_CLAMP,
-                      "output clamp |u| <= clamp, V (up to the rig's max_voltage)"),
-    "arm_angle_limit": (to_number(float, 0.0, True, "rad"), DEFAULT_LIMITS["arm_angle_limit"],
-                        "trip when |theta1| exceeds it, rad"),
-    "arm_speed_limit": (to_number(float, 0.0, True, "rad/s"), DEFAULT_LIMITS["arm_speed_limit"],
-                        "trip when |theta1_dot| exceeds it, rad/s"),
-    "pendulum_speed_limit": (to_number(float, 0.0, True, "rad/s"),
-                             DEFAULT_LIMITS["pendulum_speed_limit"],
-                             "trip when |theta2_dot| exceeds it, rad/s"),
-    "watchdog_timeout": (to_number(float, _WD_LOW, False, "s", high=_WD_HIGH),
-                         P.DEFAULT_WATCHDOG_TIMEOUT,
+    "voltage_clamp": (_optional(to_number(float, 0.0, True, "V")), None,
+                      "output clamp |u| <= clamp, V (default and most: the lab's, "
+                      f"{spec.SERIAL_VOLTAGE_CLAMP:g} V without a lab file)"),
+    "arm_angle_limit": (_optional(to_number(float, 0.0, True, "rad")), None,
+                        "trip when |theta1| exceeds it, rad (at most the lab's)"),
+    "arm_speed_limit": (_optional(to_number(float, 0.0, True, "rad/s")), None,
+                        "trip when |theta1_dot| exceeds it, rad/s (at most the lab's)"),
+    "pendulum_speed_limit": (_optional(to_number(float, 0.0, True, "rad/s")), None,
+                             "trip when |theta2_dot| exceeds it, rad/s (at most the lab's)"),
+    "watchdog_timeout": (_optional(to_number(float, _WD_LOW, False, "s", high=_WD_HIGH)), None,
                          f"motor off after this long without a frame, s ({_WD_LOW:g}-"
-                         f"{_WD_HIGH:g})"),
+                         f"{_WD_HIGH:g}; at most the lab's)"),
     "decimation": (to_number(int, 1, False, "", high=65535), 1,
                    "record every n-th loop sample (rate = loop rate / n)"),
-    "recordings": (_folder, "recordings", "folder of the capture files (default ./recordings)"),
+    "recordings": (_folder, None, "folder of the capture files (default: recordings/ beside "
+                                  "the notebook, i.e. in the working directory)"),
     "baudrate": (to_number(int, 0, True, "baud"), 1_000_000,
                  "UART baud rate (ignored by USB CDC and pseudo-terminals)"),
     "l1": (to_optional_length, None, "arm length motor axis to pendulum joint, m (metadata)"),
+    "student": (_optional(_student), None,
+                "student id of the approval records (default: LABKIT_STUDENT, else "
+                "JUPYTERHUB_USER, else the shared class rig)"),
     "pendulum": SETUP_OPTIONS["pendulum"],
     "m0": SETUP_OPTIONS["m0"],
     "r0": (to_optional_length, None, "radius of the added mass, m (default: l1 if given)"),
@@ -223,7 +284,7 @@ def _parse_options(options: dict[str, Any]) -> dict[str, Any]:
         listing = "; ".join(f"{k} ({d})" for k, (_, _, d) in SERIAL_OPTIONS.items())
         raise ValueError(f"unknown option(s) {', '.join(unknown)} for serial://; valid: "
                          f"{listing}")
-    return {name: (conv(options[name], name) if name in options else default)
+    return {name: conv(options.get(name, default), name)
             for name, (conv, default, _) in SERIAL_OPTIONS.items()}
 
 
@@ -368,40 +429,52 @@ class _SampleBuffer:
 # --------------------------------------------------------------------------------- link
 
 _LIVE_LINKS: weakref.WeakSet[_Link] = weakref.WeakSet()
-_PREVIOUS_SIGINT: Any = None
-_SIGINT_INSTALLED = False
+#: Recording folders already named to the user in this process (printed once each).
+_ANNOUNCED: set[Path] = set()
+#: The signals that zero every open rig before their usual effect: SIGINT (the kernel's
+#: interrupt button), SIGTERM (a kernel shut down, a service stopped) and SIGHUP (the
+#: terminal or the SSH session closed).
+ZEROING_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                        if hasattr(signal, name))
+_PREVIOUS: dict[int, Any] = {}
 
 
-def _sigint(signum: int, frame: Any) -> None:
-    """SIGINT (the kernel's interrupt): every open rig to 0 V first, then the usual."""
+def _on_signal(signum: int, frame: Any) -> None:
+    """Every open rig to 0 V first, then what the signal did before labkit's handler."""
     for link in list(_LIVE_LINKS):
         link.emergency_zero()
-    previous = _PREVIOUS_SIGINT
+    previous = _PREVIOUS.get(signum, signal.SIG_DFL)
     if callable(previous):
         previous(signum, frame)
-    elif previous != signal.SIG_IGN:
+    elif previous == signal.SIG_IGN:
+        return
+    elif signum == signal.SIGINT:
         raise KeyboardInterrupt
+    else:  # the default action (terminate): let it happen, now that the motor is at 0 V
+        for link in list(_LIVE_LINKS):
+            link.stop_feeder()
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
 
 
-def _install_sigint() -> None:
-    global _PREVIOUS_SIGINT, _SIGINT_INSTALLED
-    if _SIGINT_INSTALLED or threading.current_thread() is not threading.main_thread():
+def _install_signals() -> None:
+    if _PREVIOUS or threading.current_thread() is not threading.main_thread():
         return
     try:
-        _PREVIOUS_SIGINT = signal.getsignal(signal.SIGINT)
-        signal.signal(signal.SIGINT, _sigint)
-        _SIGINT_INSTALLED = True
+        for signum in ZEROING_SIGNALS:
+            _PREVIOUS[signum] = signal.getsignal(signum)
+            signal.signal(signum, _on_signal)
     except (ValueError, OSError):  # pragma: no cover - not the main interpreter
         pass
 
 
-def _uninstall_sigint() -> None:
-    global _SIGINT_INSTALLED
-    if (_SIGINT_INSTALLED and not _LIVE_LINKS
-            and threading.current_thread() is threading.main_thread()
-            and signal.getsignal(signal.SIGINT) is _sigint):
-        signal.signal(signal.SIGINT, _PREVIOUS_SIGINT)
-        _SIGINT_INSTALLED = False
+def _uninstall_signals() -> None:
+    if (_PREVIOUS and not _LIVE_LINKS
+            and threading.current_thread() is threading.main_thread()):
+        for signum, previous in list(_PREVIOUS.items()):
+            if signal.getsignal(signum) is _on_signal:
+                signal.signal(signum, previous if previous is not None else signal.SIG_DFL)
+        _PREVIOUS.clear()
 
 
 def _zero_all_at_exit() -> None:
@@ -444,6 +517,18 @@ class _Link:
         self._pings: dict[int, float] = {}
         self.rtt: collections.deque[float] = collections.deque(maxlen=100_000)
         self.last_rx = self.last_tx = time.monotonic()
+        #: the longest this process went without writing to the rig, s (since the keepalive
+        #: started): a busy host or a blocked interpreter shows here
+        self.worst_gap = 0.0
+        #: the rig's watchdog timeout in force (set by the SerialRig after SET_LIMITS), s
+        self.watchdog_timeout = P.DEFAULT_WATCHDOG_TIMEOUT
+        #: set when this host went silent for longer than the watchdog timeout: the rig has
+        #: then switched the output off (and latched WATCHDOG if it was on)
+        self.watchdog_suspect = threading.Event()
+        self._feeder: subprocess.Popen | None = None
+        self._heartbeat = -1
+        self._fed_at = time.monotonic()
+        self._keepalive_started = False
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self.lock = _PortLock(port)
@@ -470,7 +555,7 @@ class _Link:
         except (serial.SerialException, OSError):
             pass
         _LIVE_LINKS.add(self)
-        _install_sigint()
+        _install_signals()
         self._start(self._reader, "labkit-serial-reader")
 
     def _start(self, target: Callable[[], None], name: str) -> None:
@@ -526,6 +611,7 @@ class _Link:
                 return
             if self._emergency is not None:
                 self._send_emergency()
+            self._feed()
             now = time.monotonic()
             if now - prev > 5 * tick:
                 # this thread itself did not run (a stretch of Python holding the GIL, a
@@ -555,7 +641,81 @@ class _Link:
             return False
 
     def start_keepalive(self) -> None:
+        self.last_tx = self._fed_at = time.monotonic()
+        self._keepalive_started = True
+        self._start_feeder()
         self._start(self._keepalive, "labkit-serial-keepalive")
+
+    # ------------------------------------------------------------- the feeder process
+    def _start_feeder(self) -> None:
+        """Start the keepalive feeder: a small process that PINGs the rig (see
+        :data:`FEEDER_CODE`); POSIX only (elsewhere the keepalive thread alone feeds it)."""
+        fd = getattr(self.port, "fd", None)
+        if os.name != "posix" or not isinstance(fd, int) or fd < 0:
+            return
+        read_end, write_end = os.pipe()
+        try:
+            self._feeder = subprocess.Popen(
+                [sys.executable, "-I", "-S", "-c", FEEDER_CODE, str(fd), str(read_end),
+                 P.encode(P.Ping(0)).hex(), repr(P.KEEPALIVE_INTERVAL),
+                 repr(spec.HOST_STALL_LIMIT)],
+                pass_fds=(fd, read_end), stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, close_fds=True)
+        except OSError:  # pragma: no cover - cannot start a process: the thread alone feeds
+            os.close(write_end)
+            self._feeder = None
+            return
+        finally:
+            os.close(read_end)
+        os.set_blocking(write_end, False)
+        self._heartbeat = write_end
+        self._fed_at = time.monotonic()
+
+    def _feed(self) -> None:
+        """One heartbeat to the feeder (it feeds the rig while these keep coming); restart it
+        if it stopped after a stall of this process; note a silence the rig's watchdog saw."""
+        now = time.monotonic()
+        feeder = self._feeder
+        alive = feeder is not None and feeder.poll() is None
+        # how long the rig may have heard nothing: the feeder PINGs until this process has
+        # been silent for HOST_STALL_LIMIT; without it, since the last frame written
+        silent = (now - self._fed_at - spec.HOST_STALL_LIMIT) if alive else (now - self.last_tx)
+        if silent > self.watchdog_timeout and not self.watchdog_suspect.is_set():
+            self.watchdog_suspect.set()
+            # the rig's watchdog has switched the output off: make sure of it, so that host
+            # and rig agree even if the frames did get through in time
+            self.emergency_zero()
+        if alive:
+            try:
+                os.write(self._heartbeat, b"h")
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError:  # pragma: no cover - the feeder's end is gone
+                alive = False
+        if feeder is not None and not alive and not self._stop.is_set() and self.dead is None:
+            self.stop_feeder()
+            self._start_feeder()
+        self._fed_at = now
+
+    def stop_feeder(self) -> None:
+        """Stop the feeder process (shutdown, or a signal about to end this process)."""
+        feeder, self._feeder = self._feeder, None
+        if self._heartbeat >= 0:
+            try:
+                os.write(self._heartbeat, b"q")
+            except OSError:
+                pass
+            try:
+                os.close(self._heartbeat)
+            except OSError:  # pragma: no cover
+                pass
+            self._heartbeat = -1
+        if feeder is not None:
+            try:
+                feeder.wait(1.0)
+            except subprocess.TimeoutExpired:  # pragma: no cover - it exits on EOF
+                feeder.kill()
+                feeder.wait(1.0)
 
     def _die(self, reason: str) -> None:
         if self.dead is None:
@@ -579,7 +739,10 @@ class _Link:
     def _write_locked(self, data: bytes) -> None:
         try:
             self.port.write(data)
-            self.last_tx = time.monotonic()
+            now = time.monotonic()
+            if self._keepalive_started and now - self.last_tx > self.worst_gap:
+                self.worst_gap = now - self.last_tx
+            self.last_tx = now
         except Exception as exc:  # noqa: BLE001 - any failure of the port ends the link
             self._die(f"writing to the port failed ({exc})")
             raise self.disconnected() from None
@@ -692,6 +855,7 @@ class _Link:
         self.closed = True
         self._stop.set()
         self._wake.set()
+        self.stop_feeder()  # before the port closes: it holds a copy of the port's lock
         try:
             self.port.cancel_read()
         except Exception:  # noqa: BLE001, S110 - closing anyway
@@ -705,7 +869,7 @@ class _Link:
             pass
         self.lock.release()
         _LIVE_LINKS.discard(self)
-        _uninstall_sigint()
+        _uninstall_signals()
 
 
 def _port_list() -> str:
@@ -737,20 +901,35 @@ def _fault_names(flags: int) -> str:
     return "|".join(names) if names else "none"
 
 
-def _fault_advice(flags: int) -> str:
+def _fault_advice(flags: int, rig: SerialRig | None = None) -> str:
+    """What likely happened and what to do, for the latched ``flags``."""
     advice = []
     if flags & P.Fault.ARM_ANGLE:
-        advice.append("move the arm back inside the arm angle limit by hand (or zero the "
-                      "encoders there with rig.zero_encoders())")
+        advice.append("the arm went past the arm angle limit (a design that drives the arm "
+                      "away, or a push): move the arm back inside the limit by hand (or zero "
+                      "the encoders there with rig.zero_encoders())")
     if flags & (P.Fault.ARM_SPEED | P.Fault.PENDULUM_SPEED):
-        advice.append("wait for the arm and the pendulum to come to rest")
+        advice.append("the arm or the pendulum moved faster than its speed limit (gains too "
+                      "large or of the wrong sign, or the pendulum fell): wait for them to "
+                      "come to rest")
     if flags & P.Fault.WATCHDOG:
-        advice.append("the host went silent for longer than the watchdog timeout (a "
-                      "crashed or restarted kernel?)")
+        timeout = rig.limits["watchdog_timeout"] if rig is not None else None
+        gap = rig._link.worst_gap if rig is not None and rig._link is not None else None
+        said = f" for longer than its watchdog timeout ({timeout:g} s)" if timeout else (
+            " for longer than its watchdog timeout")
+        seen = (f"; the worst gap between this host's keepalives was {gap:.3f} s" if gap
+                else "")
+        advice.append(
+            f"the rig heard nothing from this host{said}{seen}. Likely a busy machine (other "
+            "programs using the CPU) or a kernel blocked in a long computation with the "
+            "controller on, or a crashed or restarted kernel: close CPU-heavy programs, keep "
+            "long computations out of cells that run while the controller is on, and if it "
+            "happens again ask your TA about watchdog_timeout in the lab configuration file")
     if flags & P.Fault.ESTOP:
-        advice.append("release the emergency stop")
+        advice.append("the emergency stop is pressed: release it")
     if flags & (P.Fault.ENCODER | P.Fault.DRIVER):
-        advice.append("check the encoder and motor driver wiring and supply")
+        advice.append("an encoder or the motor driver reported a fault: check their wiring "
+                      "and supply")
     return "; ".join(advice) if advice else "check the rig"
 
 
@@ -784,6 +963,13 @@ class SerialRig(Rig):
 
     def __init__(self, port: str, **options: Any) -> None:
         self._opts = _parse_options(options)
+        self._lab = limits_mod.lab_config()
+        self._requested = {name: self._opts[name] for name in limits_mod.LIMIT_NAMES}
+        if self._opts["student"] is not None:
+            self._student, self._student_source = self._opts["student"], "from the option"
+        else:
+            self._student, self._student_source = approval_mod.student_id()
+        self._approval: dict[str, str] | None = None
         self._port = port
         self._link: _Link | None = None
         self._finalizer: weakref.finalize | None = None
@@ -815,11 +1001,10 @@ class SerialRig(Rig):
                     f"the rig on {self._port} speaks protocol version {info.protocol_version}; "
                     f"this labkit speaks version {P.PROTOCOL_VERSION}: update labkit or the "
                     "firmware")
-            if o["voltage_clamp"] > info.max_voltage:
-                raise ValueError(
-                    f"option voltage_clamp = {o['voltage_clamp']:g} V exceeds the rig's "
-                    f"max_voltage of {info.max_voltage:g} V (from its HELLO_REPLY); choose "
-                    f"at most {info.max_voltage:g} V")
+            # the lab's limits (lab file, else safe defaults) and the rig's own maximum;
+            # the student's options may only tighten them
+            o.update(limits_mod.resolve_limits(self._requested, self._lab,
+                                               max_voltage=info.max_voltage))
             link.start_keepalive()
         except BaseException:
             link.shutdown()
@@ -843,6 +1028,7 @@ class SerialRig(Rig):
         self._send(lambda s: P.SetLimits(s, o["voltage_clamp"], o["arm_angle_limit"],
                                          o["arm_speed_limit"], o["pendulum_speed_limit"],
                                          o["watchdog_timeout"]), "SET_LIMITS")
+        self._link.watchdog_timeout = o["watchdog_timeout"]
         self._send_gains()
         self._send(lambda s: P.SetController(s, False), "controller off")
         self._send(lambda s: P.SetVoltage(s, 0.0), "0 V")
@@ -863,6 +1049,14 @@ class SerialRig(Rig):
         # controller is off and the output 0 V on the device, so here too
         if link is not None and link.zeroed.is_set():
             link.zeroed.clear()
+            self._on = False
+            self._voltage_source = 0.0
+        # this host went silent for longer than the watchdog timeout: the rig switched the
+        # output off, and latched WATCHDOG if it was on (PROTOCOL.md section 7)
+        if link is not None and link.watchdog_suspect.is_set():
+            link.watchdog_suspect.clear()
+            if self._on or callable(self._voltage_source) or self._voltage_source != 0.0:
+                self._faults = P.Fault(int(self._faults) | int(P.Fault.WATCHDOG))
             self._on = False
             self._voltage_source = 0.0
 
@@ -958,7 +1152,9 @@ class SerialRig(Rig):
 
     @property
     def faults(self) -> P.Fault:
-        """Latched fault flags last reported by the rig (in a sample or a refusal)."""
+        """Latched fault flags last reported by the rig (in a sample or a refusal), or
+        inferred (WATCHDOG after this host went silent with the output on)."""
+        self._sync_zeroed(self._link)
         return self._faults
 
     def measurements(self) -> dict[str, float]:
@@ -1009,25 +1205,77 @@ class SerialRig(Rig):
         before = self._gains
         super().set_gains(Kp1=Kp1, Kp2=Kp2, Kd1=Kd1, Kd2=Kd2)
         try:
+            if self._on:  # new gains on a running loop need their own approval
+                self._approval = self._approved(self._gains, self._config["theta2_reference"],
+                                                None)
             self._send_gains()
         except BaseException:
             self._gains = before
             raise
 
     @_zero_on_error
-    def controller_on(self) -> None:
+    def controller_on(self, *, override: str | None = None) -> None:
         """Start the PD law on the rig (:class:`RigFault` while a fault is latched).
+
+        Balancing gains (theta2 from upright, or ``Kp2``/``Kd2`` nonzero) run only with an
+        approval record for this student, rate and clamp (:mod:`labkit.rig.approval`),
+        unless the lab configuration file turns approval off.
+
+        Parameters
+        ----------
+        override : str, optional
+            A TA's override of the approval: the reason, in words (who and why). It is
+            written into the metadata of every recording made with these gains.
 
         Raises
         ------
+        labkit.rig.approval.ApprovalError
+            No approval record matches (the message says what to run), or an empty reason.
         RigError
             An open-loop voltage is set: the output is the PD law or that voltage, never
             their sum (call ``set_voltage(0.0)`` first).
         """
         self._live()
         self._check_no_voltage()
+        approval = self._approved(self._gains, self._config["theta2_reference"], override)
         self._send(lambda s: P.SetController(s, True), "controller on")
         super().controller_on()
+        self._approval = approval
+
+    def _approved(self, gains: dict[str, float], reference: str,
+                  override: str | None) -> dict[str, str] | None:
+        """The approval metadata of a gain set, or raise ApprovalError (nothing sent)."""
+        if override is not None and (not isinstance(override, str) or not override.strip()):
+            raise approval_mod.ApprovalError(
+                "override needs a reason in words, e.g. controller_on(override='TA jsmith: "
+                "first test of the new pendulum, hand on the stop'); it is written into the "
+                f"recordings' metadata, got {override!r}")
+        if not approval_mod.needs_approval(gains, reference):
+            return None
+        if not self._lab.approval_required:
+            return {"approval": f"not required ({self._lab.source})"}
+        rate = float(self._info.loop_rate)
+        clamp = self._opts["voltage_clamp"]
+        record = approval_mod.find_record(self._student, gains, rate=rate, clamp=clamp,
+                                          folder=self._lab.records)
+        if record is not None:
+            return {"approval": (f"{Path(record['path']).name} (digest "
+                                 f"{record['digest'][:16]}, approved by "
+                                 f"{record['approved_by']} at {record['approved_at']})")}
+        if override is not None:
+            return {"approval_override": f"{override.strip()} (by {_user()}, "
+                    f"{datetime.now(timezone.utc).isoformat(timespec='seconds')})"}  # noqa: UP017
+        raise approval_mod.ApprovalError(
+            f"these gains have no approval record: the real rig runs a balancing controller "
+            f"only after it passed on your model (handout: show your design to the TA first). "
+            f"No record for student {self._student} ({self._student_source}) with "
+            + ", ".join(f"{k} = {v:.6g}" for k, v in gains.items())
+            + f" at {rate:g} Hz and clamp {clamp:g} V in {self._lab.records}. Run "
+            f"labkit.rig.approve(params, gains, rate={rate:g}, clamp={clamp:g}) in the "
+            f"notebook, or on a terminal: "
+            f"{approval_mod.approve_command(self._student, gains, rate, clamp)}; show the "
+            "result to your TA. A TA may override with "
+            "rig.controller_on(override='who and why')")
 
     @_zero_on_error
     def controller_off(self) -> None:
@@ -1067,6 +1315,9 @@ class SerialRig(Rig):
         """As :meth:`labkit.rig.Rig.configure`; a new ``theta2_reference`` is sent to the
         rig with the gains. The other items describe the hardware (metadata only)."""
         before = self._config["theta2_reference"]
+        ref = changes.get("theta2_reference")
+        if self._on and ref is not None and ref != before:  # a new law needs its approval
+            self._approval = self._approved(self._gains, ref, None)
         super().configure(**changes)
         if changes.get("r0") is not None:
             self._r0_known = True
@@ -1103,7 +1354,7 @@ class SerialRig(Rig):
         if isinstance(reply, P.Nak) and reply.reason == P.NakReason.FAULT_ACTIVE:
             self._faults = P.Fault(reply.detail)
             raise RigFault(f"the fault {_fault_names(reply.detail)} cannot be cleared yet: "
-                           f"{_fault_advice(reply.detail)}; then call reset_fault() again",
+                           f"{_fault_advice(reply.detail, self)}; then call reset_fault() again",
                            faults=reply.detail)
         _check_reply(reply, "RESET_FAULT")
         self._faults = P.Fault(0)
@@ -1130,22 +1381,28 @@ class SerialRig(Rig):
         self._drop_link()
 
     # -------------------------------------------------------------------- capture
-    def _open_writer(self, path: Any, kind: str, meta: dict[str, Any]) -> RecordingWriter:
+    def _open_writer(self, path: Path | None, meta: dict[str, Any]) -> RecordingWriter:
+        """A new recording file (``meta["file"]`` names it): ``path``, or a timestamped name
+        in the ``recordings`` folder (``-2``, ``-3``, ... if taken: never an overwrite)."""
         if path is not None:
-            return RecordingWriter(Path(path), meta)
+            return RecordingWriter(path, {**meta, "file": str(path)})
         folder = self._opts["recordings"]
         folder.mkdir(parents=True, exist_ok=True)
+        if folder not in _ANNOUNCED:
+            _ANNOUNCED.add(folder)
+            print(f"labkit: captures of {self.name} are saved in {folder} (option "
+                  "recordings=... chooses another folder)", flush=True)
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-        base = f"{stamp}-{kind}-trial{self._trial:03d}"
+        base = f"{stamp}-{meta['experiment']}-trial{int(meta['trial']):03d}"
         for k in range(1, 1000):
             name = base + (f"-{k}" if k > 1 else "") + ".csv"
             try:
-                return RecordingWriter(folder / name, meta)
+                return RecordingWriter(folder / name, {**meta, "file": str(folder / name)})
             except FileExistsError:
                 continue
         raise RecordingError(f"{folder}: could not find a free file name for {base}.csv")
 
-    def _meta(self, kind: str, start: Any, notes: str) -> dict[str, Any]:
+    def _capture_meta(self, kind: str, start: Any, notes: str, trial: int) -> dict[str, Any]:
         cfg = self._config
         o = self._opts
         i = self._info
@@ -1156,22 +1413,36 @@ class SerialRig(Rig):
             extra["r0"] = cfg["r0"]
         if start is not None:
             extra["start"] = f"{start!r} (rad, rad/s; set by hand)"
+        if self._on and self._approval is not None:
+            extra.update(self._approval)
         return make_meta(
             kind, rate=self._rate, pendulum=cfg["pendulum"], source=self._source(),
             controller=self._on, **self._gains, theta2_reference=cfg["theta2_reference"],
-            m0=cfg["m0"], rig=self.name, trial=self._trial,
+            m0=cfg["m0"], rig=self.name, trial=trial, student=self._student,
             notes=notes + (" (arm held still)" if cfg["arm_held"] else ""),
             device=f"id {i.device_id}, firmware {i.firmware_version}, loop {i.loop_rate} Hz",
             limits=(f"clamp {o['voltage_clamp']:g} V, arm {o['arm_angle_limit']:g} rad, "
                     f"{o['arm_speed_limit']:g} rad/s, pendulum {o['pendulum_speed_limit']:g} "
-                    f"rad/s, watchdog {o['watchdog_timeout']:g} s"),
+                    f"rad/s, watchdog {o['watchdog_timeout']:g} s ({self._lab.source})"),
             **extra,
         )
+
+    def _before_capture(self, path: Path | None) -> None:
+        self._live()
+        latched = int(self._faults) & int(P.LATCHING_FAULTS)
+        if latched:  # known before anything streams: refused, no file
+            raise RigFault(
+                f"capture refused: the rig has the latched fault {_fault_names(latched)} "
+                f"(nothing was recorded, no file written). {_fault_advice(latched, self)}, "
+                "then call rig.reset_fault()", faults=latched)
 
     @_zero_on_error
     def capture(self, duration: float, *, start: Any = None, experiment: str | None = None,
                 notes: str = "", path: str | os.PathLike | None = None) -> Recording:
         """Record the rig for ``duration`` seconds, writing the file as samples arrive.
+
+        :meth:`labkit.rig.Rig.capture` (one capture at a time, metadata checked first), with
+        these differences:
 
         Parameters
         ----------
@@ -1188,43 +1459,39 @@ class SerialRig(Rig):
             Free text for ``meta["notes"]``.
         path : str or path-like, optional
             The file to write (must not exist). Default: a new timestamped file in the
-            ``recordings`` folder (see the module docstring).
+            ``recordings`` folder (see the module docstring), named once when first used.
 
         Returns
         -------
         Recording
-            Equal to ``load_recording(path)`` of the file written. ``meta["frames_lost"]``
-            and ``meta["gaps"]`` report lost samples (rows missing, not interpolated).
+            Equal to ``load_recording(rec.meta["file"])``, the file written.
+            ``meta["frames_lost"]`` and ``meta["gaps"]`` report lost samples (rows missing,
+            not interpolated).
 
         Raises
         ------
         RigFault
-            The rig tripped (or had a latched fault): ``.recording`` and ``.path`` hold the
-            samples up to the trip (marked incomplete).
+            The rig tripped: ``.recording`` and ``.path`` hold the samples up to the trip
+            (marked incomplete). A fault latched before the capture: refused, no file.
         RigDisconnected
             The link was lost: ``.path``, ``.rows`` and ``.recording`` hold what was saved.
         """
+        return super().capture(duration, start=start, experiment=experiment, notes=notes,
+                               path=path)
+
+    def _record(self, steps: int, start: Any, meta: dict[str, Any],
+                path: Path | None) -> Recording:
         link = self._live()
-        duration = _real(duration, "duration", "s")
-        steps = round(duration * self._rate)
-        if duration <= 0 or steps < 1 or abs(steps - duration * self._rate) > 1e-6 * steps:
-            raise ValueError(
-                f"duration must be > 0 s and a whole number of samples at {self._rate:g} Hz "
-                f"(a multiple of {1 / self._rate:g} s), got {duration!r}")
-        if path is not None and Path(path).exists():
-            raise FileExistsError(f"{path}: the file exists; a capture never overwrites a "
-                                  "recording (choose another path, or leave path=None)")
-        kind = experiment if experiment is not None else self._experiment()
-        self._trial += 1
-        writer = self._open_writer(path, kind, self._meta(kind, start, notes))
+        writer = _LazyWriter(lambda: self._open_writer(path, meta))
         try:
-            return self._record(link, writer, steps)
+            return self._stream(link, writer, steps)
         except RigDisconnected as exc:
             writer.abort()
-            recording = _load_partial(writer.path)
+            recording = _load_partial(writer.path) if writer.path is not None else None
             raise link.disconnected(
                 path=writer.path, rows=writer.rows, recording=recording,
-                during=f"{writer.rows / self._rate:.2f} s into a {duration:g} s capture",
+                during=f"{writer.rows / self._rate:.2f} s into a {steps / self._rate:g} s "
+                       "capture",
             ) from exc
         except RigFault as exc:
             if not writer.closed:  # refused at START_STREAM, or the stream stopped
@@ -1239,6 +1506,11 @@ class SerialRig(Rig):
             if hasattr(exc, "add_note") and writer.rows:
                 exc.add_note(f"labkit: the {writer.rows} samples recorded so far are saved in "
                              f"{writer.path} (marked incomplete)")
+                if getattr(exc, "path", None) is None:
+                    try:
+                        exc.path = writer.path  # Rig.capture: this trial number is used
+                    except AttributeError:
+                        pass
             raise
 
     def _start_stream(self, link: _Link, dec: int) -> None:
@@ -1259,7 +1531,7 @@ class SerialRig(Rig):
         link._die(f"no reply to START_STREAM after {COMMAND_ATTEMPTS} attempts")
         raise link.disconnected()
 
-    def _record(self, link: _Link, writer: RecordingWriter, steps: int) -> Recording:
+    def _stream(self, link: _Link, writer: _LazyWriter, steps: int) -> Recording:
         dec = self._opts["decimation"]
         errors0 = link.decoder.errors
         dropped0 = link.buffer.dropped
@@ -1340,7 +1612,7 @@ class SerialRig(Rig):
             "stalled). The controller is off; call rig.reset_fault() (it clears a latched "
             "WATCHDOG) and capture again", faults=P.Fault(0))
 
-    def _write_rows(self, writer: RecordingWriter, state: _StreamState, batch: np.ndarray,
+    def _write_rows(self, writer: _LazyWriter, state: _StreamState, batch: np.ndarray,
                     pendulum: bool, limits: dict[str, Any], *, check: bool) -> str | None:
         """Convert, check and append a batch; return a trip description or None."""
         batch = state.accept(batch)
@@ -1365,6 +1637,12 @@ class SerialRig(Rig):
                     flags = int(faults[trip_at]) & int(P.LATCHING_FAULTS)
                     self._faults = P.Fault(flags)
                     trip = f"rig:{flags}"
+                    if trip_at == 0 and writer.rows == 0:
+                        # latched before this capture's first sample: refused, no file
+                        state.trip_time = float(t[0])
+                        state.trip_values = (float(theta1[0]), float(w1[0]), float(w2[0]),
+                                             float(u[0]))
+                        return f"refused:{flags}"
                 else:
                     trip = f"host:{host[trip_at]}"
                 state.trip_time = float(t[trip_at])
@@ -1379,9 +1657,16 @@ class SerialRig(Rig):
         state.last_seq = int(batch["seq"][n - 1])
         return trip
 
-    def _tripped(self, link: _Link, writer: RecordingWriter, state: _StreamState,
+    def _tripped(self, link: _Link, writer: _LazyWriter, state: _StreamState,
                  trip: str) -> Recording:
         source, what = trip.split(":", 1)
+        if source == "refused":
+            self.stop()
+            flags = int(what)
+            raise RigFault(
+                f"capture refused: the rig has the latched fault {_fault_names(flags)} from "
+                f"before this capture (nothing was recorded, no file written). "
+                f"{_fault_advice(flags, self)}, then call rig.reset_fault()", faults=flags)
         if source == "host":  # the firmware did not act: stop the rig from here
             link.emergency_zero()
             self._on = False
@@ -1394,11 +1679,10 @@ class SerialRig(Rig):
         if source == "rig":
             flags = int(what)
             fault_text = _fault_names(flags)
-            first = writer.rows <= 1
-            message = (f"the rig {'has the latched fault' if first else 'tripped'} "
-                       f"{fault_text} at {at} ({state_text}): motor at 0 V, controller off. "
-                       f"{_fault_advice(flags)[0].upper() + _fault_advice(flags)[1:]}, then "
-                       "call rig.reset_fault()")
+            advice = _fault_advice(flags, self)
+            message = (f"the rig tripped {fault_text} at {at} ({state_text}): motor at 0 V, "
+                       f"controller off. {advice[0].upper() + advice[1:]}, then call "
+                       "rig.reset_fault()")
             changes = {"faults": fault_text}
         else:
             flags = 0
@@ -1426,12 +1710,6 @@ class SerialRig(Rig):
                        f"{file} (marked incomplete)", faults=flags,
                        host_trip=what if source == "host" else None, path=file,
                        recording=recording)
-
-    def _run_capture(self, duration: float, start: Any, trial: int) -> pd.DataFrame:
-        # Rig.capture's hook, for completeness: SerialRig overrides capture() because the
-        # file must exist before the first sample arrives; undo Rig.capture's trial count
-        self._trial = trial - 1
-        return self.capture(duration, start=start).frame
 
 
 def _host_violations(theta1, w1, w2, u, faults, limits, step) -> np.ndarray:
@@ -1518,8 +1796,50 @@ class _StreamState:
         return f"{len(self.gaps)} gap(s): " + ", ".join(parts) + more
 
 
-def _discard_if_empty(writer: RecordingWriter) -> None:
+class _LazyWriter:
+    """A :class:`RecordingWriter` opened with the first sample written: a capture that is
+    refused before its first sample (a latched fault) leaves no file behind."""
+
+    def __init__(self, open_writer: Callable[[], RecordingWriter]) -> None:
+        self._open = open_writer
+        self.writer: RecordingWriter | None = None
+
+    @property
+    def rows(self) -> int:
+        return 0 if self.writer is None else self.writer.rows
+
+    @property
+    def path(self) -> Path | None:
+        return None if self.writer is None else self.writer.path
+
+    @property
+    def closed(self) -> bool:
+        return self.writer is None or self.writer.closed
+
+    def extend(self, rows: np.ndarray) -> None:
+        if self.writer is None:
+            self.writer = self._open()
+        self.writer.extend(rows)
+
+    def update_meta(self, **changes: Any) -> None:
+        if self.writer is None:
+            self.writer = self._open()
+        self.writer.update_meta(**changes)
+
+    def abort(self) -> None:
+        if self.writer is not None and not self.writer.closed:
+            self.writer.abort()
+
+    def close(self) -> Path:
+        if self.writer is None:
+            self.writer = self._open()
+        return self.writer.close()
+
+
+def _discard_if_empty(writer: _LazyWriter) -> None:
     """Abort the writer; delete its file if it holds no sample (only the header)."""
+    if writer.writer is None:
+        return
     if not writer.closed:
         writer.abort()
     if writer.rows == 0:

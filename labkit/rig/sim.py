@@ -38,11 +38,13 @@ import hashlib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from ..data import Recording, save_recording
 from ..params import PendulumParams
 from ..simulate import VELOCITY_EPS, Plant, lumped_plant, simulate_plant
 from . import Rig, computer, spec
@@ -395,6 +397,9 @@ class SimRig(Rig):
         )
         self._x = np.zeros(4)  # true state: at rest, hanging
         self._loop_state = None  # filters and delay line of the last capture
+        #: what the real rig would say to the gains of the last controller_on() (None:
+        #: they need no approval), from :func:`labkit.rig.approval.real_rig_verdict`
+        self.real_rig_verdict: str | None = None
 
     def configure(self, **changes: Any) -> None:
         """As :meth:`labkit.rig.Rig.configure`; taking the pendulum off or putting it on
@@ -404,6 +409,21 @@ class SimRig(Rig):
         if hasattr(self, "_x") and self.config["pendulum"] != before:
             self._x[1] = self._x[3] = 0.0
             self._loop_state = None
+
+    def controller_on(self, *, override: str | None = None) -> None:
+        """As :meth:`labkit.rig.Rig.controller_on` (no approval needed here); sets
+        :attr:`real_rig_verdict` to what the real rig would say to these gains."""
+        super().controller_on(override=override)
+        from .approval import real_rig_verdict
+
+        self.real_rig_verdict = real_rig_verdict(self.gains, self.config["theta2_reference"],
+                                                 student=self._student)
+
+    def _capture_meta(self, kind: str, start: Any, notes: str, trial: int) -> dict[str, Any]:
+        meta = super()._capture_meta(kind, start, notes, trial)
+        if self.controller_enabled and self.real_rig_verdict is not None:
+            meta = {**meta, "real_rig": self.real_rig_verdict}
+        return meta
 
     @property
     def name(self) -> str:
@@ -472,10 +492,12 @@ class SimRig(Rig):
                              f"got {start!r}")
         return x
 
-    def _run_capture(self, duration: float, start: Any, trial: int) -> pd.DataFrame:
+    def _record(self, steps: int, start: Any, meta: dict[str, Any],
+                path: Path | None) -> Recording:
         cfg = self.config
         rate = self.rate
-        steps = round(duration * rate)
+        duration = steps / rate
+        trial = int(meta["trial"])
         step_angle = 2.0 * math.pi / self._counts
         key = _student_key(self._student) if self._student is not None else 0
         rng = np.random.default_rng([key, self._seed, trial])
@@ -523,7 +545,11 @@ class SimRig(Rig):
         else:
             frame = pd.DataFrame({"t": t, "theta1": rec[:, 0], "theta1_dot": rec[:, 2],
                                   "u": rec[:, 4]})
-        return frame
+        if path is None:
+            return Recording(frame, meta)
+        recording = Recording(frame, {**meta, "file": str(path)})
+        save_recording(recording, path)
+        return recording
 
     def _source(self) -> str:
         return (f"labkit simulated rig ({self._counts} counts/rev, noise {self._noise:g} "

@@ -28,6 +28,7 @@ __all__ = [
     "KEEPALIVE_INTERVAL",
     "DEFAULT_LIMITS",
     "RELEASE_TILTS",
+    "HOST_STALL_LIMIT",
 ]
 
 #: Control loop and sample rate of the rig's computer, Hz (QUBE-Servo 2: 500 Hz default loop;
@@ -90,3 +91,11 @@ DEFAULT_LIMITS: dict[str, float] = {
 #: takes over, rad (issue 10: 0.05-0.1 rad, about 3-6 degrees); a design approval
 #: (:mod:`labkit.rig.approval`) evaluates the gains from these.
 RELEASE_TILTS = (0.05, 0.1)
+
+#: How long the serial host's keepalive feeder process goes on feeding the rig's watchdog
+#: after the host's interpreter last ran, s (labkit's choice; labkit.rig.serial.FEEDER_CODE).
+#: It covers a cell that holds the GIL or a busy machine (0.2-0.7 s stalls were seen) and
+#: ends at a hung kernel: the watchdog then fires this much plus its timeout after the stall
+#: began, while the firmware's own PD law, clamp and trips keep acting. A host process that
+#: dies stops the feeder at once (the watchdog fires within its timeout, as without it).
+HOST_STALL_LIMIT = 1.0
