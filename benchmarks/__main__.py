@@ -1,8 +1,9 @@
 """Run every ``benchmarks/bench_*.py`` (or the ones named) and summarise.
 
 Each module exposes ``main() -> bool`` (True when every target is met) and prints its own
-lines through :func:`benchmarks._util.report`. The exit status is 0 even when a target is
-missed: a benchmark informs, it does not gate CI.
+lines through :func:`benchmarks._util.report`. A benchmark that raises (or cannot be
+imported) is reported as a MISS with its error, and the run goes on with the rest. The exit
+status is 0 even when a target is missed: a benchmark informs, it does not gate CI.
 """
 
 from __future__ import annotations
@@ -10,7 +11,18 @@ from __future__ import annotations
 import importlib
 import pkgutil
 import sys
+import traceback
 from pathlib import Path
+
+
+def run(name: str) -> tuple[bool, str]:
+    """Run one benchmark module; ``(met, note)``, never raising (the error is the note)."""
+    try:
+        module = importlib.import_module(f"benchmarks.{name}")
+        return bool(module.main()), ""
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - report it and go on
+        traceback.print_exc()
+        return False, f"raised {type(exc).__name__}: {exc}"
 
 
 def main(argv: list[str]) -> int:
@@ -25,9 +37,11 @@ def main(argv: list[str]) -> int:
         names = [n for n in names if n in wanted]
     results = {}
     for name in names:
-        print(f"== {name}")
-        module = importlib.import_module(f"benchmarks.{name}")
-        results[name] = bool(module.main())
+        print(f"== {name}", flush=True)
+        ok, note = run(name)
+        if note:
+            print(f"== {name} MISS: {note}", flush=True)
+        results[name] = ok
     summary = ", ".join(f"{n} {'PASS' if ok else 'MISS'}" for n, ok in results.items())
     print(f"== summary: {summary}")
     return 0

@@ -358,7 +358,10 @@ def test_watchdog_trips_within_250_ms_when_the_host_goes_silent(emulator, procs)
 
 
 SIGINT_HOST = """
-    import os, sys, time
+    import os, signal, sys, time
+    # a process started in the background inherits SIGINT ignored (and Python then installs
+    # no KeyboardInterrupt handler): set the handler this test needs
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from labkit.rig import open_rig
     rig = open_rig("serial://" + sys.argv[1])
     rig.set_voltage(0.3)
@@ -422,6 +425,16 @@ def _interrupt_me():
 
 
 def test_an_interrupt_between_rig_calls_leaves_host_and_rig_agreeing(shared, tmp_path):
+    # the handler this test needs, whatever pytest inherited (SIGINT ignored in a background
+    # job): the rig's handler chains to it
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _interrupt_between_calls(shared, tmp_path)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _interrupt_between_calls(shared, tmp_path):
     with open_rig(shared.url, recordings=tmp_path, pendulum=False) as rig:
         rig.set_gains(Kp1=2.0)
         rig.controller_on()

@@ -179,7 +179,8 @@ class Firmware:
         self._wd_expired = True  # no host yet: the watchdog has nothing to guard
         self.watchdog_expired_us: int | None = None  # device time of the last expiry
         self.counters = {"rx_frames": 0, "rx_dropped": 0, "naks": 0, "samples": 0,
-                         "watchdog_expiries": 0, "trips": 0, "sessions": 0}
+                         "watchdog_expiries": 0, "trips": 0, "sessions": 0,
+                         "max_rx_gap_us": 0}
         self.on_stream_start: Callable[[], None] | None = None
         self._idle()
 
@@ -233,13 +234,18 @@ class Firmware:
         }
 
     # ---------------------------------------------------------------------- receive
-    def receive(self, data: bytes) -> list[bytes]:
+    def receive(self, data: bytes, *, arrived_us: int | None = None) -> list[bytes]:
         """Handle bytes from the host at the present device time; return the reply frames.
+
+        ``arrived_us`` is the device time the bytes arrived, if later than the present tick's
+        (the emulator catching up after its own process was starved: a microcontroller would
+        have seen them then); the watchdog counts from it.
 
         Frames are split at 0x00; a piece longer than the longest valid frame is dropped
         (and the rest of it up to the next 0x00), as are pieces with bad COBS or CRC, with
         no reply (PROTOCOL.md sections 2 and 6).
         """
+        self._arrived_us = self.now_us if arrived_us is None else max(self.now_us, arrived_us)
         out = []
         parts = data.split(b"\x00")
         tail = parts.pop()
@@ -306,12 +312,18 @@ class Firmware:
         return self._command(msg)
 
     def _fed(self) -> None:
-        self.last_rx_us = self.now_us
+        at = getattr(self, "_arrived_us", self.now_us)
+        if not self._wd_expired:  # the longest silence of the host the watchdog watched
+            gap = at - self.last_rx_us
+            if gap > self.counters["max_rx_gap_us"]:
+                self.counters["max_rx_gap_us"] = gap
+        self.last_rx_us = max(self.last_rx_us, at)
         self._wd_expired = False
 
     def _hello(self, seq: int) -> P.HelloReply:
         self.counters["rx_frames"] += 1
         self.counters["sessions"] += 1
+        self.counters["max_rx_gap_us"] = 0
         self._idle()
         self._loop = self._loop._replace(pending=(0.0,) * self.delay)
         self._log(f"session {self.counters['sessions']}: HELLO (latched faults: "
@@ -602,6 +614,14 @@ class Emulator:
         """Write an event line to the log (stderr), prefixed with the device time."""
         print(f"[emulator {self.fw.now_us / 1e6:9.3f} s] {text}", file=self.err, flush=True)
 
+    def warm_up(self) -> None:
+        """Run the physics once off-line (numba compiles it on a fresh checkout, which takes
+        seconds), so that the device answers from the moment its path is printed."""
+        from ..simulate import simulate_plant
+
+        simulate_plant(self.plant, np.zeros(4), 2.0 / self.rate, lambda t, x: 0.0,
+                       rate=self.rate, substeps=self.substeps)
+
     def open_pty(self) -> str:
         """Create the pseudo-terminal; return the device path the host opens."""
         import tty  # POSIX only; imported here so that the host driver imports anywhere
@@ -759,7 +779,10 @@ class Emulator:
         self.fw.now_us = now_us
         data = self._read()
         if data:
-            for reply in self.fw.receive(data):
+            # when this loop runs behind its schedule (its own process starved), the bytes
+            # arrived at the schedule's present, not at the tick being caught up
+            arrived = round((time.monotonic() - self._t0) * 1e6)
+            for reply in self.fw.receive(data, arrived_us=arrived):
                 self._send(reply, droppable=False)
         u, frame = self.fw.tick(x, now_us, overrun=self._late)
         self._late = False
@@ -866,6 +889,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         ap.error(str(exc))
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    emu.warm_up()  # compile the physics first: the device answers HELLO from its first tick
     path = emu.open_pty()
     print(path, flush=True)
     threading.Thread(target=emu._stdin_reader, args=(sys.stdin,), daemon=True).start()

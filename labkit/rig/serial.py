@@ -113,7 +113,13 @@ signal.signal(signal.SIGINT, signal.SIG_IGN)
 port, pipe = int(sys.argv[1]), int(sys.argv[2])
 frame = bytes.fromhex(sys.argv[3])
 interval, stall = float(sys.argv[4]), float(sys.argv[5])
-heard = sent = time.monotonic()
+heard = time.monotonic()
+sent = 0.0
+try:  # ready: the parent waits for this before it relies on the feeder
+    os.write(1, b"r")
+    os.close(1)
+except OSError:
+    pass
 while True:
     ready = select.select([pipe], [], [], interval / 4)[0]
     now = time.monotonic()
@@ -462,7 +468,8 @@ def _install_signals() -> None:
         return
     try:
         for signum in ZEROING_SIGNALS:
-            _PREVIOUS[signum] = signal.getsignal(signum)
+            previous = signal.getsignal(signum)
+            _PREVIOUS[signum] = previous if previous is not _on_signal else signal.SIG_DFL
             signal.signal(signum, _on_signal)
     except (ValueError, OSError):  # pragma: no cover - not the main interpreter
         pass
@@ -647,9 +654,10 @@ class _Link:
         self._start(self._keepalive, "labkit-serial-keepalive")
 
     # ------------------------------------------------------------- the feeder process
-    def _start_feeder(self) -> None:
+    def _start_feeder(self, *, wait: bool = True) -> None:
         """Start the keepalive feeder: a small process that PINGs the rig (see
-        :data:`FEEDER_CODE`); POSIX only (elsewhere the keepalive thread alone feeds it)."""
+        :data:`FEEDER_CODE`); POSIX only (elsewhere the keepalive thread alone feeds it).
+        ``wait``: until it runs (its Python start takes a while on a loaded machine)."""
         fd = getattr(self.port, "fd", None)
         if os.name != "posix" or not isinstance(fd, int) or fd < 0:
             return
@@ -660,7 +668,7 @@ class _Link:
                  P.encode(P.Ping(0)).hex(), repr(P.KEEPALIVE_INTERVAL),
                  repr(spec.HOST_STALL_LIMIT)],
                 pass_fds=(fd, read_end), stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, close_fds=True)
+                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, close_fds=True)
         except OSError:  # pragma: no cover - cannot start a process: the thread alone feeds
             os.close(write_end)
             self._feeder = None
@@ -669,6 +677,11 @@ class _Link:
             os.close(read_end)
         os.set_blocking(write_end, False)
         self._heartbeat = write_end
+        if wait:
+            import select
+
+            select.select([self._feeder.stdout], [], [], 5.0)
+        self._feeder.stdout.close()
         self._fed_at = time.monotonic()
 
     def _feed(self) -> None:
@@ -694,7 +707,7 @@ class _Link:
                 alive = False
         if feeder is not None and not alive and not self._stop.is_set() and self.dead is None:
             self.stop_feeder()
-            self._start_feeder()
+            self._start_feeder(wait=False)
         self._fed_at = now
 
     def stop_feeder(self) -> None:
@@ -1047,16 +1060,18 @@ class SerialRig(Rig):
     def _sync_zeroed(self, link: _Link | None) -> None:
         # the link zeroed the rig behind our back (SIGINT between two rig calls): the
         # controller is off and the output 0 V on the device, so here too
-        if link is not None and link.zeroed.is_set():
-            link.zeroed.clear()
-            self._on = False
-            self._voltage_source = 0.0
+        if link is None:
+            return
         # this host went silent for longer than the watchdog timeout: the rig switched the
         # output off, and latched WATCHDOG if it was on (PROTOCOL.md section 7)
-        if link is not None and link.watchdog_suspect.is_set():
+        if link.watchdog_suspect.is_set():
             link.watchdog_suspect.clear()
             if self._on or callable(self._voltage_source) or self._voltage_source != 0.0:
                 self._faults = P.Fault(int(self._faults) | int(P.Fault.WATCHDOG))
+            self._on = False
+            self._voltage_source = 0.0
+        if link.zeroed.is_set():
+            link.zeroed.clear()
             self._on = False
             self._voltage_source = 0.0
 
