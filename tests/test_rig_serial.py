@@ -119,10 +119,22 @@ def emulator(procs):
 
 
 @pytest.fixture(scope="module")
-def shared():
+def shared_device():
     emu = Emulator("--student", "jdoe")
     yield emu
     emu.kill()
+
+
+@pytest.fixture
+def shared(shared_device):
+    """The module's emulator, handed to each test at rest with no fault latched (a test that
+    fails leaves the next one a clean rig)."""
+    yield shared_device
+    if shared_device.proc.poll() is None and shared_device.status()["faults"]:
+        shared_device.ask("hold 0 0")
+        with _open_rig(shared_device.url, watchdog_timeout=1.0) as rig:
+            rig.reset_fault()
+        shared_device.ask("release")
 
 
 def host(procs, code, *args):
@@ -261,6 +273,7 @@ def test_open_errors_are_clear(shared, tmp_path):
 
 
 def test_voltage_clamp_on_the_host_and_on_the_rig(shared, tmp_path):
+    shared.ask("hold 0 0")  # the hand holds the arm (until the capture starts): no trip
     with open_rig(shared.url, recordings=tmp_path, pendulum=False, voltage_clamp=5.0) as rig:
         rig.set_voltage(8.0)
         assert rig.voltage == 5.0 and shared.status()["u_ff"] == 5.0  # the host clamped it
@@ -268,6 +281,7 @@ def test_voltage_clamp_on_the_host_and_on_the_rig(shared, tmp_path):
         assert (rec.u == 5.0).all() and list(rec.frame.columns) == ["t", "theta1",
                                                                     "theta1_dot", "u"]
         rig.set_voltage(-1.0)
+    shared.ask("hold 0 0")
     with open_rig(shared.url, recordings=tmp_path, voltage_clamp=8.0) as rig:
         rig.set_voltage(9.0)
         assert shared.status()["u_ff"] == 8.0 and shared.status()["clamp"] == 8.0
@@ -333,6 +347,7 @@ def _stopped(pid):
 
 def test_watchdog_trips_within_250_ms_when_the_host_goes_silent(emulator, procs):
     emu = emulator()
+    emu.ask("hold 0 0")  # the arm held: the 0.3 V cannot drive it to a trip meanwhile
     frozen = host(procs, """
         import os, signal, sys
         from labkit.rig import open_rig
