@@ -462,7 +462,9 @@ def open_rig(url: str = "sim://", **options: Any) -> Rig:
         ``seed``, ``rate``, ``counts_per_rev``, ``noise``, ``velocity_filter``, ``delay``,
         ``u_max``, ``pendulum``, ``m0``, ``r0``, ``theta2_reference``, ``arm_held``); for
         ``serial://`` see :data:`labkit.rig.serial.SERIAL_OPTIONS` (``voltage_clamp``, the
-        trip limits, ``watchdog_timeout``, ``decimation``, ``recordings``, ...).
+        trip limits, ``watchdog_timeout`` - the lab's by default, and only ever lowered
+        (:mod:`labkit.rig.limits`) - ``decimation``, ``recordings``, ``student``, ...).
+        Every option has a working default.
 
     Returns
     -------

@@ -11,8 +11,13 @@ What it does for you:
 - **One kernel per rig.** Opening takes an exclusive lock on the port; a second kernel (or a
   second rig object) gets :class:`PortBusy` naming the process that holds it.
 - **Handshake and keepalive.** HELLO (retried every 0.25 s for up to 3 s), the version
-  check, then the safety limits; a PING every 50 ms feeds the rig's watchdog (200 ms).
-  Commands that get no reply within 0.1 s are resent (every command is safe to repeat).
+  check, then the safety limits; a PING every 50 ms feeds the rig's watchdog (200 ms), from
+  a thread and from a small feeder process that a blocked interpreter cannot stop
+  (:data:`FEEDER_CODE`). Commands that get no reply within 0.1 s are resent (every command
+  is safe to repeat).
+- **The lab's limits, the lab's approval.** The limits come from the lab configuration file
+  (:mod:`labkit.rig.limits`) capped by the rig's ``max_voltage``; options may only lower
+  them. Balancing gains run only with an approval record (:mod:`labkit.rig.approval`).
 - **Background reading.** A thread reads the port into a bounded buffer, so a busy notebook
   cell does not lose samples; a capture drains it.
 - **Nothing captured is lost.** Samples are appended to the recording file as they arrive
@@ -22,18 +27,19 @@ What it does for you:
 - **Gaps are reported, never filled.** Sample sequence numbers that jump count as lost
   frames: ``meta["frames_lost"]`` and ``meta["gaps"]`` (where and how many). The time
   column is the rig's own clock, so a gap shows as a missing row, not an invented one.
-- **Safety on both sides.** The rig clamps the voltage (default +-5 V; ``voltage_clamp``
-  raises it up to the rig's ``max_voltage``), trips on the arm angle and on the arm and
+- **Safety on both sides.** The rig clamps the voltage (default +-5 V, the lab's clamp),
+  trips on the arm angle and on the arm and
   pendulum speeds (motor 0 V, fault latched until :meth:`SerialRig.reset_fault`), and its
   watchdog zeroes the motor when the host goes silent for 200 ms. The host clamps what it
   sends, checks every sample against the same limits (a firmware that does not trip is
   caught and stopped: :class:`RigFault` with ``host_trip``), and puts the motor to 0 V on
   :meth:`~labkit.rig.Rig.close`, on any exception out of a rig method, on SIGINT (the
-  kernel's interrupt button) and at interpreter exit.
+  kernel's interrupt button), SIGTERM and SIGHUP, and at interpreter exit.
 
 Where captures go: ``capture(duration, path=None)`` writes to
 ``<recordings>/<YYYYmmdd-HHMMSS>-<experiment>-trial<NNN>.csv`` (``recordings`` is an option,
-default ``recordings/`` in the working directory, i.e. next to the notebook), adding
+default ``recordings/`` in the working directory, i.e. next to the notebook, named once at
+the first capture and in ``meta["file"]`` of every recording), adding
 ``-2``, ``-3``, ... if that name exists: a capture never overwrites a file. Give ``path`` to
 choose the file yourself (it must not exist). The returned Recording is exactly what
 :func:`labkit.data.load_recording` reads back from that file.
