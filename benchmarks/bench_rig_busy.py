@@ -6,9 +6,11 @@ hog (one process keeping every core busy), and drives the emulator with
 the controller on (arm-only gains, approval not needed). Targets, per issue 10:
 
 - no watchdog trip in 5 tries of a 60 s capture (each 30001 rows, the recording complete);
-- reported: the worst gap between frames the rig received (the device's own count,
-  ``max_rx_gap_us``: the keepalive as the watchdog sees it) and the worst gap between this
-  process's own writes (``link.worst_gap``), against the 200 ms watchdog.
+- reported: the worst gap between this process's own writes (``link.worst_gap``: the
+  interpreter's keepalive thread, against the 200 ms watchdog; the feeder process covers
+  what it misses), and the worst gap between frames the emulator read (its
+  ``max_rx_gap_us``; the emulator is a Python process on the same busy machine, so this
+  includes its own stalls, which a microcontroller does not have).
 
 The keepalive feeder process (labkit.rig.serial.FEEDER_CODE) is what keeps the rig fed when
 this interpreter is starved. ``LABKIT_BENCH_BUSY_TRIES`` and ``LABKIT_BENCH_BUSY_SECONDS``
@@ -94,10 +96,10 @@ def main() -> bool:
                  "== 0", trips == 0)
     ok &= report("complete recordings", sum(r == expected for r in rows), f"== {tries}",
                  sum(r == expected for r in rows) == tries, f"({expected} rows each)")
-    report("worst gap between frames the rig received (s)", max(rig_gaps, default=0.0),
-           "< 0.2", max(rig_gaps, default=0.0) < 0.2, "(device clock; watchdog 0.2 s)")
+    report("worst gap between frames the emulator read (s, info)", max(rig_gaps, default=0.0),
+           "-", True, "(includes the emulator's own stalls on the busy machine)")
     report("worst gap between this process's own writes (s, info)", max(host_gaps, default=0.0),
-           "-", True, "(the interpreter's keepalive thread alone)")
+           "-", True, "(the keepalive thread alone; the feeder process covers it)")
     return ok
 
 
