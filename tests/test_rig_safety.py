@@ -385,3 +385,16 @@ def test_sigterm_and_sighup_zero_the_motor(emulator, procs, tmp_path, monkeypatc
     st = emu.status()
     # zeroed by the host before it died: the watchdog found the output off, latched nothing
     assert not st["controller"] and st["faults"] == 0 and st["voltage"] == 0.0
+
+
+def test_a_broken_lab_file_stops_the_real_rig_not_the_simulated_one(emulator, tmp_path,
+                                                                      monkeypatch):
+    _lab(tmp_path, monkeypatch, "[limits]\nvoltage_clamp = 'five'\n")
+    with open_rig("sim://", theta2_reference="up") as rig:
+        rig.set_gains(Kp2=30.0)
+        rig.controller_on()
+        assert rig.real_rig_verdict.startswith("the real rig would not open: lab "
+                                               "configuration file")
+    emu = emulator()
+    with pytest.raises(ValueError, match=r"\[limits\] voltage_clamp must be a number > 0"):
+        open_rig(emu.url)

@@ -416,8 +416,11 @@ class SimRig(Rig):
         super().controller_on(override=override)
         from .approval import real_rig_verdict
 
-        self.real_rig_verdict = real_rig_verdict(self.gains, self.config["theta2_reference"],
-                                                 student=self._student)
+        try:
+            self.real_rig_verdict = real_rig_verdict(
+                self.gains, self.config["theta2_reference"], student=self._student)
+        except ValueError as exc:  # a broken lab file: the sim runs, the real rig would not
+            self.real_rig_verdict = f"the real rig would not open: {exc}"
 
     def _capture_meta(self, kind: str, start: Any, notes: str, trial: int) -> dict[str, Any]:
         meta = super()._capture_meta(kind, start, notes, trial)
