@@ -80,6 +80,27 @@ class Emulator(Proc):
         return self.ask("status")
 
 
+#: The lab file of these tests: the clamp up to the emulator's 10 V and a watchdog up to 1 s
+#: (students may only tighten), approval off (tests/test_rig_approval.py tests it).
+LAB_TOML = """
+[limits]
+voltage_clamp = 10.0
+watchdog_timeout = 1.0
+
+[approval]
+required = false
+"""
+
+
+@pytest.fixture(autouse=True)
+def lab_file(tmp_path_factory, monkeypatch):
+    path = tmp_path_factory.getbasetemp() / "lab.toml"
+    if not path.exists():
+        path.write_text(LAB_TOML)
+    monkeypatch.setenv("LABKIT_LAB_CONFIG", str(path))
+    return path
+
+
 @pytest.fixture
 def procs():
     started = []
@@ -98,10 +119,22 @@ def emulator(procs):
 
 
 @pytest.fixture(scope="module")
-def shared():
+def shared_device():
     emu = Emulator("--student", "jdoe")
     yield emu
     emu.kill()
+
+
+@pytest.fixture
+def shared(shared_device):
+    """The module's emulator, handed to each test at rest with no fault latched (a test that
+    fails leaves the next one a clean rig)."""
+    yield shared_device
+    if shared_device.proc.poll() is None and shared_device.status()["faults"]:
+        shared_device.ask("hold 0 0")
+        with _open_rig(shared_device.url, watchdog_timeout=1.0) as rig:
+            rig.reset_fault()
+        shared_device.ask("release")
 
 
 def host(procs, code, *args):
@@ -219,8 +252,9 @@ def test_open_errors_are_clear(shared, tmp_path):
         open_rig(shared.url, colour="red")
     with pytest.raises(ValueError, match="option watchdog_timeout must be >= 0.01"):
         open_rig(shared.url, watchdog_timeout=0.001)
-    with pytest.raises(ValueError, match="voltage_clamp = 12 V exceeds the rig's max_voltage "
-                                         "of 10 V"):
+    with pytest.raises(ValueError, match="voltage_clamp = 12 V would loosen a safety limit: "
+                                         "the most allowed is 10 V .the lab configuration "
+                                         "file .*lab.toml"):
         open_rig(shared.url, voltage_clamp=12)
     master, slave = os.openpty()  # a port with no firmware behind it
     try:
@@ -239,13 +273,15 @@ def test_open_errors_are_clear(shared, tmp_path):
 
 
 def test_voltage_clamp_on_the_host_and_on_the_rig(shared, tmp_path):
-    with open_rig(shared.url, recordings=tmp_path, pendulum=False) as rig:
+    shared.ask("hold 0 0")  # the hand holds the arm (until the capture starts): no trip
+    with open_rig(shared.url, recordings=tmp_path, pendulum=False, voltage_clamp=5.0) as rig:
         rig.set_voltage(8.0)
         assert rig.voltage == 5.0 and shared.status()["u_ff"] == 5.0  # the host clamped it
         rec = rig.capture(0.02)
         assert (rec.u == 5.0).all() and list(rec.frame.columns) == ["t", "theta1",
                                                                     "theta1_dot", "u"]
         rig.set_voltage(-1.0)
+    shared.ask("hold 0 0")
     with open_rig(shared.url, recordings=tmp_path, voltage_clamp=8.0) as rig:
         rig.set_voltage(9.0)
         assert shared.status()["u_ff"] == 8.0 and shared.status()["clamp"] == 8.0
@@ -284,7 +320,7 @@ def test_a_trip_during_a_capture_latches_until_reset(emulator, tmp_path):
 
 def test_host_side_checks_stop_a_firmware_that_does_not_trip(emulator, tmp_path):
     emu = emulator("--disable-safety")
-    with open_rig(emu.url, recordings=tmp_path) as rig:
+    with open_rig(emu.url, recordings=tmp_path, voltage_clamp=5.0) as rig:
         rig.set_voltage(3.0)
         with pytest.raises(S.RigFault, match="host-side trip.*arm angle limit") as info:
             rig.capture(3.0)
@@ -311,10 +347,11 @@ def _stopped(pid):
 
 def test_watchdog_trips_within_250_ms_when_the_host_goes_silent(emulator, procs):
     emu = emulator()
+    emu.ask("hold 0 0")  # the arm held: the 0.3 V cannot drive it to a trip meanwhile
     frozen = host(procs, """
         import os, signal, sys
         from labkit.rig import open_rig
-        rig = open_rig("serial://" + sys.argv[1])
+        rig = open_rig("serial://" + sys.argv[1], watchdog_timeout=0.2)
         rig.set_voltage(0.3)
         print("ready", flush=True)
         os.kill(os.getpid(), signal.SIGSTOP)  # a hung kernel: no keepalive any more
@@ -328,7 +365,7 @@ def test_watchdog_trips_within_250_ms_when_the_host_goes_silent(emulator, procs)
     assert 200_000 < silent <= 250_000
     frozen.kill()
     with open_rig(emu.url) as rig:  # a new kernel finds the fault and clears it
-        with pytest.raises(S.RigFault, match="WATCHDOG.*host went silent"):
+        with pytest.raises(S.RigFault, match="WATCHDOG.*heard nothing from this host"):
             rig.set_voltage(0.2)
         rig.reset_fault()
         rig.set_voltage(0.2)
@@ -336,7 +373,10 @@ def test_watchdog_trips_within_250_ms_when_the_host_goes_silent(emulator, procs)
 
 
 SIGINT_HOST = """
-    import os, sys, time
+    import os, signal, sys, time
+    # a process started in the background inherits SIGINT ignored (and Python then installs
+    # no KeyboardInterrupt handler): set the handler this test needs
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from labkit.rig import open_rig
     rig = open_rig("serial://" + sys.argv[1])
     rig.set_voltage(0.3)
@@ -400,6 +440,16 @@ def _interrupt_me():
 
 
 def test_an_interrupt_between_rig_calls_leaves_host_and_rig_agreeing(shared, tmp_path):
+    # the handler this test needs, whatever pytest inherited (SIGINT ignored in a background
+    # job): the rig's handler chains to it
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _interrupt_between_calls(shared, tmp_path)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _interrupt_between_calls(shared, tmp_path):
     with open_rig(shared.url, recordings=tmp_path, pendulum=False) as rig:
         rig.set_gains(Kp1=2.0)
         rig.controller_on()
