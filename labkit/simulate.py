@@ -930,7 +930,7 @@ _MOVED = {
     **dict.fromkeys(("PredictionSetup", "recording_setup", "initial_state",
                      "predict_recording", "fit_initial_state", "encoder_counts",
                      "velocity_filter_coefficients", "velocity_filter_step", "rig_pd_law",
-                     "saturate", "_DigitalLoop", "_held_input", "_run_linear_model",
+                     "saturate", "_held_input", "_run_linear_model",
                      "_as_recording"), "verify"),
 }
 

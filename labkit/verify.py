@@ -11,10 +11,9 @@ the engine (:mod:`labkit.simulate`); and measure how well a prediction matches t
 rate of the dominant mode by :func:`labkit.fitting.fit_damped_oscillation`; ``labkit.fitting``
 re-exports them).
 
-The rig computer's arithmetic (encoder counts, the Tustin velocity filter, the PD law, the
-clamp) and :class:`_DigitalLoop`, the modelled computer of :func:`predict_recording`, are here
-for now (labkit/rig/PROTOCOL.md section 8); they move to the rig computer's one
-implementation (``labkit.rig.computer``).
+The modelled computer of :func:`predict_recording` is the rig computer's one implementation,
+:func:`labkit.rig.computer.digital_loop` (labkit/rig/PROTOCOL.md section 8), the same loop
+the simulated rig and the firmware emulator run.
 """
 
 from __future__ import annotations
@@ -32,6 +31,14 @@ from .fitting import FitError, fit_damped_oscillation
 from .model import STATE_NAMES
 from .params import PendulumParams
 from .plants import configured_linear_model, configured_plant
+from .rig import computer
+from .rig.computer import (  # re-exported: their names before the rig computer had a home
+    encoder_counts,
+    rig_pd_law,
+    saturate,
+    velocity_filter_coefficients,
+    velocity_filter_step,
+)
 from .simulate import DEFAULT_SUBSTEPS, _check_u_max, _check_x0, simulate_plant
 
 __all__ = [
@@ -194,156 +201,9 @@ def initial_state(recording, method: str = "local_fit", *, window: float = 0.05,
 
 # ------------------------------------------------------------- the rig computer's loop
 #
-# The rig computer's arithmetic, written once: the simulated rig (labkit.rig.sim), the
-# firmware emulator (labkit.rig.emulator) and the modelled computer of predict_recording
-# (_DigitalLoop below) all call these, and labkit/rig/PROTOCOL.md section 8 specifies the
-# same. Scalar pure-Python code on purpose: it runs once per sample inside a Python
-# controller, where a compiled call would cost more than it saves.
-
-
-_TWO_PI = 2.0 * math.pi
-
-
-def encoder_counts(angle: float, step: float, jitter: float = 0.0) -> int:
-    """What an incremental encoder reads: ``floor((angle + jitter) / step + 0.5)`` counts.
-
-    Parameters
-    ----------
-    angle : float
-        True angle, rad (from the encoder's zero).
-    step : float
-        One count, rad (``2 pi / counts_per_rev``).
-    jitter : float, optional
-        Sensor jitter added before quantization, rad.
-
-    Returns
-    -------
-    int
-        Counts; ``step * counts`` is the measured angle in rad.
-    """
-    return math.floor((angle + jitter) / step + 0.5)
-
-
-def velocity_filter_coefficients(wc: float, rate: float) -> tuple[float, float]:
-    """Tustin discretization of the velocity estimate ``wc s / (s + wc)`` at ``rate``.
-
-    Parameters
-    ----------
-    wc : float
-        Cut-off, rad/s.
-    rate : float
-        Sample rate, Hz.
-
-    Returns
-    -------
-    (a, b) : (float, float)
-        ``v[k] = a v[k-1] + b (y[k] - y[k-1])`` (:func:`velocity_filter_step`), ``a``
-        dimensionless, ``b`` in 1/s.
-    """
-    return (2.0 - wc / rate) / (2.0 + wc / rate), 2.0 * wc / (2.0 + wc / rate)
-
-
-def velocity_filter_step(coefficients: tuple[float, float], v, y, y_prev):
-    """One step of the filtered derivative: ``a v + b (y - y_prev)`` (rad/s).
-
-    Works on floats or arrays alike (elementwise).
-
-    Parameters
-    ----------
-    coefficients : (float, float)
-        ``(a, b)`` of :func:`velocity_filter_coefficients`.
-    v : float or ndarray
-        Previous estimate, rad/s.
-    y, y_prev : float or ndarray
-        Present and previous measured angle, rad.
-    """
-    a, b = coefficients
-    return a * v + b * (y - y_prev)
-
-
-def rig_pd_law(gains, theta1: float, theta2: float, theta1_dot: float, theta2_dot: float,
-               reference: str = "down") -> float:
-    """The rig computer's PD law, handout eq. (17), in V.
-
-    ``u = -(Kp1 theta1 + Kp2 phi + Kd1 theta1_dot + Kd2 theta2_dot)`` with ``phi`` the
-    pendulum angle from the reference, wrapped to (-pi, pi]: ``phi = wrap(theta2)`` for
-    ``"down"`` (hanging) and ``wrap(theta2 - pi)`` for ``"up"`` (upright), as in
-    labkit/rig/PROTOCOL.md section 8. (The formula is :func:`labkit.model.wrap_angle`'s.)
-
-    Parameters
-    ----------
-    gains : sequence of 4 float
-        ``(Kp1, Kp2, Kd1, Kd2)`` in V/rad, V/rad, V s/rad, V s/rad.
-    theta1, theta2 : float
-        Measured angles, rad (theta2 = 0 hanging, handout eq. (3)).
-    theta1_dot, theta2_dot : float
-        Velocity estimates, rad/s.
-    reference : {"down", "up"}
-        Zero of theta2 in the law.
-
-    Returns
-    -------
-    float
-        The requested output, V (before the clamp).
-    """
-    kp1, kp2, kd1, kd2 = gains
-    ref = math.pi if reference == "up" else 0.0
-    phi = math.pi - (math.pi - (theta2 - ref)) % _TWO_PI
-    return -(kp1 * theta1 + kp2 * phi + kd1 * theta1_dot + kd2 * theta2_dot)
-
-
-def saturate(u: float, limit: float) -> float:
-    """``u`` clipped to ``[-limit, limit]`` (V)."""
-    return min(max(u, -limit), limit)
-
-
-class _DigitalLoop:
-    """The rig computer's loop on the model's state: PD law (eq. (17)) or a replayed input.
-
-    Called once per sample (``simulate_plant``'s controller protocol). It keeps the velocity
-    filter and the delay line and records the rates it used in ``rates``.
-    """
-
-    def __init__(self, *, steps, rate, kind, gains, reference, u_rec, delay, wc, u_max, x0):
-        self.k = 0
-        self.kind = kind
-        self.kp = np.array([gains["Kp1"], gains["Kp2"], gains["Kd1"], gains["Kd2"]])
-        self.reference = reference
-        self.u_rec = u_rec
-        self.u_max = math.inf if u_max is None else float(u_max)
-        self.wc = wc
-        if wc is not None:  # Tustin discretization of wc s / (s + wc), as on the rig
-            self.coef = velocity_filter_coefficients(wc, rate)
-        self.prev = np.array(x0[:2], dtype=float)
-        self.vel = np.zeros(2) if wc is not None else None
-        self.rates = np.empty((steps + 1, 2))
-        # held at x0 before release (at rest, as on the rig): the line holds that output
-        first = self._command(np.asarray(x0, dtype=float), np.zeros(2))
-        self.line = [first] * int(delay)
-
-    def _command(self, x, rates):
-        if self.kind == "pd":
-            cmd = rig_pd_law(self.kp, x[0], x[1], rates[0], rates[1], self.reference)
-        elif self.kind == "recorded":
-            cmd = float(self.u_rec[min(self.k, self.u_rec.size - 1)])
-        else:
-            cmd = 0.0
-        return saturate(cmd, self.u_max)
-
-    def __call__(self, t, x):
-        if self.wc is not None:
-            self.vel = velocity_filter_step(self.coef, self.vel, x[:2], self.prev)
-            self.prev = x[:2].copy()
-            rates = self.vel
-        else:
-            rates = x[2:]
-        self.rates[self.k] = rates
-        cmd = self._command(x, rates)
-        self.k += 1
-        if self.line:
-            self.line.append(cmd)
-            return self.line.pop(0)
-        return cmd
+# The modelled computer of predict_recording is the rig computer's one implementation,
+# labkit.rig.computer (also run by the simulated rig and the firmware emulator); its
+# arithmetic is re-exported here under the names it had.
 
 
 def _held_input(t_rec: np.ndarray, u_rec: np.ndarray, rate: float, steps: int) -> np.ndarray:
@@ -524,10 +384,10 @@ def predict_recording(
     t_rec = rec.t
     span = float(t_rec[-1] - t_rec[0])
     steps = max(1, math.ceil(span * rate - 1e-6))
-    loop = _DigitalLoop(steps=steps, rate=rate, kind=kind, gains=setup.gains,
-                        reference=setup.theta2_reference,
-                        u_rec=_held_input(t_rec, rec.u, rate, steps), delay=delay,
-                        wc=velocity_filter, u_max=u_max, x0=x0)
+    loop, rates = computer.digital_loop(
+        steps=steps, rate=rate, kind=kind, gains=setup.gains,
+        reference=setup.theta2_reference, u_rec=_held_input(t_rec, rec.u, rate, steps),
+        delay=delay, wc=velocity_filter, u_max=u_max, x0=x0)
     if model == "linear":
         A, B = configured_linear_model(p, pendulum=setup.pendulum, m0=setup.m0, r0=r0,
                                        arm_held=held)
@@ -537,7 +397,7 @@ def predict_recording(
         X = df[list(STATE_NAMES)].to_numpy(copy=True)
         U = df["u"].to_numpy(copy=True)
     if velocity_filter is not None:
-        X[:, 2:] = loop.rates
+        X[:, 2:] = rates
     X[:, 1] += theta2_zero
     t_grid = t_rec[0] + np.arange(steps + 1) / rate
     uniform = t_grid.size >= t_rec.size and np.allclose(

@@ -96,7 +96,9 @@ def test_explorer_as_a_student_uses_it(chromium, lab, viewport, tmp_path):
         hidden = [x["label"] for x in s["sliders"] if not x["readoutShown"]]
         assert hidden == [], f"slider values hidden or cut off at {viewport}: {hidden}"
         # pole mode: the greyed gain sliders show what the readout says to type into the rig
-        line = next(t["text"] for t in s["texts"] if "rig gains" in t["text"])
+        cell = s["sliders"][0]["cell"]
+        line = next(t["text"] for t in s["texts"]
+                    if t["cell"] == cell and "rig gains" in t["text"])
         typed = {m[1]: float(m[2]) for m in re.finditer(r"(K[pd]\d) = ([+-]?\d+\.\d+)", line)}
         shown = {x["label"].split()[0]: float(x["readout"].replace("\u2212", "-"))
                  for x in s["sliders"] if x["label"].startswith("K")}

@@ -2,7 +2,8 @@
 
 The one loop is checked against what the handout and PROTOCOL.md section 8 say it does, and
 against the three places that used to carry their own copy: the simulated rig, the firmware
-emulator and the modelled computer of model verification (``simulate._DigitalLoop``).
+emulator and the modelled computer of model verification (``verify.predict_recording``,
+whose numbers tests/test_verification.py and notebook 02's stored outputs pin).
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ import math
 import numpy as np
 import pytest
 
-from labkit import example_params
 from labkit.rig import computer as C
 from labkit.rig import open_rig, spec
 from labkit.rig import protocol as P
@@ -72,44 +72,6 @@ def test_delay_line_clamp_and_the_output_is_the_law_or_u_open_never_their_sum():
     no_delay = C.step(coef, C.settled((0.0, 0.0), 0.0, 0), (0.0, 0.0), gains=None,
                       refs=refs, u_open=-12.0, clamp=10.0)
     assert no_delay.applied == -10.0
-
-
-@pytest.mark.parametrize(("kind", "wc", "delay", "u_max", "reference"), [
-    ("pd", 50.0, 1, 10.0, "up"),
-    ("pd", None, 0, None, "up"),
-    ("pd", 30.0, 3, 0.5, "down"),
-    ("recorded", 50.0, 1, 2.0, "down"),
-    ("zero", None, 2, None, "down"),
-])
-def test_digital_loop_reproduces_the_verification_loop_exactly(kind, wc, delay, u_max,
-                                                                reference):
-    simulate = pytest.importorskip("labkit.simulate")
-    if not hasattr(simulate, "_DigitalLoop"):
-        pytest.skip("simulate._DigitalLoop has been replaced by computer.digital_loop")
-    from labkit.model import linearize
-
-    p = example_params()
-    A, B = linearize(p, "up", input="voltage")
-    steps, rate = 400, 500.0
-    x0 = np.array([0.05, math.pi + 0.1, 0.0, 0.0])
-    gains = {"Kp1": -1.2, "Kp2": 25.0, "Kd1": -0.9, "Kd2": 2.1}
-    u_rec = np.sin(np.arange(steps + 1) / 30.0) * 3.0
-    args = dict(steps=steps, rate=rate, kind=kind, gains=gains, reference=reference,
-                u_rec=u_rec, delay=delay, wc=wc, u_max=u_max, x0=x0)
-    old = simulate._DigitalLoop(**args)
-    new, rates = C.digital_loop(**args)
-    x_old = x0.copy()
-    x_new = x0.copy()
-    Ad = np.eye(4) + A / rate
-    Bd = B[:, 0] / rate
-    for k in range(steps + 1):
-        u_old = old(k / rate, x_old.copy())
-        u_new = new(k / rate, x_new.copy())
-        assert u_new == u_old, f"sample {k}"
-        dev = np.array([0.0, math.pi, 0.0, 0.0])
-        x_old = dev + Ad @ (x_old - dev) + Bd * u_old
-        x_new = dev + Ad @ (x_new - dev) + Bd * u_new
-    np.testing.assert_array_equal(rates, old.rates)
 
 
 def test_simulated_rig_and_firmware_run_the_one_loop_tick_for_tick():
