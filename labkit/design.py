@@ -73,6 +73,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
+from .rig import spec as _spec
 from .simulate import LinearFeedback
 from .systems import System
 from .systems.single import SINGLE
@@ -964,24 +965,17 @@ def state_feedback(
 # --------------------------------------------------------------------------------------------
 # 6. the rig's limits
 
-def _rig_default(option: str) -> float:
-    # the one read of the rig's numbers (today the simulated rig's option defaults, where
-    # they are written once); labkit.closedloop and labkit.widgets take them from here
-    from .rig.sim import SIM_OPTIONS
-
-    return SIM_OPTIONS[option][1]
-
-
-#: The rig's amplifier saturation, V (the simulated rig's ``u_max`` default, from the QUBE-Servo
-#: 2's +-10 V recommended input, docs/sources.md; the handout's "saturation" limit).
-RIG_U_MAX = float(_rig_default("u_max"))
-#: The rig's control loop and sample rate, Hz (the simulated rig's ``rate`` default).
-RIG_RATE = float(_rig_default("rate"))
+#: The rig's amplifier saturation, V (``labkit.rig.spec.AMPLIFIER_LIMIT``: the QUBE-Servo 2's
+#: +-10 V recommended input, docs/sources.md; the handout's "saturation" limit). A serial rig
+#: clamps lower by default (``labkit.rig.active_clamp()``, the lab's configuration).
+RIG_U_MAX = float(_spec.AMPLIFIER_LIMIT)
+#: The rig's control loop and sample rate, Hz (``labkit.rig.spec.LOOP_RATE``).
+RIG_RATE = float(_spec.LOOP_RATE)
 #: Bandwidth the rig's loop can follow, rad/s: the cut-off of its filtered-derivative velocity
-#: estimate ``wc s / (s + wc)`` (the simulated rig's ``velocity_filter`` default, Quanser's
-#: 50 rad/s). Closed-loop poles beyond it ask for rates the controller cannot measure (the
-#: handout's "bandwidth limitation", section 2.3); the 500 Hz sampling (3142 rad/s) is far above.
-RIG_BANDWIDTH = float(_rig_default("velocity_filter"))
+#: estimate ``wc s / (s + wc)`` (``labkit.rig.spec.VELOCITY_CUTOFF``, Quanser's 50 rad/s).
+#: Closed-loop poles beyond it ask for rates the controller cannot measure (the handout's
+#: "bandwidth limitation", section 2.3); the 500 Hz sampling (3142 rad/s) is far above.
+RIG_BANDWIDTH = float(_spec.VELOCITY_CUTOFF)
 
 
 # ------------------------------------------------------- names that moved to labkit.closedloop
