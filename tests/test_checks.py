@@ -342,3 +342,18 @@ def test_voltage_limited_poles_says_which_way_to_move(class_rig):
         fails(checks.voltage_limited_poles, wrong, p, match=message)
     fails(lambda q: checks.voltage_limited_poles(q, p, tilt=0.2),
           design.poles_from_specs([0.7, 0.1], [6.0, 12.0]), match="too lightly damped")
+
+
+def test_answered_is_true_only_for_a_right_answer():
+    from labkit.checks import answered
+
+    def check(x):
+        if x is ...:
+            return checks.CheckResult("ex", "unanswered", "not answered yet")
+        if x != 1:
+            raise checks.AnswerError("wrong")
+        return checks.CheckResult("ex", "correct", "right")
+
+    assert answered(check, 1) is True
+    assert answered(check, ...) is False  # unanswered
+    assert answered(check, 2) is False  # wrong: no AnswerError escapes

@@ -26,7 +26,7 @@ shared validators of :mod:`labkit.validate`. Every check is importable from here
 (``from labkit import checks; checks.matched_gain(...)``).
 """
 
-from ._core import AnswerError, CheckResult
+from ._core import AnswerError, CheckResult, answered
 from .design import matched_gain, voltage_limited_poles
 from .identification import closed_form_identification, friction_model, least_sensitive_m1
 from .prelab import arm_identification, down_linearization, pendulum_damping
@@ -35,6 +35,7 @@ from .verification import largest_discrepancy, linear_validity_limit, prediction
 __all__ = [
     "AnswerError",
     "CheckResult",
+    "answered",
     # notebook 00 (prelab)
     "down_linearization",
     "arm_identification",

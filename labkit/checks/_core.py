@@ -24,7 +24,7 @@ from sympy.logic.boolalg import Boolean
 from .. import derivation, validate
 from ..params import PendulumParams
 
-__all__ = ["AnswerError", "CheckResult"]
+__all__ = ["AnswerError", "CheckResult", "answered"]
 
 _UNANSWERED = (None, Ellipsis)
 # Other spellings students use for the same symbol.
@@ -57,6 +57,19 @@ class CheckResult:
     def __repr__(self) -> str:
         mark = "[ok]" if self.status == "correct" else "[todo]"
         return f"{mark} {self.exercise}: {self.message}"
+
+
+def answered(check, *args, **kwargs) -> bool:
+    """Whether ``check(*args, **kwargs)`` says the exercise is solved: True for a correct
+    answer, False for an unanswered or a wrong one (never raises an :class:`AnswerError`).
+
+    For a notebook cell after an exercise that would print the exercise's answer: it prints
+    it only once the student has found it (``if checks.answered(checks.friction_model, ...)``),
+    so *Run All* on the student notebook does not give the answer away."""
+    try:
+        return bool(check(*args, **kwargs))
+    except AnswerError:
+        return False
 
 
 def _unanswered(value) -> bool:
