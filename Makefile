@@ -37,8 +37,9 @@ lab: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check --no-cache labkit tests benchmarks solutions notebooks
 	@# one run: unit tests, solutions/ (stored outputs compared, tests/nbval_sanitize.cfg) and
-	@# notebooks/ (run end to end), configured in conftest.py and pyproject.toml
-	$(PY) -m pytest -p no:cacheprovider --nbval
+	@# notebooks/ (run end to end), configured in conftest.py and pyproject.toml; one worker
+	@# per core, each test file (each notebook) whole on one worker
+	$(PY) -m pytest -p no:cacheprovider --nbval -n auto --dist loadfile
 
 bench: $(STAMP)
 	$(PY) -m benchmarks

@@ -13,7 +13,6 @@ The rig's voltage limit that designs are judged against comes from the rig itsel
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 from urllib.parse import parse_qsl, urlsplit
 
@@ -98,9 +97,6 @@ def voltage_limit(rig: Any) -> float:
     ValueError
         A URL of another scheme (open the rig and pass it instead) or a bad option value.
     """
-    limits = getattr(rig, "limits", None)
-    if isinstance(limits, Mapping) and "voltage_clamp" in limits:
-        return float(limits["voltage_clamp"])
     if isinstance(rig, str):
         parts = urlsplit(rig)
         if parts.scheme.lower() != "sim":
@@ -109,10 +105,9 @@ def voltage_limit(rig: Any) -> float:
         from .rig.sim import parse_options
 
         return float(parse_options(dict(parse_qsl(parts.query)))["u_max"])
-    name = getattr(rig, "name", "")
-    if isinstance(name, str) and name.startswith("sim:"):
-        from .rig.sim import SIM_OPTIONS
+    from .rig import Rig, active_clamp
 
-        return float(getattr(rig, "_u_max", SIM_OPTIONS["u_max"][1]))
+    if isinstance(rig, Rig):  # the serial rig's clamp in force, the simulated rig's saturation
+        return active_clamp(rig)
     raise ValueError(f"cannot tell the voltage limit of {rig!r}: neither a sim:// URL nor a rig "
                      "with limits['voltage_clamp']")
