@@ -105,9 +105,10 @@ def voltage_limit(rig: Any) -> float:
         from .rig.sim import parse_options
 
         return float(parse_options(dict(parse_qsl(parts.query)))["u_max"])
-    from .rig import Rig, active_clamp
+    from .rig import active_clamp
 
-    if isinstance(rig, Rig):  # the serial rig's clamp in force, the simulated rig's saturation
+    try:  # the serial rig's clamp in force, the simulated rig's saturation
         return active_clamp(rig)
-    raise ValueError(f"cannot tell the voltage limit of {rig!r}: neither a sim:// URL nor a rig "
-                     "with limits['voltage_clamp']")
+    except TypeError:
+        raise ValueError(f"cannot tell the voltage limit of {rig!r}: neither a sim:// URL nor "
+                         "a rig with limits['voltage_clamp']") from None
