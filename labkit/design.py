@@ -73,6 +73,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
+from . import validate
 from .simulate import LinearFeedback
 from .systems import System
 from .systems.single import SINGLE
@@ -100,6 +101,7 @@ __all__ = [
     "RIG_U_MAX",
     "RIG_RATE",
     "RIG_BANDWIDTH",
+    "RIG_GAIN_MIN_TILT",
 ]
 
 #: Default relative tolerance of :func:`verify_placement` (see the module docstring).
@@ -780,12 +782,7 @@ def lqr(A, B, Q, R) -> LqrResult:
 
 
 def _km(Km) -> float:
-    if isinstance(Km, bool) or not isinstance(Km, int | float | np.floating | np.integer):
-        raise ValueError(f"Km (computer output to torque, N m/V) must be a number, got {Km!r}")
-    Km = float(Km)
-    if not (math.isfinite(Km) and Km > 0):
-        raise ValueError(f"Km (computer output to torque) must be finite and > 0 N m/V, got {Km}")
-    return Km
+    return validate.positive(Km, "Km (computer output to torque, N m/V)", unit="N m/V")
 
 
 def _gain_units(system: System) -> dict[str, str]:
@@ -797,7 +794,46 @@ def _gain_units(system: System) -> dict[str, str]:
                                                 strict=True)}
 
 
-def rig_gains(K, Km, *, system: System = SINGLE) -> dict[str, float]:
+#: The smallest tilt (rad) at which an angle gain of :func:`rig_gains` may reach the amplifier's
+#: limit :data:`RIG_U_MAX`: 0.5 degree. A rig gain that saturates the motor within half a degree
+#: (``|Kp| > RIG_U_MAX / 0.5 deg``, about 1150 V/rad at 10 V) balances nothing; it is the
+#: signature of a unit slip (a gain already in V/rad divided by ``Km`` a second time).
+RIG_GAIN_MIN_TILT = math.radians(0.5)
+
+
+def _check_gain_units(gains: dict[str, float], K: np.ndarray, Km: float,
+                      system: System) -> None:
+    """Refuse angle gains that saturate the amplifier within :data:`RIG_GAIN_MIN_TILT`."""
+    limit = RIG_U_MAX / RIG_GAIN_MIN_TILT
+    angles = [i for i, u in enumerate(system.state_units) if u == "rad"]
+    worst = max(angles, key=lambda i: abs(K[i]), default=None)
+    if worst is None:
+        return
+    name = system.gain_names[worst]
+    value = gains[name]
+    if abs(value) <= limit:
+        return
+    as_volts = all(abs(K[i]) <= limit for i in angles)
+    cause = (
+        f"K looks designed for voltage input already (in V/rad: {name} = {K[worst]:.4g} V/rad "
+        f"is a plausible rig gain), and rig_gains divides it by Km = {Km:g} N m/V a second "
+        "time; type a voltage-input K (from linearize(p, input='voltage')) into the rig as it "
+        "is, or design with the torque-input B"
+        if as_volts else
+        "either K is not a torque-input gain (N m/rad, designed with the handout's B) or its "
+        "poles are far too fast for the rig"
+    )
+    raise ValueError(
+        f"rig gain {name} = {value:.4g} V/rad would drive the amplifier to its "
+        f"{RIG_U_MAX:g} V limit at a tilt of {RIG_U_MAX / abs(value):.2g} rad "
+        f"({math.degrees(RIG_U_MAX / abs(value)):.2g} deg), below the "
+        f"{math.degrees(RIG_GAIN_MIN_TILT):g} deg any balancing gain allows "
+        f"(|{name}| <= {limit:.4g} V/rad): {cause}. If the gain is meant, pass "
+        "check_units=False"
+    )
+
+
+def rig_gains(K, Km, *, system: System = SINGLE, check_units: bool = True) -> dict[str, float]:
     """Rig gains ``{Kp1, Kp2, Kd1, Kd2}`` from a torque-input gain, handout eq. (27) inverted.
 
     The rig applies ``tau = -Km (Kp1 theta1 + Kp2 theta2 + Kd1 theta1_dot + Kd2 theta2_dot)``
@@ -822,16 +858,37 @@ def rig_gains(K, Km, *, system: System = SINGLE) -> dict[str, float]:
         Gain from computer output to torque, N m/V (``PendulumParams.Km``).
     system : labkit.systems.System, optional
         Whose gains (default the single pendulum: ``n = 4``).
+    check_units : bool, optional
+        Refuse (default) an angle gain that would reach :data:`RIG_U_MAX` within
+        :data:`RIG_GAIN_MIN_TILT` (0.5 degree) of tilt: a unit slip, typically a K designed
+        for voltage input (already V/rad) divided by ``Km`` again.
 
     Returns
     -------
     dict
         ``{"Kp1", "Kp2"}`` in V/rad and ``{"Kd1", "Kd2"}`` in V s/rad, as floats (the
         system's ``gain_names``).
+
+    Raises
+    ------
+    ValueError
+        A bad ``K`` (shape, non-finite) or ``Km``; with ``check_units``, an angle gain beyond
+        ``RIG_U_MAX / RIG_GAIN_MIN_TILT`` V/rad, with the likely cause.
     """
     Km = _km(Km)
     K = _gain(K, system.n_states)[0]
-    return {name: float(k / Km) for name, k in zip(system.gain_names, K, strict=True)}
+    if not isinstance(check_units, bool):
+        raise validate.InputError(f"check_units must be True or False, got "
+                                  f"{validate.describe(check_units)}")
+    with np.errstate(over="ignore"):
+        gains = {name: float(k / Km) for name, k in zip(system.gain_names, K, strict=True)}
+    bad = [name for name, v in gains.items() if not math.isfinite(v)]
+    if bad:
+        raise ValueError(f"rig gain {bad[0]} = K / Km overflows (K = {K}, Km = {Km:g} N m/V): "
+                         "the gain is far beyond anything a rig can use")
+    if check_units:
+        _check_gain_units(gains, K, Km, system)
+    return gains
 
 
 def gain_vector(gains, Km, *, system: System = SINGLE) -> np.ndarray:
@@ -869,13 +926,12 @@ def gain_vector(gains, Km, *, system: System = SINGLE) -> np.ndarray:
         )
     values = []
     for name in names:
-        v = gains[name]
-        if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
-            raise ValueError(f"gain {name} must be a number in {units[name]}, got {v!r}")
-        if not math.isfinite(v):
-            raise ValueError(f"gain {name} must be finite, got {v!r} {units[name]}")
-        values.append(float(v))
-    return Km * np.array([values])
+        values.append(validate.real(gains[name], f"gain {name}", unit=units[name]))
+    with np.errstate(over="ignore"):
+        out = Km * np.array([values])
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"K_tau = Km * gains overflows for gains {values}, Km = {Km:g} N m/V")
+    return out
 
 
 # --------------------------------------------------------------------------------------------
