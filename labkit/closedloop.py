@@ -40,6 +40,7 @@ from .design import (
     natural_frequencies,
     state_feedback,
 )
+from . import validate
 from .simulate import BatchResult, LinearFeedback, simulate, simulate_batch
 from .systems import System
 from .systems.single import SINGLE
@@ -59,7 +60,20 @@ __all__ = [
     "evaluate",
     "region_of_attraction",
     "robustness",
+    "MAX_T_FINAL",
+    "MAX_RUNS",
+    "MIN_TILT_RESOLUTION",
 ]
+
+#: Longest run of :func:`evaluate`, :func:`region_of_attraction` and :func:`robustness`, s:
+#: a balancing run settles in seconds; ten minutes is beyond any use (and bounds memory).
+MAX_T_FINAL = 600.0
+#: Most nonlinear runs one call of :func:`evaluate` or :func:`region_of_attraction` makes
+#: (grid points; the tilt scan of a map is bounded by :data:`MIN_TILT_RESOLUTION`).
+MAX_RUNS = 100_000
+#: Finest step of the tilt scan of :func:`region_of_attraction`, rad (about 0.006 deg:
+#: 15708 runs up to the horizontal).
+MIN_TILT_RESOLUTION = 1e-4
 
 #: A run counts as recovered (balanced again) when no wrapped angle (the pendulum) ever passed
 #: the horizontal (its deviation ``|phi| < pi/2`` at every stored sample) and at the end every
@@ -110,21 +124,19 @@ def _feedback(p, K, input, system: System, about: str) -> LinearFeedback:
     return state_feedback(K, input=input, Km=Km, about=about, system=system)
 
 
-def _positive(name: str, value, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ValueError(f"{name} must be a number in {unit}, got {value!r}")
-    value = float(value)
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be finite and > 0 {unit}, got {value!r}")
-    return value
+def _positive(name: str, value, unit: str, high: float | None = None) -> float:
+    return validate.positive(value, name, unit=unit, high=high)
 
 
 def _tilts(tilts) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(tilts, dtype=float))
-    if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
+    arr = np.atleast_1d(validate.real_array(tilts, "tilts", unit="rad"))
+    if arr.ndim != 1 or arr.size == 0:
         raise ValueError(
             f"tilts must be a non-empty 1-D sequence of finite angles (rad), got {tilts!r}"
         )
+    if arr.size > MAX_RUNS:
+        raise ValueError(f"tilts has {arr.size} values, more than the {MAX_RUNS} runs one "
+                         "evaluation may make: give fewer tilts")
     if np.any(arr == 0) or np.any(np.abs(arr) >= math.pi / 2):
         raise ValueError(
             "each initial tilt phi0 from the equilibrium (theta2 - pi for the single pendulum) "
@@ -513,8 +525,9 @@ def evaluate(
     u_max = _positive("u_max", u_max, "V")
     bandwidth = _positive("bandwidth", bandwidth, "rad/s")
     rate = _positive("rate", rate, "Hz")
-    if not (isinstance(settle, float | int) and 0 < settle < 1):
-        raise ValueError(f"settle must be a fraction in (0, 1), got {settle!r}")
+    settle = validate.real(settle, "settle", low=0.0, high=1.0, low_open=True, high_open=True,
+                           hint=" (a fraction of each signal's largest excursion)")
+    t_final = _positive("t_final", t_final, "s", high=MAX_T_FINAL)
     A, B = system.linearize(p, about, input="voltage")
     poles = closed_loop_poles(A, B, fb.K)
     x0s = _initial_states(system, about, {system.tilt: tilts})
@@ -622,8 +635,8 @@ class RegionOfAttraction:
 
 
 def _grid(name: str, values, unit: str) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(values, dtype=float))
-    if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
+    arr = np.atleast_1d(validate.real_array(values, name, unit=unit))
+    if arr.ndim != 1 or arr.size == 0:
         raise ValueError(
             f"{name} must be a non-empty 1-D sequence of finite values ({unit}), got {values!r}"
         )
@@ -690,7 +703,10 @@ def region_of_attraction(
     fb = _feedback(p, K, input, system, about)
     u_max = _positive("u_max", u_max, "V")
     rate = _positive("rate", rate, "Hz")
-    res_tilt = _positive("tilt_resolution", tilt_resolution, "rad")
+    res_tilt = validate.real(tilt_resolution, "tilt_resolution", unit="rad",
+                             low=MIN_TILT_RESOLUTION, high=math.pi / 4,
+                             hint=" (the step of the tilt scan for max_tilt)")
+    t_final = _positive("t_final", t_final, "s", high=MAX_T_FINAL)
     if phi is None:
         phi = np.linspace(-math.pi / 2, math.pi / 2, 41)
     if phi_dot is None:
@@ -703,6 +719,13 @@ def region_of_attraction(
     if system.arm is None and np.any(theta1 != 0.0):
         raise ValueError(f"the {system.name} has no arm (system.arm is None): theta1 must be "
                          f"(0,), got {theta1}")
+    runs = theta1.size * phi_dot.size * phi.size
+    if runs > MAX_RUNS:
+        raise ValueError(
+            f"the grid theta1 x phi_dot x phi has {theta1.size} x {phi_dot.size} x {phi.size} "
+            f"= {runs} initial states, more than the {MAX_RUNS} runs one map may make: use "
+            "coarser grids"
+        )
     T1, PD, PH = np.meshgrid(theta1, phi_dot, phi, indexing="ij")
     tilt = system.tilt
     grid = {tilt: PH.ravel(), system.rate_index(tilt): PD.ravel()}
@@ -917,12 +940,16 @@ def robustness(
     """
     system, about = _system_about(system, about)
     fb = _feedback(p, K, input, system, about)
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise ValueError(f"n (number of draws) must be an int >= 1, got {n!r}")
+    n = validate.count(n, "n (number of draws)", low=1, high=MAX_RUNS)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed must be an int, got {seed!r}")
+        raise ValueError(f"seed must be an int, got {validate.describe(seed)}")
+    seed = validate.count(seed, "seed", low=0)
     if tilt is not None:
         tilt = float(_tilts([tilt])[0])
+        # checked here: a bad run length must not pass for "not recovered" below
+        t_final = _positive("t_final", t_final, "s", high=MAX_T_FINAL)
+        rate = _positive("rate", rate, "Hz")
+        u_max = _positive("u_max", u_max, "V")
     names, mean, cov = _uncertainty(p, uncertainty)
     rng = np.random.default_rng(seed)
     draws = rng.multivariate_normal(mean, cov, size=int(n), method="eigh")

@@ -1045,7 +1045,7 @@ RIG_BANDWIDTH = float(_rig_default("velocity_filter"))
 _MOVED = (
     "RECOVERY_TOL", "LIGHT_DAMPING", "ARM_SWING", "Evaluation", "RegionOfAttraction",
     "Robustness", "closed_loop_metrics", "saturation_cause", "evaluate",
-    "region_of_attraction", "robustness",
+    "region_of_attraction", "robustness", "MAX_T_FINAL", "MAX_RUNS", "MIN_TILT_RESOLUTION",
 )
 
 
