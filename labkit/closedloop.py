@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
+from . import validate
 from .design import (
     RIG_BANDWIDTH,
     RIG_RATE,
@@ -40,7 +41,6 @@ from .design import (
     natural_frequencies,
     state_feedback,
 )
-from . import validate
 from .simulate import BatchResult, LinearFeedback, simulate, simulate_batch
 from .systems import System
 from .systems.single import SINGLE

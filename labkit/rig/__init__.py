@@ -27,15 +27,16 @@ eq. (17): ``u = -(Kp1 th1 + Kp2 th2 + Kd1 th1d + Kd2 th2d)``, torque ``tau = Km 
 from __future__ import annotations
 
 import abc
+import inspect
 import math
 import os
 import threading
 from collections.abc import Callable
-from numbers import Real
 from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qsl, urlsplit
 
+from .. import validate
 from ..data import GAIN_NAMES, META_UNITS, Recording, make_meta
 
 __all__ = [
@@ -52,6 +53,7 @@ __all__ = [
     "ApprovalError",
     "real_rig_verdict",
     "lab_config",
+    "MAX_CAPTURE",
 ]
 
 _GAINS = GAIN_NAMES
@@ -62,10 +64,54 @@ class RigError(RuntimeError):
     """The rig cannot do what was asked in its present state (closed, controller on, ...)."""
 
 
+#: Longest capture, s: one hour (an experiment of the handout lasts seconds to minutes; a
+#: longer one would fill the memory: 500 Hz x 6 columns x 8 bytes is 86 MB an hour).
+MAX_CAPTURE = 3600.0
+
+
 def _real(value: Any, what: str, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
-        raise ValueError(f"{what} must be a finite number in {unit}, got {value!r}")
-    return float(value)
+    return validate.real(value, what, unit=unit)
+
+
+class _VoltageFunction:
+    """A student's ``u(t)`` for :meth:`Rig.set_voltage`, each value checked as volts.
+
+    Calling it returns ``u(t)`` as a float; a value that is not one real, finite number (text,
+    an array, None, NaN) raises a ``ValueError`` that names the time and what came back.
+    ``__wrapped__`` is the student's function.
+    """
+
+    def __init__(self, fn: Callable[[float], float]) -> None:
+        self.__wrapped__ = fn
+
+    def __call__(self, t: float) -> float:
+        value = self.__wrapped__(t)
+        if type(value) is float and math.isfinite(value):
+            return value
+        return validate.real(value, f"the voltage u(t) of set_voltage(u) at t = {t:.6g} s",
+                             unit="V")
+
+
+def _voltage_function(u: Callable[..., Any]) -> _VoltageFunction:
+    """``u`` checked once at t = 0 s: callable with one argument, returning one real number."""
+    if isinstance(u, _VoltageFunction):
+        return u
+    try:
+        signature = inspect.signature(u)
+    except (TypeError, ValueError):  # a builtin without a signature: the call below decides
+        signature = None
+    if signature is not None:
+        try:
+            signature.bind(0.0)
+        except TypeError:
+            raise validate.InputError(
+                f"set_voltage(u): u must be a function of one argument, the time t in s, "
+                f"returning volts (def u(t): ...), got {getattr(u, '__name__', u)!r} with the "
+                f"arguments {signature}"
+            ) from None
+    checked = _VoltageFunction(u)
+    checked(0.0)  # a function that returns text, an array or None is refused now
+    return checked
 
 
 class Rig(abc.ABC):
@@ -146,7 +192,8 @@ class Rig(abc.ABC):
     @property
     def voltage(self) -> float | Callable[[float], float]:
         """The open-loop output (V, or a function of time) used while the controller is off."""
-        return self._voltage_source
+        u = self._voltage_source
+        return u.__wrapped__ if isinstance(u, _VoltageFunction) else u
 
     @property
     def config(self) -> dict[str, Any]:
@@ -228,18 +275,22 @@ class Rig(abc.ABC):
         u : float or callable
             Volts, or a function ``u(t)`` of the time since the start of each capture (s)
             returning volts (a step, a square wave, ...). The amplifier saturates at its
-            limit (+-10 V by default); recordings show the applied, saturated value.
+            limit (+-10 V by default); recordings show the applied, saturated value. A
+            function is called once here, at t = 0 s, to check it.
 
         Raises
         ------
+        ValueError
+            ``u`` is not a finite number of volts; a function that does not take one argument
+            (t) or returns anything but one real number (text, an array, None, NaN), now or
+            during a capture (the message names the time).
         RigError
             A nonzero voltage (or a function) while the PD controller is on (call
             :meth:`controller_off`): the rig outputs the PD law or this voltage, never their
             sum.
         """
         self._check_open()
-        if not callable(u):
-            u = _real(u, "voltage u", "V")
+        u = _voltage_function(u) if callable(u) else _real(u, "voltage u", "V")
         if self._on and (callable(u) or u != 0.0):
             raise RigError(
                 "the PD controller is on, so the output is the PD law's; call controller_off() "
@@ -304,7 +355,8 @@ class Rig(abc.ABC):
         return "free_swing" if cfg["arm_held"] else "free_response"
 
     def _steps(self, duration: Any) -> int:
-        duration = _real(duration, "duration", "s")
+        duration = validate.real(duration, "duration", unit="s", high=MAX_CAPTURE,
+                                 hint=" (a capture of at most one hour; record several)")
         steps = round(duration * self._rate)
         if duration <= 0 or steps < 1 or abs(steps - duration * self._rate) > 1e-6 * steps:
             raise ValueError(
@@ -338,7 +390,8 @@ class Rig(abc.ABC):
         Parameters
         ----------
         duration : float
-            Seconds; a whole number of samples at :attr:`rate`.
+            Seconds; a whole number of samples at :attr:`rate`, at most :data:`MAX_CAPTURE`
+            (one hour).
         start : float or sequence, optional
             Start from a displaced position: ``theta1``, ``(theta1, theta2)`` or a full state
             ``[theta1, theta2, theta1_dot, theta2_dot]`` (rad, rad/s, theta2 from hanging).
