@@ -50,6 +50,7 @@ import numba
 import numpy as np
 import pandas as pd
 
+from . import validate
 from .model import STATE_NAMES, wrap_angle
 
 if TYPE_CHECKING:
@@ -68,6 +69,9 @@ __all__ = [
     "simulate",
     "simulate_batch",
     "wrap_angle_nb",
+    "MAX_SUBSTEPS",
+    "MAX_STORED_VALUES",
+    "MAX_RK4_STEPS",
 ]
 
 #: Default number of RK4 sub-steps per controller sample. At 500 Hz (h = 0.67 ms) the large
@@ -79,6 +83,16 @@ DEFAULT_SUBSTEPS = 3
 #: Columns of the DataFrame :func:`simulate` returns for the single pendulum (SI units, ``u``
 #: in V); ``STATE_NAMES`` is :data:`labkit.model.STATE_NAMES`.
 COLUMNS: tuple[str, ...] = ("t", *STATE_NAMES, "u")
+
+#: Most RK4 sub-steps per controller sample (``substeps``).
+MAX_SUBSTEPS = 1000
+#: Most numbers one call of :func:`simulate_plant`, :func:`simulate` or :func:`simulate_batch`
+#: stores: runs x stored samples x (states + input), 50 million (400 MB of float64; a 5 s run
+#: at 500 Hz stores 15 thousand). ``t_final = 1e7`` s at 500 Hz would need 240 GB.
+MAX_STORED_VALUES = 50_000_000
+#: Most RK4 steps (runs x samples x ``substeps``) one call may take: 2e9, several minutes of
+#: compiled integration on one core (a default region-of-attraction map takes 1.2e7).
+MAX_RK4_STEPS = 2_000_000_000
 
 Controller = Callable[[float, np.ndarray], Any]
 
@@ -459,42 +473,59 @@ def _run_callable_batch(f, params, X0, u_max, h, n, steps, Xout, Uout, every):
 
 
 def _check_timing(t_final: float, rate: float, substeps: int) -> int:
-    for name, value, unit in (("t_final", t_final, "s"), ("rate", rate, "Hz")):
-        if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-            raise TypeError(f"{name} must be a number in {unit}, got {value!r}")
-        if not math.isfinite(value) or value <= 0:
-            raise ValueError(f"{name} must be finite and > 0 {unit}, got {float(value)!r}")
-    if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer) or substeps < 1:
-        raise ValueError(f"substeps must be an int >= 1 (RK4 steps per sample), got {substeps!r}")
-    steps = round(t_final * rate)
-    if steps < 1 or abs(steps - t_final * rate) > 1e-6 * max(1.0, steps):
+    t_final = validate.positive(t_final, "t_final", unit="s")
+    rate = validate.positive(rate, "rate", unit="Hz")
+    validate.count(substeps, "substeps", low=1, high=MAX_SUBSTEPS, what="RK4 steps per sample")
+    samples = t_final * rate
+    if samples > MAX_RK4_STEPS:
+        raise validate.InputError(
+            f"t_final = {t_final!r} s at rate = {rate!r} Hz is {samples:.3g} controller "
+            f"samples, more than the {MAX_RK4_STEPS:.3g} RK4 steps one simulation may take "
+            "(simulate.MAX_RK4_STEPS): shorten t_final (a balancing run settles in seconds)"
+        )
+    steps = round(samples)
+    if steps < 1 or abs(steps - samples) > 1e-6 * max(1.0, steps):
         raise ValueError(
-            f"t_final = {float(t_final)!r} s is not a whole number of controller samples at "
-            f"rate = {float(rate)!r} Hz (t_final * rate = {float(t_final * rate)!r}); use a "
-            f"multiple of 1/rate = {float(1 / rate)!r} s"
+            f"t_final = {t_final!r} s is not a whole number of controller samples at "
+            f"rate = {rate!r} Hz (t_final * rate = {samples!r}); use a "
+            f"multiple of 1/rate = {1 / rate!r} s"
         )
     return steps
+
+
+def _check_size(runs: int, stored: int, states: int, steps: int, substeps: int,
+                t_final: float, rate: float) -> None:
+    """Refuse a simulation beyond :data:`MAX_STORED_VALUES` or :data:`MAX_RK4_STEPS`."""
+    values = runs * stored * (states + 1)
+    work = runs * steps * int(substeps)
+    what = f"{runs} run{'s' if runs != 1 else ''} of t_final = {t_final!r} s at {rate!r} Hz"
+    if values > MAX_STORED_VALUES:
+        raise validate.InputError(
+            f"{what} would store {stored} samples x {states + 1} values each, {values:.3g} "
+            f"numbers ({values * 8 / 1e9:.3g} GB), more than the {MAX_STORED_VALUES:.3g} "
+            "allowed (simulate.MAX_STORED_VALUES): shorten t_final, simulate fewer runs, or "
+            "(simulate_batch) store fewer samples with every=... or every=None"
+        )
+    if work > MAX_RK4_STEPS:
+        raise validate.InputError(
+            f"{what} with substeps = {int(substeps)} take {work:.3g} RK4 steps, more than the "
+            f"{MAX_RK4_STEPS:.3g} one call may take (simulate.MAX_RK4_STEPS, several minutes): "
+            "shorten t_final or simulate fewer runs"
+        )
 
 
 def _check_u_max(u_max: float | None) -> float:
     if u_max is None:
         return math.inf
-    if isinstance(u_max, bool) or not isinstance(u_max, int | float | np.floating | np.integer):
-        raise TypeError(f"u_max must be None or a number in V, got {u_max!r}")
-    if not u_max > 0:  # also catches NaN
-        raise ValueError(f"u_max must be > 0 V (or None for no saturation), got {u_max!r}")
-    return float(u_max)
+    return validate.positive(u_max, "u_max", unit="V", hint=" (or None for no saturation)")
 
 
 def _check_x0(x0, n_states: int, batch: bool) -> np.ndarray:
-    x = np.array(x0, dtype=np.float64)
-    want = f"(n, {n_states})" if batch else f"({n_states},)"
-    if (batch and (x.ndim != 2 or x.shape[1] != n_states or x.shape[0] == 0)) or (
-        not batch and x.shape != (n_states,)
-    ):
-        raise ValueError(f"initial state must have shape {want}, got shape {x.shape}")
-    if not np.isfinite(x).all():
-        raise ValueError(f"initial state must be finite, got {x0!r}")
+    shape = (None, n_states) if batch else (n_states,)
+    x = validate.real_array(x0, "initial state", shape=shape, unit="rad, rad/s")
+    if batch and x.shape[0] == 0:
+        raise ValueError(f"initial state must have shape (n, {n_states}) with n >= 1 runs, "
+                         f"got shape {x.shape}")
     return np.ascontiguousarray(x)
 
 
@@ -685,10 +716,11 @@ def simulate_plant(
     TypeError
         A plant or controller of the wrong kind.
     """
-    x0a = np.asarray(x0, dtype=np.float64)
+    x0a = validate.real_array(x0, "initial state", unit="rad, rad/s", finite=False)
     plant, names = _plant_and_names(plant, state_names, x0a.size)
     x0a = _check_x0(x0, len(names), batch=False)
     steps = _check_timing(t_final, rate, substeps)
+    _check_size(1, steps + 1, len(names), steps, substeps, float(t_final), float(rate))
     t, X, U = _run(plant, x0a, steps, controller, float(rate), _check_u_max(u_max), int(substeps))
     data = {"t": t}
     for i, name in enumerate(names):
@@ -859,11 +891,9 @@ def simulate_batch(
     steps = _check_timing(t_final, rate, substeps)
     umax = _check_u_max(u_max)
     rate = float(rate)
-    if every is None:
-        every = steps
-    if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
-        raise ValueError(f"every must be an int >= 1 or None, got {every!r}")
-    every = int(every)
+    every = steps if every is None else validate.count(every, "every", low=1,
+                                                         what="samples per stored sample")
+    _check_size(X0.shape[0], steps // every + 2, s, steps, substeps, float(t_final), rate)
     stored = list(range(0, steps + 1, every))
     if stored[-1] != steps:
         stored.append(steps)

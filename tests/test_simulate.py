@@ -202,10 +202,10 @@ def test_default_substeps_is_documented_value():
     ("kwargs", "match"),
     [
         ({"t_final": 0.3333}, "whole number of controller samples"),
-        ({"t_final": -1.0}, "t_final must be finite and > 0"),
-        ({"rate": 0.0}, "rate must be finite and > 0"),
+        ({"t_final": -1.0}, "t_final must be > 0 s"),
+        ({"rate": 0.0}, "rate must be > 0 Hz"),
         ({"u_max": 0.0}, "u_max must be > 0"),
-        ({"substeps": 0}, "substeps must be an int >= 1"),
+        ({"substeps": 0}, r"substeps \(the number of RK4 steps per sample\) must be >= 1"),
         ({"x0": [0.0, 1.0]}, r"shape \(4,\)"),
         ({"x0": [0.0, np.nan, 0.0, 0.0]}, "must be finite"),
         ({"controller": lambda t, x: float("nan")}, r"u = nan V at t = 0 s"),
