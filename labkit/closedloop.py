@@ -41,7 +41,14 @@ from .design import (
     natural_frequencies,
     state_feedback,
 )
-from .simulate import BatchResult, LinearFeedback, simulate, simulate_batch
+from .simulate import (
+    DEFAULT_SUBSTEPS,
+    BatchResult,
+    LinearFeedback,
+    _check_timing,
+    simulate,
+    simulate_batch,
+)
 from .systems import System
 from .systems.single import SINGLE
 
@@ -950,6 +957,7 @@ def robustness(
         t_final = _positive("t_final", t_final, "s", high=MAX_T_FINAL)
         rate = _positive("rate", rate, "Hz")
         u_max = _positive("u_max", u_max, "V")
+        _check_timing(t_final, rate, DEFAULT_SUBSTEPS)  # a whole number of samples
     names, mean, cov = _uncertainty(p, uncertainty)
     rng = np.random.default_rng(seed)
     draws = rng.multivariate_normal(mean, cov, size=int(n), method="eigh")
