@@ -161,14 +161,11 @@ class LqrResult(NamedTuple):
 
 
 def _matrix(name: str, value, *, what: str) -> np.ndarray:
-    try:
-        if np.iscomplexobj(value):
-            raise TypeError
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise PlacementError(
-            f"{name} ({what}) must be a real numeric array, got {value!r}"
-        ) from None
+    if isinstance(value, np.ndarray) and np.iscomplexobj(value):
+        raise PlacementError(f"{name} ({what}) must be a real numeric array, got "
+                             f"{validate.describe(value)}")
+    with validate.raising(PlacementError):
+        arr = validate.real_array(value, f"{name} ({what})", finite=False)
     if not np.all(np.isfinite(arr)):
         raise PlacementError(f"{name} ({what}) contains NaN or infinite entries:\n{arr}")
     return arr
@@ -217,11 +214,14 @@ def _sort(poles: np.ndarray) -> np.ndarray:
     return poles[np.lexsort((poles.imag, poles.real))]
 
 
+def _poles_in(poles, error: type[Exception] = PlacementError) -> np.ndarray:
+    """``poles`` as a complex array of any shape (NaN and inf kept), or ``error``."""
+    with validate.raising(error):
+        return validate.array(poles, "poles", unit="1/s", complex_ok=True, finite=False)
+
+
 def _pole_array(poles, n: int | None = None) -> np.ndarray:
-    try:
-        arr = np.asarray(poles, dtype=complex)
-    except (TypeError, ValueError):
-        raise PlacementError(f"poles must be numbers (1/s), got {poles!r}") from None
+    arr = _poles_in(poles)
     if arr.ndim != 1 or arr.size == 0:
         raise PlacementError(f"poles must be a non-empty 1-D sequence, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -312,15 +312,15 @@ def poles_from_polynomial(coeffs) -> np.ndarray:
         to about ``eps**(1/k)`` relative accuracy (k the multiplicity): that is the conditioning
         of polynomial roots, not an error.
     """
-    c = np.asarray(coeffs)
+    c = validate.array(coeffs, "coeffs", complex_ok=True, finite=False)
     if c.ndim != 1 or c.size < 2:
         raise ValueError(
             f"coeffs must be a 1-D array of at least 2 coefficients (highest power first), "
             f"got shape {c.shape}"
         )
-    if np.iscomplexobj(c) or not np.all(np.isfinite(c.astype(float))):
+    if np.any(c.imag != 0) or not np.all(np.isfinite(c)):
         raise ValueError(f"coeffs must be finite real numbers, got {c}")
-    c = c.astype(float)
+    c = c.real.copy()
     if c[0] == 0.0:
         raise ValueError(f"the leading coefficient (of s^{c.size - 1}) must be nonzero, got {c}")
     return _sort(np.roots(c))
@@ -349,12 +349,12 @@ def poles_from_specs(zeta, omega_n) -> np.ndarray:
     ndarray of complex, shape (2 k,)
         Poles in 1/s, sorted by real part, then imaginary part.
     """
+    zeta = np.atleast_1d(validate.real_array(zeta, "zeta (damping ratios)", finite=False))
+    omega_n = np.atleast_1d(validate.real_array(omega_n, "omega_n (natural frequencies)",
+                                                unit="rad/s", finite=False))
     try:
-        zeta, omega_n = np.broadcast_arrays(
-            np.atleast_1d(np.asarray(zeta, dtype=float)),
-            np.atleast_1d(np.asarray(omega_n, dtype=float)),
-        )
-    except (TypeError, ValueError) as exc:
+        zeta, omega_n = np.broadcast_arrays(zeta, omega_n)
+    except ValueError as exc:
         raise ValueError(
             f"zeta and omega_n must be numbers or equal-length arrays ({exc})"
         ) from None
@@ -365,14 +365,18 @@ def poles_from_specs(zeta, omega_n) -> np.ndarray:
     if not (np.all(np.isfinite(omega_n)) and np.all(omega_n > 0)):
         raise ValueError(f"natural frequencies omega_n must be finite and > 0 rad/s, got {omega_n}")
     poles = []
-    for z, w in zip(zeta, omega_n, strict=True):
-        if z < 1.0:
+    for z, w in zip(zeta.tolist(), omega_n.tolist(), strict=True):  # Python floats: inf, no
+        if z < 1.0:                                                  # warning, on overflow
             wd = w * math.sqrt(1.0 - z * z)
             poles += [complex(-z * w, wd), complex(-z * w, -wd)]
         else:
             r = w * math.sqrt(z * z - 1.0)
             poles += [complex(-z * w - r), complex(-w * w / (z * w + r))]  # no cancellation
-    return _sort(np.array(poles))
+    poles = np.array(poles)
+    if not np.all(np.isfinite(poles)):
+        raise ValueError(f"the poles of zeta = {zeta} and omega_n = {omega_n} rad/s overflow "
+                         "a float (zeta * omega_n beyond 1e308): give physical values")
+    return _sort(poles)
 
 
 def natural_frequencies(poles) -> np.ndarray:
@@ -387,7 +391,8 @@ def natural_frequencies(poles) -> np.ndarray:
     -------
     ndarray of float, same shape as ``poles``
     """
-    return np.abs(np.asarray(poles, dtype=complex))
+    with np.errstate(over="ignore"):
+        return np.abs(_poles_in(poles, validate.InputError))
 
 
 def damping_ratios(poles) -> np.ndarray:
@@ -406,10 +411,11 @@ def damping_ratios(poles) -> np.ndarray:
     -------
     ndarray of float, same shape as ``poles``
     """
-    s = np.asarray(poles, dtype=complex)
-    w = np.abs(s)
+    s = _poles_in(poles, validate.InputError)
     out = np.full(s.shape, np.nan)
-    np.divide(-s.real, w, out=out, where=w > 0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        w = np.abs(s)
+        np.divide(-s.real, w, out=out, where=w > 0)
     return out
 
 
@@ -439,9 +445,15 @@ def controllability(A, B) -> Controllability:
     A, B = _system(A, B)
     n = A.shape[0]
     blocks = [B]
-    for _ in range(n - 1):
-        blocks.append(A @ blocks[-1])
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(n - 1):
+            blocks.append(A @ blocks[-1])
     C = np.hstack(blocks)
+    if not np.all(np.isfinite(C)):
+        raise PlacementError(
+            f"the controllability matrix [B, AB, ..., A^{n - 1} B] overflows a float: the "
+            f"entries of A (up to {np.max(np.abs(A)):.3g}) and B (up to {np.max(np.abs(B)):.3g})"
+            " are far too large (a unit slip?)")
     sv = np.linalg.svd(C, compute_uv=False)
     rank = int(np.linalg.matrix_rank(C))
     cond = float(sv[0] / sv[n - 1]) if rank == n and sv[n - 1] > 0 else math.inf

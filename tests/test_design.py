@@ -176,7 +176,7 @@ def test_place_wrong_shapes_and_values(AB):
         (A, B, [-5, np.nan, -7, -8], "finite"),
         (np.where(A == 0, np.nan, A), B, good, "NaN"),
         (A + 0j, B, good, "real numeric"),
-        (A, B, ["a", "b", "c", "d"], "numbers"),
+        (A, B, ["a", "b", "c", "d"], "number"),
     ]
     for a, b, p, message in cases:
         with pytest.raises(PlacementError, match=message):

@@ -46,10 +46,12 @@ def _result_or_own_error(call, *args, **kwargs):
     try:
         return call(*args, **kwargs)
     except (ValueError, TypeError) as exc:
-        assert str(exc).strip(), f"{type(exc).__name__} without a message"
-        assert _raised_in_labkit(exc), (
-            f"raw {type(exc).__module__}.{type(exc).__name__} reached the user: {exc}")
-        return None
+        error = exc
+    message = str(error).strip()
+    assert message, f"{type(error).__name__} without a message"
+    assert _raised_in_labkit(error), (
+        f"raw {type(error).__module__}.{type(error).__name__} reached the user: {message}")
+    return None
 
 
 # ------------------------------------------------------------------- 1. sizes and durations
@@ -57,7 +59,8 @@ def _result_or_own_error(call, *args, **kwargs):
 
 def test_capture_of_a_billion_seconds_is_refused_with_the_bound():
     with open_rig("sim://") as rig:
-        with pytest.raises(ValueError, match=r"duration must be <= 3600 s .*one hour.*got 1000000000.0"):
+        with pytest.raises(ValueError,
+                           match=r"duration must be <= 3600 s .*one hour.*got 1000000000.0"):
             rig.capture(1e9)
         with pytest.raises(ValueError, match="duration must be <= 3600 s"):
             rig.capture(MAX_CAPTURE + 1.0)
@@ -209,12 +212,17 @@ scalars = st.one_of(
                      ufloat(1.0, 0.1), sp.Rational(1, 3), sp.Symbol("x"), sp.pi, Ellipsis,
                      np.timedelta64(1, "s"), datetime.datetime(2026, 1, 1), object()]),
 )
-arrays = hnp.arrays(
-    st.sampled_from([np.float64, np.int64, np.complex128, np.bool_, np.object_, "U3"]),
-    hnp.array_shapes(min_dims=0, max_dims=3, max_side=5),
-    elements=st.one_of(st.floats(allow_nan=True), st.integers(-5, 5), st.just(1.0)),
-    fill=st.nothing(),
-).filter(lambda a: a.dtype != np.object_ or a.size < 30)
+_shapes = hnp.array_shapes(min_dims=0, max_dims=3, max_side=5)
+arrays = st.one_of(
+    hnp.arrays(np.float64, _shapes, elements=st.floats()),
+    hnp.arrays(np.float64, _shapes, elements=st.floats(-10, 10)),
+    hnp.arrays(np.complex128, _shapes, elements=st.complex_numbers(max_magnitude=10)),
+    hnp.arrays(np.int64, _shapes, elements=st.integers(-5, 5)),
+    hnp.arrays(np.bool_, _shapes),
+    hnp.arrays("U3", _shapes),
+    hnp.arrays(np.object_, hnp.array_shapes(max_dims=2, max_side=4),
+               elements=st.sampled_from([1.0, "x", None, ufloat(1.0, 0.1), 10**400, 1j])),
+)
 anything = st.one_of(
     scalars, arrays, st.lists(scalars, max_size=6),
     st.lists(st.lists(st.floats(-10, 10), min_size=4, max_size=4), min_size=1, max_size=5),
