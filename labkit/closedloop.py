@@ -260,9 +260,15 @@ def closed_loop_metrics(
         The equilibrium balanced about (default ``system.balance``: upright).
     """
     system, about = _system_about(system, about)
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(x, dtype=float)
-    u_demand = np.asarray(u_demand, dtype=float)
+    t = validate.real_array(t, "t", shape=(None,), unit="s", min_size=1)
+    x = validate.real_array(x, "x", shape=(t.size, system.n_states), unit="rad, rad/s",
+                            finite=False)
+    u_demand = validate.real_array(u_demand, "u_demand", shape=(t.size,), unit="V",
+                                   finite=False)
+    u_max = _positive("u_max", u_max, "V")
+    phi0 = validate.real(phi0, "phi0", unit="rad")
+    settle = validate.real(settle, "settle", low=0.0, high=1.0, low_open=True, high_open=True,
+                           hint=" (a fraction of each signal's largest excursion)")
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
     finite = bool(np.isfinite(x).all())
     w = list(system.wrap_indices)
@@ -351,19 +357,31 @@ def saturation_cause(run, poles, *, u_max: float) -> tuple[str, str]:
     sentence : str
         What happened and what to change, for a message (no leading capital, no full stop).
     """
-    poles = np.asarray(poles, dtype=complex)
-    u0 = float(run["initial_voltage"])
-    t_sat = float(run["saturation_start"])
+    poles = validate.array(poles, "poles", shape=(None,), unit="1/s", complex_ok=True,
+                           min_size=1)
+    u_max = _positive("u_max", u_max, "V")
+    fields = {}
+    for key in ("initial_voltage", "saturation_start", "arm_peak", "arm_at_saturation"):
+        try:
+            value = run[key]
+        except (KeyError, IndexError, TypeError):
+            raise validate.InputError(
+                f"run must be one row of Evaluation.runs (the fields of closed_loop_metrics), "
+                f"with {key!r}; got {validate.describe(run)}") from None
+        fields[key] = float(validate.array(value, f"run[{key!r}]", shape=(), finite=False))
+    u0 = fields["initial_voltage"]
+    t_sat = fields["saturation_start"]
     if math.isnan(t_sat):
-        when, arm = "", float(run["arm_peak"])
+        when, arm = "", fields["arm_peak"]
     else:
-        when, arm = f" at t = {t_sat:.2f} s", float(run["arm_at_saturation"])
+        when, arm = f" at t = {t_sat:.2f} s", fields["arm_at_saturation"]
     if u0 > u_max:
         return "fast", (f"the controller asks for {u0:.3g} V at release (|Kp2 phi0|), more "
                         f"than the {u_max:g} V the amplifier gives, so the poles are too fast "
                         "for this tilt: choose slower poles or expect a smaller recoverable "
                         "tilt")
-    pairs = poles[poles.imag > 1e-9 * max(1.0, float(np.max(np.abs(poles))))]
+    with np.errstate(over="ignore"):
+        pairs = poles[poles.imag > 1e-9 * max(1.0, float(np.max(np.abs(poles))))]
     zeta = damping_ratios(pairs) if pairs.size else np.zeros(0)
     if zeta.size and float(zeta.min()) < LIGHT_DAMPING:
         i = int(np.argmin(zeta))

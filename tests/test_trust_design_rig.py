@@ -368,3 +368,24 @@ def test_robustness_any_input(uncertainty, n, seed, tilt):
         n = 5
     _result_or_own_error(closedloop.robustness, P, K_TAU, uncertainty, input="torque", n=n,
                          seed=seed, tilt=tilt, t_final=0.2)
+
+
+RUN = closedloop.evaluate(P, K_TAU, input="torque", tilts=[0.1], t_final=1.0)
+
+
+@FAST
+@given(either(RUN.response.t) | anything, either(RUN.response.x[0]) | anything,
+       either(RUN.u_demand[0]) | anything, either(10.0) | scalars, either(0.1) | scalars,
+       either(0.02) | scalars)
+def test_closed_loop_metrics_any_input(t, x, u_demand, u_max, phi0, settle):
+    _result_or_own_error(closedloop.closed_loop_metrics, t, x, u_demand, u_max=u_max,
+                         phi0=phi0, settle=settle)
+
+
+@FAST
+@given(either(RUN.runs.iloc[0]) | either(RUN.runs.iloc[0].to_dict()) | anything,
+       either(RUN.poles) | anything, either(10.0) | either(0.5) | scalars)
+def test_saturation_cause_any_input(run, poles, u_max):
+    out = _result_or_own_error(closedloop.saturation_cause, run, poles, u_max=u_max)
+    if out is not None:
+        assert out[0] in ("fast", "damping", "slow", "tilt") and out[1]
