@@ -73,6 +73,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
+from . import validate
 from .rig import spec as _spec
 from .simulate import LinearFeedback
 from .systems import System
@@ -101,6 +102,7 @@ __all__ = [
     "RIG_U_MAX",
     "RIG_RATE",
     "RIG_BANDWIDTH",
+    "RIG_GAIN_MIN_TILT",
 ]
 
 #: Default relative tolerance of :func:`verify_placement` (see the module docstring).
@@ -160,14 +162,11 @@ class LqrResult(NamedTuple):
 
 
 def _matrix(name: str, value, *, what: str) -> np.ndarray:
-    try:
-        if np.iscomplexobj(value):
-            raise TypeError
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise PlacementError(
-            f"{name} ({what}) must be a real numeric array, got {value!r}"
-        ) from None
+    if isinstance(value, np.ndarray) and np.iscomplexobj(value):
+        raise PlacementError(f"{name} ({what}) must be a real numeric array, got "
+                             f"{validate.describe(value)}")
+    with validate.raising(PlacementError):
+        arr = validate.real_array(value, f"{name} ({what})", finite=False)
     if not np.all(np.isfinite(arr)):
         raise PlacementError(f"{name} ({what}) contains NaN or infinite entries:\n{arr}")
     return arr
@@ -216,11 +215,14 @@ def _sort(poles: np.ndarray) -> np.ndarray:
     return poles[np.lexsort((poles.imag, poles.real))]
 
 
+def _poles_in(poles, error: type[Exception] = PlacementError) -> np.ndarray:
+    """``poles`` as a complex array of any shape (NaN and inf kept), or ``error``."""
+    with validate.raising(error):
+        return validate.array(poles, "poles", unit="1/s", complex_ok=True, finite=False)
+
+
 def _pole_array(poles, n: int | None = None) -> np.ndarray:
-    try:
-        arr = np.asarray(poles, dtype=complex)
-    except (TypeError, ValueError):
-        raise PlacementError(f"poles must be numbers (1/s), got {poles!r}") from None
+    arr = _poles_in(poles)
     if arr.ndim != 1 or arr.size == 0:
         raise PlacementError(f"poles must be a non-empty 1-D sequence, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -311,15 +313,15 @@ def poles_from_polynomial(coeffs) -> np.ndarray:
         to about ``eps**(1/k)`` relative accuracy (k the multiplicity): that is the conditioning
         of polynomial roots, not an error.
     """
-    c = np.asarray(coeffs)
+    c = validate.array(coeffs, "coeffs", complex_ok=True, finite=False)
     if c.ndim != 1 or c.size < 2:
         raise ValueError(
             f"coeffs must be a 1-D array of at least 2 coefficients (highest power first), "
             f"got shape {c.shape}"
         )
-    if np.iscomplexobj(c) or not np.all(np.isfinite(c.astype(float))):
+    if np.any(c.imag != 0) or not np.all(np.isfinite(c)):
         raise ValueError(f"coeffs must be finite real numbers, got {c}")
-    c = c.astype(float)
+    c = c.real.copy()
     if c[0] == 0.0:
         raise ValueError(f"the leading coefficient (of s^{c.size - 1}) must be nonzero, got {c}")
     return _sort(np.roots(c))
@@ -348,12 +350,12 @@ def poles_from_specs(zeta, omega_n) -> np.ndarray:
     ndarray of complex, shape (2 k,)
         Poles in 1/s, sorted by real part, then imaginary part.
     """
+    zeta = np.atleast_1d(validate.real_array(zeta, "zeta (damping ratios)", finite=False))
+    omega_n = np.atleast_1d(validate.real_array(omega_n, "omega_n (natural frequencies)",
+                                                unit="rad/s", finite=False))
     try:
-        zeta, omega_n = np.broadcast_arrays(
-            np.atleast_1d(np.asarray(zeta, dtype=float)),
-            np.atleast_1d(np.asarray(omega_n, dtype=float)),
-        )
-    except (TypeError, ValueError) as exc:
+        zeta, omega_n = np.broadcast_arrays(zeta, omega_n)
+    except ValueError as exc:
         raise ValueError(
             f"zeta and omega_n must be numbers or equal-length arrays ({exc})"
         ) from None
@@ -364,14 +366,18 @@ def poles_from_specs(zeta, omega_n) -> np.ndarray:
     if not (np.all(np.isfinite(omega_n)) and np.all(omega_n > 0)):
         raise ValueError(f"natural frequencies omega_n must be finite and > 0 rad/s, got {omega_n}")
     poles = []
-    for z, w in zip(zeta, omega_n, strict=True):
-        if z < 1.0:
+    for z, w in zip(zeta.tolist(), omega_n.tolist(), strict=True):  # Python floats: inf, no
+        if z < 1.0:                                                  # warning, on overflow
             wd = w * math.sqrt(1.0 - z * z)
             poles += [complex(-z * w, wd), complex(-z * w, -wd)]
         else:
             r = w * math.sqrt(z * z - 1.0)
             poles += [complex(-z * w - r), complex(-w * w / (z * w + r))]  # no cancellation
-    return _sort(np.array(poles))
+    poles = np.array(poles)
+    if not np.all(np.isfinite(poles)):
+        raise ValueError(f"the poles of zeta = {zeta} and omega_n = {omega_n} rad/s overflow "
+                         "a float (zeta * omega_n beyond 1e308): give physical values")
+    return _sort(poles)
 
 
 def natural_frequencies(poles) -> np.ndarray:
@@ -386,7 +392,8 @@ def natural_frequencies(poles) -> np.ndarray:
     -------
     ndarray of float, same shape as ``poles``
     """
-    return np.abs(np.asarray(poles, dtype=complex))
+    with np.errstate(over="ignore"):
+        return np.abs(_poles_in(poles, validate.InputError))
 
 
 def damping_ratios(poles) -> np.ndarray:
@@ -405,10 +412,11 @@ def damping_ratios(poles) -> np.ndarray:
     -------
     ndarray of float, same shape as ``poles``
     """
-    s = np.asarray(poles, dtype=complex)
-    w = np.abs(s)
+    s = _poles_in(poles, validate.InputError)
     out = np.full(s.shape, np.nan)
-    np.divide(-s.real, w, out=out, where=w > 0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        w = np.abs(s)
+        np.divide(-s.real, w, out=out, where=w > 0)
     return out
 
 
@@ -438,9 +446,15 @@ def controllability(A, B) -> Controllability:
     A, B = _system(A, B)
     n = A.shape[0]
     blocks = [B]
-    for _ in range(n - 1):
-        blocks.append(A @ blocks[-1])
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(n - 1):
+            blocks.append(A @ blocks[-1])
     C = np.hstack(blocks)
+    if not np.all(np.isfinite(C)):
+        raise PlacementError(
+            f"the controllability matrix [B, AB, ..., A^{n - 1} B] overflows a float: the "
+            f"entries of A (up to {np.max(np.abs(A)):.3g}) and B (up to {np.max(np.abs(B)):.3g})"
+            " are far too large (a unit slip?)")
     sv = np.linalg.svd(C, compute_uv=False)
     rank = int(np.linalg.matrix_rank(C))
     cond = float(sv[0] / sv[n - 1]) if rank == n and sv[n - 1] > 0 else math.inf
@@ -781,12 +795,7 @@ def lqr(A, B, Q, R) -> LqrResult:
 
 
 def _km(Km) -> float:
-    if isinstance(Km, bool) or not isinstance(Km, int | float | np.floating | np.integer):
-        raise ValueError(f"Km (computer output to torque, N m/V) must be a number, got {Km!r}")
-    Km = float(Km)
-    if not (math.isfinite(Km) and Km > 0):
-        raise ValueError(f"Km (computer output to torque) must be finite and > 0 N m/V, got {Km}")
-    return Km
+    return validate.positive(Km, "Km (computer output to torque, N m/V)", unit="N m/V")
 
 
 def _gain_units(system: System) -> dict[str, str]:
@@ -798,7 +807,46 @@ def _gain_units(system: System) -> dict[str, str]:
                                                 strict=True)}
 
 
-def rig_gains(K, Km, *, system: System = SINGLE) -> dict[str, float]:
+#: The smallest tilt (rad) at which an angle gain of :func:`rig_gains` may reach the amplifier's
+#: limit :data:`RIG_U_MAX`: 0.5 degree. A rig gain that saturates the motor within half a degree
+#: (``|Kp| > RIG_U_MAX / 0.5 deg``, about 1150 V/rad at 10 V) balances nothing; it is the
+#: signature of a unit slip (a gain already in V/rad divided by ``Km`` a second time).
+RIG_GAIN_MIN_TILT = math.radians(0.5)
+
+
+def _check_gain_units(gains: dict[str, float], K: np.ndarray, Km: float,
+                      system: System) -> None:
+    """Refuse angle gains that saturate the amplifier within :data:`RIG_GAIN_MIN_TILT`."""
+    limit = RIG_U_MAX / RIG_GAIN_MIN_TILT
+    angles = [i for i, u in enumerate(system.state_units) if u == "rad"]
+    worst = max(angles, key=lambda i: abs(K[i]), default=None)
+    if worst is None:
+        return
+    name = system.gain_names[worst]
+    value = gains[name]
+    if abs(value) <= limit:
+        return
+    as_volts = all(abs(K[i]) <= limit for i in angles)
+    cause = (
+        f"K looks designed for voltage input already (in V/rad: {name} = {K[worst]:.4g} V/rad "
+        f"is a plausible rig gain), and rig_gains divides it by Km = {Km:g} N m/V a second "
+        "time; type a voltage-input K (from linearize(p, input='voltage')) into the rig as it "
+        "is, or design with the torque-input B"
+        if as_volts else
+        "either K is not a torque-input gain (N m/rad, designed with the handout's B) or its "
+        "poles are far too fast for the rig"
+    )
+    raise ValueError(
+        f"rig gain {name} = {value:.4g} V/rad would drive the amplifier to its "
+        f"{RIG_U_MAX:g} V limit at a tilt of {RIG_U_MAX / abs(value):.2g} rad "
+        f"({math.degrees(RIG_U_MAX / abs(value)):.2g} deg), below the "
+        f"{math.degrees(RIG_GAIN_MIN_TILT):g} deg any balancing gain allows "
+        f"(|{name}| <= {limit:.4g} V/rad): {cause}. If the gain is meant, pass "
+        "check_units=False"
+    )
+
+
+def rig_gains(K, Km, *, system: System = SINGLE, check_units: bool = True) -> dict[str, float]:
     """Rig gains ``{Kp1, Kp2, Kd1, Kd2}`` from a torque-input gain, handout eq. (27) inverted.
 
     The rig applies ``tau = -Km (Kp1 theta1 + Kp2 theta2 + Kd1 theta1_dot + Kd2 theta2_dot)``
@@ -823,16 +871,37 @@ def rig_gains(K, Km, *, system: System = SINGLE) -> dict[str, float]:
         Gain from computer output to torque, N m/V (``PendulumParams.Km``).
     system : labkit.systems.System, optional
         Whose gains (default the single pendulum: ``n = 4``).
+    check_units : bool, optional
+        Refuse (default) an angle gain that would reach :data:`RIG_U_MAX` within
+        :data:`RIG_GAIN_MIN_TILT` (0.5 degree) of tilt: a unit slip, typically a K designed
+        for voltage input (already V/rad) divided by ``Km`` again.
 
     Returns
     -------
     dict
         ``{"Kp1", "Kp2"}`` in V/rad and ``{"Kd1", "Kd2"}`` in V s/rad, as floats (the
         system's ``gain_names``).
+
+    Raises
+    ------
+    ValueError
+        A bad ``K`` (shape, non-finite) or ``Km``; with ``check_units``, an angle gain beyond
+        ``RIG_U_MAX / RIG_GAIN_MIN_TILT`` V/rad, with the likely cause.
     """
     Km = _km(Km)
     K = _gain(K, system.n_states)[0]
-    return {name: float(k / Km) for name, k in zip(system.gain_names, K, strict=True)}
+    if not isinstance(check_units, bool):
+        raise validate.InputError(f"check_units must be True or False, got "
+                                  f"{validate.describe(check_units)}")
+    with np.errstate(over="ignore"):
+        gains = {name: float(k / Km) for name, k in zip(system.gain_names, K, strict=True)}
+    bad = [name for name, v in gains.items() if not math.isfinite(v)]
+    if bad:
+        raise ValueError(f"rig gain {bad[0]} = K / Km overflows (K = {K}, Km = {Km:g} N m/V): "
+                         "the gain is far beyond anything a rig can use")
+    if check_units:
+        _check_gain_units(gains, K, Km, system)
+    return gains
 
 
 def gain_vector(gains, Km, *, system: System = SINGLE) -> np.ndarray:
@@ -870,13 +939,12 @@ def gain_vector(gains, Km, *, system: System = SINGLE) -> np.ndarray:
         )
     values = []
     for name in names:
-        v = gains[name]
-        if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
-            raise ValueError(f"gain {name} must be a number in {units[name]}, got {v!r}")
-        if not math.isfinite(v):
-            raise ValueError(f"gain {name} must be finite, got {v!r} {units[name]}")
-        values.append(float(v))
-    return Km * np.array([values])
+        values.append(validate.real(gains[name], f"gain {name}", unit=units[name]))
+    with np.errstate(over="ignore"):
+        out = Km * np.array([values])
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"K_tau = Km * gains overflows for gains {values}, Km = {Km:g} N m/V")
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -983,7 +1051,7 @@ RIG_BANDWIDTH = float(_spec.VELOCITY_CUTOFF)
 _MOVED = (
     "RECOVERY_TOL", "LIGHT_DAMPING", "ARM_SWING", "Evaluation", "RegionOfAttraction",
     "Robustness", "closed_loop_metrics", "saturation_cause", "evaluate",
-    "region_of_attraction", "robustness",
+    "region_of_attraction", "robustness", "MAX_T_FINAL", "MAX_RUNS", "MIN_TILT_RESOLUTION",
 )
 
 
