@@ -67,6 +67,7 @@ relative tolerance ``rtol`` (default ``1e-6``):
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -767,7 +768,15 @@ def lqr(A, B, Q, R) -> LqrResult:
     Q = _weight("Q", Q, n, definite=False)
     R = _weight("R", R, m, definite=True)
     try:
-        K, S, _ = control.lqr(A, B, Q, R)
+        with warnings.catch_warnings():  # overflow or NaN inside the solver: no solution
+            warnings.simplefilter("error", RuntimeWarning)
+            K, S, _ = control.lqr(A, B, Q, R)
+    except RuntimeWarning as exc:
+        raise ValueError(
+            "the Riccati equation cannot be solved in floating point for these A, B, Q, R "
+            f"(the solver says: {exc}); check their units and scale (entries of A from "
+            f"{np.min(np.abs(A[A != 0])) if np.any(A) else 0:.3g} to {np.max(np.abs(A)):.3g})"
+        ) from None
     except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
         raise ValueError(
             "the Riccati equation has no stabilizing solution: every unstable or marginally "
