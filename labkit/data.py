@@ -42,7 +42,13 @@ Rules
    ``t`` (s), ``theta1`` (rad), ``theta2`` (rad), ``theta1_dot`` (rad/s), ``theta2_dot``
    (rad/s), ``u`` (V, the computer output; motor torque is ``Km * u``). With the pendulum
    removed (``pendulum: false``) the ``theta2`` columns are absent; with it attached they are
-   required. No other columns are allowed. Angles follow the handout (eq. (3)): ``theta2 = 0``
+   required. The double pendulum (metadata ``links: 2``, the handout's section 4: a second
+   link on the first) adds ``theta3`` (rad, the second link's angle relative to the first,
+   ``0`` with the links in line) and ``theta3_dot`` (rad/s); they are required exactly when
+   ``links: 2`` is present, and its canonical order is ``t, theta1, theta2, theta3,
+   theta1_dot, theta2_dot, theta3_dot, u`` (:data:`DOUBLE_COLUMNS`). A file without
+   ``links`` (or with ``links: 1``) is a single-pendulum file as before. No other columns are
+   allowed. Angles follow the handout (eq. (3)): ``theta2 = 0``
    hanging down, ``pi`` upright.
 3. Then one row per sample: decimal numbers (``1.5``, ``-2e-3``), all finite, ``t`` strictly
    increasing; at least 2 rows. Blank lines are ignored. Lines end with ``\\n`` or
@@ -87,6 +93,14 @@ pendulum          bool         pendulum attached (theta2 columns present)
 source            text         how the recording was made (free text, non-empty)
 Kp1, Kp2          V/rad        proportional gains of the rig PD law, handout eq. (17)
 Kd1, Kd2          V s/rad      derivative gains of handout eq. (17)
+links             int          ``1`` or ``2``: links of the pendulum; ``2`` (the double
+                               pendulum, needs ``pendulum: true``) adds the ``theta3``
+                               columns; absent means 1
+Kp3, Kd3          V/rad,       gains on ``theta3`` and ``theta3_dot`` of the double's
+                  V s/rad      six-state law ``u = -K (x - x_ref)`` (only with ``links: 2``)
+reference         text         equilibrium the double's law is measured from, one of
+                               ``down-down``, ``up-up``, ``up-down``, ``down-up`` (only
+                               with ``links: 2``)
 theta2_reference  text         ``down`` or ``up``: equilibrium the PD law's theta2 is
                                measured from
 controller        on/off       whether the PD law was running
@@ -148,6 +162,9 @@ import pandas as pd
 
 __all__ = [
     "COLUMNS",
+    "DOUBLE_COLUMNS",
+    "DOUBLE_GAIN_NAMES",
+    "DOUBLE_REFERENCES",
     "EXPERIMENTS",
     "FORMAT_ID",
     "FREE_SWING_TXT_HEADER",
@@ -187,6 +204,19 @@ COLUMNS: dict[str, str] = {
 }
 _NO_PENDULUM = ("t", "theta1", "theta1_dot", "u")
 
+#: The columns of a double-pendulum recording (``links: 2``) in their canonical order, with
+#: their SI units (``theta3``: the second link's angle relative to the first).
+DOUBLE_COLUMNS: dict[str, str] = {
+    "t": "s",
+    "theta1": "rad",
+    "theta2": "rad",
+    "theta3": "rad",
+    "theta1_dot": "rad/s",
+    "theta2_dot": "rad/s",
+    "theta3_dot": "rad/s",
+    "u": "V",
+}
+
 #: Allowed values of ``meta["experiment"]``.
 EXPERIMENTS: tuple[str, ...] = (
     "arm_oscillation",
@@ -203,6 +233,8 @@ META_UNITS: dict[str, str] = {
     "Kp2": "V/rad",
     "Kd1": "V s/rad",
     "Kd2": "V s/rad",
+    "Kp3": "V/rad",
+    "Kd3": "V s/rad",
     "m0": "kg",
     "r0": "m",
     "l1": "m",
@@ -213,6 +245,18 @@ META_UNITS: dict[str, str] = {
 #: their units are in :data:`META_UNITS`.
 GAIN_NAMES: tuple[str, ...] = ("Kp1", "Kp2", "Kd1", "Kd2")
 
+#: The six gains of the double pendulum's state-feedback law (``links: 2``), in the order of
+#: the state ``[theta1, theta2, theta3, theta1_dot, theta2_dot, theta3_dot]`` they multiply;
+#: units in :data:`META_UNITS` (V/rad, V s/rad).
+DOUBLE_GAIN_NAMES: tuple[str, ...] = ("Kp1", "Kp2", "Kp3", "Kd1", "Kd2", "Kd3")
+
+#: Allowed values of ``meta["reference"]``: the double pendulum's equilibria (first word the
+#: first link, second word the second link; those of :mod:`labkit.systems.double`).
+DOUBLE_REFERENCES: tuple[str, ...] = ("down-down", "up-up", "up-down", "down-up")
+
+# keys that only a double-pendulum recording (links: 2) may carry
+_DOUBLE_ONLY = ("Kp3", "Kd3", "reference")
+
 #: Keys every recording must have.
 REQUIRED_META: tuple[str, ...] = ("experiment", "rate", "pendulum", "source")
 
@@ -221,12 +265,16 @@ _KINDS: dict[str, str] = {
     "experiment": "experiment",
     "rate": "float",
     "pendulum": "bool",
+    "links": "links",
     "source": "str",
     "controller": "onoff",
     "Kp1": "float",
     "Kp2": "float",
     "Kd1": "float",
     "Kd2": "float",
+    "Kp3": "float",
+    "Kd3": "float",
+    "reference": "reference2",
     "theta2_reference": "reference",
     "m0": "float",
     "r0": "float",
@@ -314,21 +362,50 @@ def _as_path(value: Any, what: str) -> Path:
     return path
 
 
-def columns_for(pendulum: bool) -> tuple[str, ...]:
+def columns_for(pendulum: bool, links: int = 1) -> tuple[str, ...]:
     """Columns of a recording, in canonical order.
 
     Parameters
     ----------
     pendulum : bool
         Whether the pendulum is attached.
+    links : int, optional
+        Links of the pendulum (metadata ``links``): 1 (default) or 2, the double pendulum,
+        which needs ``pendulum=True``.
 
     Returns
     -------
     tuple of str
         ``("t", "theta1", "theta2", "theta1_dot", "theta2_dot", "u")`` with the pendulum,
-        ``("t", "theta1", "theta1_dot", "u")`` without. Units in :data:`COLUMNS`.
+        ``("t", "theta1", "theta1_dot", "u")`` without, and with ``links=2``
+        ``("t", "theta1", "theta2", "theta3", "theta1_dot", "theta2_dot", "theta3_dot",
+        "u")``. Units in :data:`COLUMNS` and :data:`DOUBLE_COLUMNS`.
+
+    Raises
+    ------
+    RecordingError
+        ``links`` is not 1 or 2, or 2 with ``pendulum=False`` (RecordingTypeError for a
+        ``pendulum`` that is not a bool or ``links`` that is not an int).
     """
-    return tuple(COLUMNS) if _flag("pendulum", pendulum) else _NO_PENDULUM
+    attached = _flag("pendulum", pendulum)
+    if isinstance(links, bool) or not isinstance(links, Integral):
+        raise RecordingTypeError(f"links must be 1 or 2 (an int), got {links!r}")
+    if links not in (1, 2):
+        raise RecordingError(f"links must be 1 or 2 (links of the pendulum), got {links!r}")
+    if links == 2:
+        if not attached:
+            raise RecordingError(_NO_LINKS)
+        return tuple(DOUBLE_COLUMNS)
+    return tuple(COLUMNS) if attached else _NO_PENDULUM
+
+
+_NO_LINKS = ("metadata links is 2 (the double pendulum) but pendulum is false: a double "
+             "pendulum is attached (pendulum: true), or links must go")
+
+
+def _meta_columns(meta: Mapping[str, Any]) -> tuple[str, ...]:
+    """Columns of a recording with the normalized metadata ``meta``."""
+    return columns_for(meta["pendulum"], meta.get("links", 1))
 
 
 # ----------------------------------------------------------------------------- metadata values
@@ -393,6 +470,12 @@ def _normalize_value(key: str, value: Any) -> Any:
                 f"number of {len(str(value))} digits"
             )
         return value
+    if kind == "links":
+        if isinstance(value, bool) or not isinstance(value, Integral) or value not in (1, 2):
+            raise RecordingError(_bad(
+                key, "1 or 2 (an int: links of the pendulum; 2 is the double pendulum, "
+                "with theta3 columns)", value))
+        return int(value)
     if kind in ("bool", "onoff"):
         if isinstance(value, bool | np.bool_):
             return bool(value)
@@ -407,6 +490,10 @@ def _normalize_value(key: str, value: Any) -> Any:
         raise RecordingError(_bad(key, "one of " + ", ".join(EXPERIMENTS), text))
     if kind == "reference" and text not in ("down", "up"):
         raise RecordingError(_bad(key, '"down" or "up"', text))
+    if kind == "reference2" and text not in DOUBLE_REFERENCES:
+        raise RecordingError(_bad(
+            key, "one of " + ", ".join(DOUBLE_REFERENCES) + " (the double pendulum's "
+            "equilibria: first link, second link)", text))
     if kind == "rig" and not _RIG_RE.match(text):
         raise RecordingError(
             _bad(key, 'of the form "kind:id", e.g. "sim:class-2026" or "serial:/dev/ttyACM0"', text)
@@ -445,6 +532,18 @@ def _normalize_meta(meta: Any) -> dict[str, Any]:
             "metadata is missing required key(s) " + ", ".join(missing)
             + f" (every recording needs {', '.join(REQUIRED_META)})"
         )
+    if out.get("links", 1) == 2:
+        if not out["pendulum"]:
+            raise RecordingError(_NO_LINKS)
+    else:
+        only = [k for k in _DOUBLE_ONLY if k in out]
+        if only:
+            raise RecordingError(
+                f"metadata {', '.join(only)} belong(s) to the double pendulum's six-state law "
+                "and need links: 2 (with theta3 and theta3_dot columns); this recording has "
+                f"links: {out.get('links', 1)}"
+                + ("" if "links" in out else " (no links key)")
+            )
     return out
 
 
@@ -472,9 +571,9 @@ def _first_bad_row(frame_values: np.ndarray, names: tuple[str, ...]) -> str | No
     return None
 
 
-def _check_columns(cols: list[Any], pendulum: bool) -> None:
-    """Raise RecordingError unless ``cols`` are exactly the columns for ``pendulum``."""
-    names = columns_for(pendulum)
+def _check_columns(cols: list[Any], pendulum: bool, links: int = 1) -> None:
+    """Raise RecordingError unless ``cols`` are exactly the columns for ``pendulum``, ``links``."""
+    names = columns_for(pendulum, links)
     dup = sorted({str(c) for c in cols if cols.count(c) > 1})
     if dup:
         raise RecordingError("duplicate column(s) " + ", ".join(dup))
@@ -487,6 +586,11 @@ def _check_columns(cols: list[Any], pendulum: bool) -> None:
         if unknown:
             parts.append("unknown column(s) " + ", ".join(map(repr, unknown)))
         state = "attached" if pendulum else "removed (pendulum: false)"
+        if links == 2:
+            state = "a double pendulum (links: 2)"
+        elif pendulum and any(c in ("theta3", "theta3_dot") for c in unknown):
+            state += (" and no links: 2 (theta3 columns are a double pendulum's: add the "
+                      "metadata line '# links: 2')")
         raise RecordingError(
             "; ".join(parts) + f"; with the pendulum {state} the columns are "
             + ", ".join(names)
@@ -542,12 +646,12 @@ def _check_timing(t: np.ndarray, rate: float) -> None:
     )
 
 
-def _normalize_frame(frame: Any, pendulum: bool) -> pd.DataFrame:
+def _normalize_frame(frame: Any, pendulum: bool, links: int = 1) -> pd.DataFrame:
     """Validated float64 copy of ``frame`` in canonical column order (raises RecordingError)."""
     if not isinstance(frame, pd.DataFrame):
         raise RecordingError(f"frame must be a pandas DataFrame, got {type(frame).__name__}")
-    names = columns_for(pendulum)
-    _check_columns(list(frame.columns), pendulum)
+    names = columns_for(pendulum, links)
+    _check_columns(list(frame.columns), pendulum, links)
     for c in names:
         dtype = frame[c].dtype
         if c == "t" and (pd.api.types.is_datetime64_any_dtype(dtype)
@@ -586,7 +690,9 @@ class Recording:
     frame : pandas.DataFrame
         Columns ``t`` (s), ``theta1`` (rad), ``theta2`` (rad), ``theta1_dot`` (rad/s),
         ``theta2_dot`` (rad/s), ``u`` (V, the computer output; torque is ``Km * u``); the
-        ``theta2`` columns only when ``meta["pendulum"]`` is true. Numeric, finite, ``t``
+        ``theta2`` columns only when ``meta["pendulum"]`` is true; with ``meta["links"] == 2``
+        (the double pendulum) also ``theta3`` (rad) and ``theta3_dot`` (rad/s), in the order
+        of :data:`DOUBLE_COLUMNS`. Numeric, finite, ``t``
         strictly increasing, at least 2 rows. Stored as a float64 copy in canonical column
         order with a fresh ``RangeIndex``.
     meta : dict
@@ -615,7 +721,7 @@ class Recording:
 
     def __post_init__(self) -> None:
         meta = _normalize_meta(self.meta)
-        frame = _normalize_frame(self.frame, meta["pendulum"])
+        frame = _normalize_frame(self.frame, meta["pendulum"], meta.get("links", 1))
         _check_timing(frame["t"].to_numpy(), meta["rate"])
         object.__setattr__(self, "meta", meta)
         object.__setattr__(self, "frame", frame)
@@ -629,6 +735,8 @@ class Recording:
 
     def __repr__(self) -> str:
         pend = "pendulum attached" if self.pendulum else "pendulum removed"
+        if self.links == 2:
+            pend = "double pendulum attached"
         flag = ", incomplete" if self.incomplete else ""
         return (
             f"Recording({self.kind}, {len(self.frame)} rows, {self.duration:.6g} s, "
@@ -647,6 +755,11 @@ class Recording:
     def pendulum(self) -> bool:
         """Whether the pendulum was attached (``theta2`` columns present)."""
         return self.meta["pendulum"]
+
+    @property
+    def links(self) -> int:
+        """Links of the pendulum, ``meta["links"]`` (default 1; 2: the double pendulum)."""
+        return int(self.meta.get("links", 1))
 
     @property
     def rate(self) -> float:
@@ -677,6 +790,9 @@ class Recording:
     def state(self) -> np.ndarray:
         """State samples ``x = [theta1, theta2, theta1_dot, theta2_dot]``, shape (n, 4), SI.
 
+        For a double pendulum (``links: 2``) ``x = [theta1, theta2, theta3, theta1_dot,
+        theta2_dot, theta3_dot]``, shape (n, 6): the state of :mod:`labkit.systems.double`.
+
         Raises
         ------
         RecordingError
@@ -686,6 +802,8 @@ class Recording:
             raise RecordingError(
                 "this recording has no theta2 columns (pendulum: false); use arm_state()"
             )
+        if self.links == 2:
+            return self.frame[[c for c in DOUBLE_COLUMNS if c not in ("t", "u")]].to_numpy()
         return self.frame[["theta1", "theta2", "theta1_dot", "theta2_dot"]].to_numpy()
 
     def arm_state(self) -> np.ndarray:
@@ -697,7 +815,7 @@ def _checked_recording(frame: pd.DataFrame, meta: dict) -> Recording:
     """A Recording of rows read from a file and already checked (float64, finite, ``t``
     increasing; ``meta`` normalized): only the time stamps against the rate are left to
     check. The values are not copied."""
-    canonical = list(columns_for(meta["pendulum"]))
+    canonical = list(_meta_columns(meta))
     if list(frame.columns) != canonical:
         frame = frame[canonical]
     _check_timing(frame["t"].to_numpy(), meta["rate"])
@@ -753,7 +871,7 @@ def _parse_value(key: str, text: str) -> Any:
                 f"{key} must be in {unit}, got {text!r}: convert the value to {unit}"
             )
         return float(m.group(1))
-    if kind == "int":
+    if kind in ("int", "links"):
         if not _INT_RE.match(text):
             raise RecordingError(f"{key} must be a whole number, got {text!r}")
         return int(text)
@@ -812,7 +930,7 @@ def format_recording(rec: Recording) -> str:
             f"format_recording needs a Recording, got {type(rec).__name__}")
     try:
         meta = _normalize_meta(rec.meta)
-        frame = _normalize_frame(rec.frame, meta["pendulum"])
+        frame = _normalize_frame(rec.frame, meta["pendulum"], meta.get("links", 1))
     except RecordingError as exc:
         raise RecordingError(
             f"the recording is no longer valid (its meta or frame was changed after it was "
@@ -1307,7 +1425,7 @@ def _parse(fh: Any, name: str, allow_incomplete: bool) -> Recording:
         raise src.err("the file ends inside the column header (truncated, no data)", h + 1)
     names = [c.strip() for c in header.split(",")]
     try:
-        _check_columns(names, meta["pendulum"])
+        _check_columns(names, meta["pendulum"], meta.get("links", 1))
     except RecordingError as exc:
         raise src.err(f"bad column header {header!r}: {exc}", h + 1) from None
 
@@ -1489,8 +1607,8 @@ class RecordingWriter:
     path : str or path-like
         The file to create; must not exist.
     meta : dict
-        Metadata as for :class:`Recording` (validated now). ``meta["pendulum"]`` fixes the
-        columns, see :attr:`columns`.
+        Metadata as for :class:`Recording` (validated now). ``meta["pendulum"]`` and
+        ``meta["links"]`` fix the columns, see :attr:`columns`.
     sync_interval : float, optional
         Seconds between ``os.fsync`` calls (default 0.5), from 0 (sync after every append)
         to :data:`SYNC_INTERVAL_MAX`.
@@ -1518,7 +1636,7 @@ class RecordingWriter:
         if not isinstance(meta, Mapping):
             raise RecordingTypeError(f"meta must be a dict, got {type(meta).__name__}")
         self._meta = _normalize_meta(dict(meta))
-        self.columns: tuple[str, ...] = columns_for(self._meta["pendulum"])
+        self.columns: tuple[str, ...] = _meta_columns(self._meta)
         if (isinstance(sync_interval, bool) or not isinstance(sync_interval, Real)
                 or not 0.0 <= sync_interval <= SYNC_INTERVAL_MAX):
             raise RecordingError(
@@ -1658,12 +1776,14 @@ class RecordingWriter:
     def update_meta(self, **changes: Any) -> None:
         """Change metadata for the complete file, e.g. ``frames_lost=3`` or ``notes``.
 
-        ``pendulum`` (it fixes the columns) and ``rate`` (the rows written are spaced by
-        it) cannot change. Validated at once.
+        ``pendulum`` and ``links`` (they fix the columns) and ``rate`` (the rows written are
+        spaced by it) cannot change. Validated at once.
         """
         new = _normalize_meta({**self._meta, **changes})
         if new["pendulum"] != self._meta["pendulum"]:
             raise self._err("pendulum cannot change while recording (it fixes the columns)")
+        if new.get("links", 1) != self._meta.get("links", 1):
+            raise self._err("links cannot change while recording (it fixes the columns)")
         if new["rate"] != self._meta["rate"]:
             raise self._err("rate cannot change while recording (the rows written are "
                             "spaced by it)")

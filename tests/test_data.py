@@ -38,9 +38,9 @@ from labkit.data import (
 NAME = "trial-07.csv"  # a file name to look for in error messages
 
 
-def frame_for(pendulum: bool, n: int = 6, seed: int = 0) -> pd.DataFrame:
+def frame_for(pendulum: bool, n: int = 6, seed: int = 0, links: int = 1) -> pd.DataFrame:
     rng = np.random.default_rng(seed)
-    cols = columns_for(pendulum)
+    cols = columns_for(pendulum, links)
     values = rng.normal(size=(n, len(cols)))
     values[:, 0] = np.arange(n) / 500.0
     return pd.DataFrame(values, columns=list(cols))
@@ -588,14 +588,16 @@ def time_stamps(draw, rate, n):
 
 @st.composite
 def recordings(draw, max_rows=25):
-    pendulum = draw(st.booleans())
+    # links absent (a single-pendulum file as before), 1, or 2 (the double pendulum)
+    links = draw(st.sampled_from([None, None, 1, 2]))
+    pendulum = True if links == 2 else draw(st.booleans())
     rate = draw(st.one_of(_in(1e-300, data.META_MAX["rate"], exclude_min=True),
                           st.sampled_from([100.0, 500.0, 1000.0, data.META_MAX["rate"]])))
     n = draw(st.integers(2, max_rows))
     t = draw(time_stamps(rate, n))
-    ncol = len(columns_for(pendulum))
-    values = draw(arrays(np.float64, (n, ncol - 1), elements=_finite))
-    frame = pd.DataFrame(np.column_stack([t, values]), columns=list(columns_for(pendulum)))
+    names = columns_for(pendulum, links or 1)
+    values = draw(arrays(np.float64, (n, len(names) - 1), elements=_finite))
+    frame = pd.DataFrame(np.column_stack([t, values]), columns=list(names))
     optional = {
         "Kp1": _finite, "Kp2": _finite, "Kd1": _finite, "Kd2": _finite,
         "theta2_reference": st.sampled_from(["down", "up"]), "controller": st.booleans(),
@@ -609,12 +611,17 @@ def recordings(draw, max_rows=25):
         "trial": _whole, "seed": _whole, "frames_lost": _whole,
         "incomplete": st.booleans(), "notes": _texts,
     }
+    if links == 2:
+        optional.update({"Kp3": _finite, "Kd3": _finite,
+                         "reference": st.sampled_from(data.DOUBLE_REFERENCES)})
     meta = draw(st.fixed_dictionaries(
         {"experiment": st.sampled_from(EXPERIMENTS), "rate": st.just(rate),
          "source": _nonempty},
         optional=optional,
     ))
     meta["pendulum"] = pendulum
+    if links is not None:
+        meta["links"] = links
     meta.update(draw(st.dictionaries(_keys, _texts, max_size=3)))
     return Recording(frame, meta)
 
@@ -1130,6 +1137,10 @@ def test_columns_for_any_input(value):
     got = _only_labkit_errors(columns_for, value)
     if got is not None:
         assert got == (tuple(COLUMNS) if value else data._NO_PENDULUM)
+    got = _only_labkit_errors(columns_for, True, value)
+    if got is not None:
+        assert value in (1, 2) and got == (tuple(data.DOUBLE_COLUMNS) if value == 2
+                                           else tuple(COLUMNS))
 
 
 @settings(max_examples=300, deadline=None)
@@ -1209,3 +1220,122 @@ def test_writer_any_input(tmp_path, meta, interval, samples, mapping):
     _only_labkit_errors(w.close)
     assert _only_labkit_errors(load_recording, path, allow_incomplete=True) is not None or (
         w.rows < 2)
+
+
+# ------------------------------------------- issue 13: the double pendulum's theta3 columns
+
+
+def rec2(n: int = 6, **extra) -> Recording:
+    return Recording(frame_for(True, n, links=2), meta_for(True, links=2, **extra))
+
+
+def test_a_double_recording_has_theta3_in_canonical_order_and_six_states():
+    rec = rec2(Kp1=1.0, Kp2=2.0, Kp3=3.0, Kd1=0.1, Kd2=0.2, Kd3=0.3, reference="up-up")
+    assert list(rec.frame.columns) == ["t", "theta1", "theta2", "theta3", "theta1_dot",
+                                       "theta2_dot", "theta3_dot", "u"]
+    assert list(data.DOUBLE_COLUMNS) == list(rec.frame.columns)
+    assert data.DOUBLE_COLUMNS["theta3"] == "rad" and data.DOUBLE_COLUMNS["theta3_dot"] == "rad/s"
+    assert rec.links == 2 and "double pendulum attached" in repr(rec)
+    np.testing.assert_array_equal(
+        rec.state(), rec.frame[["theta1", "theta2", "theta3", "theta1_dot", "theta2_dot",
+                                "theta3_dot"]].to_numpy())
+    text = format_recording(rec)
+    for line in ("# links: 2\n", "# Kp3: 3.0 V/rad\n", "# Kd3: 0.3 V s/rad\n",
+                 "# reference: up-up\n",
+                 "t,theta1,theta2,theta3,theta1_dot,theta2_dot,theta3_dot,u\n"):
+        assert line in text
+    shuffled = rec.frame[list(reversed(rec.frame.columns))]
+    assert Recording(shuffled, rec.meta) == rec  # any column order, stored canonically
+    assert parse_recording(text) == rec
+
+
+def test_single_pendulum_files_are_unchanged():
+    rec = rec_for(True, Kp1=1.0, Kd2=0.5)
+    text = format_recording(rec)
+    assert "links" not in text and "theta3" not in text and rec.links == 1
+    assert rec.state().shape == (6, 4)
+    assert data.GAIN_NAMES == ("Kp1", "Kp2", "Kd1", "Kd2")  # the single rig's four gains
+    assert data.DOUBLE_GAIN_NAMES == ("Kp1", "Kp2", "Kp3", "Kd1", "Kd2", "Kd3")
+    assert Recording(frame_for(True), meta_for(True, links=1)).frame.equals(rec.frame)
+
+
+def test_the_double_references_are_the_models_equilibria():
+    from labkit.systems import double
+
+    assert data.DOUBLE_REFERENCES == tuple(double.EQUILIBRIA)
+    assert data.DOUBLE_GAIN_NAMES == double.GAIN_NAMES
+
+
+@pytest.mark.parametrize(("frame_links", "meta", "match"), [
+    (2, {}, r"unknown column\(s\) 'theta3', 'theta3_dot'; .*add the metadata line "
+            r"'# links: 2'"),
+    (1, {"links": 2}, r"missing column\(s\) theta3, theta3_dot; with the pendulum a double "
+                      r"pendulum \(links: 2\) the columns are t, theta1, theta2, theta3"),
+    (1, {"links": 3}, r"metadata links must be 1 or 2 .*got 3"),
+    (1, {"links": True}, r"metadata links must be 1 or 2"),
+    (1, {"links": "2"}, r"metadata links must be 1 or 2"),
+    (1, {"Kp3": 1.0}, r"metadata Kp3 belong\(s\) to the double pendulum's six-state law and "
+                      r"need links: 2 .*\(no links key\)"),
+    (1, {"links": 1, "reference": "up-up"}, r"metadata reference .*need links: 2"),
+    (2, {"links": 2, "reference": "up"}, r"metadata reference must be one of down-down, up-up, "
+                                         r"up-down, down-up"),
+    (2, {"links": 2, "Kd3": 1.0 + 0j}, r"metadata Kd3 must be a real number in V s/rad"),
+])
+def test_bad_double_recordings_say_what_is_wrong(frame_links, meta, match):
+    with pytest.raises(RecordingError, match=match):
+        Recording(frame_for(True, links=frame_links), meta_for(True, **meta))
+
+
+def test_links_2_needs_the_pendulum():
+    with pytest.raises(RecordingError, match="links is 2 .* but pendulum is false"):
+        Recording(frame_for(False), meta_for(False, links=2))
+    with pytest.raises(RecordingError, match="links is 2 .* but pendulum is false"):
+        columns_for(False, 2)
+
+
+@pytest.mark.parametrize(("old", "new", "match", "at"), [
+    ("# links: 2", "# links: two", "links must be a whole number, got 'two'", "# links"),
+    ("# links: 2", "# links: 3", "links must be 1 or 2", None),
+    ("# Kp3: 3.0 V/rad", "# Kp3: 3.0 V s/rad", "Kp3 must be in V/rad", "# Kp3"),
+    ("# links: 2\n", "", r"metadata Kp3, reference belong\(s\) .* need links: 2", None),
+    ("t,theta1,theta2,theta3,", "t,theta1,theta2,", r"missing column\(s\) theta3", "t,"),
+])
+def test_bad_double_files_name_file_line_and_problem(old, new, match, at):
+    text = format_recording(rec2(Kp3=3.0, reference="down-down"))
+    assert old in text
+    bad = text.replace(old, new)
+    with pytest.raises(RecordingError, match=match) as info:
+        parse_recording(bad, name=NAME)
+    assert NAME in str(info.value)
+    if at is not None:  # the line named is the line at fault
+        assert info.value.line == 1 + next(
+            i for i, x in enumerate(bad.splitlines()) if x.startswith(at))
+
+
+def test_writer_writes_a_double_recording_and_keeps_its_links(tmp_path):
+    rec = rec2(n=5, reference="up-down")
+    path = tmp_path / "w2.csv"
+    with RecordingWriter(path, {k: v for k, v in rec.meta.items() if k != "reference"}) as w:
+        assert w.columns == tuple(data.DOUBLE_COLUMNS)
+        with pytest.raises(RecordingError, match="links cannot change while recording"):
+            w.update_meta(links=1)
+        with pytest.raises(RecordingError, match="metadata reference must be one of"):
+            w.update_meta(reference="up")
+        w.update_meta(reference="up-down")
+        with pytest.raises(RecordingError, match="Kp3 belong"):
+            RecordingWriter(tmp_path / "x.csv", meta_for(True, Kp3=1.0))
+        w.extend(rec.frame.to_numpy())
+    back = load_recording(path)
+    assert back == rec and same_bits(back.frame, rec.frame)
+    assert not (tmp_path / "x.csv").exists()
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(rec=recordings(max_rows=8).filter(lambda r: r.links == 2))
+def test_double_round_trip_through_files(tmp_path, rec):
+    path = tmp_path / "rt2.csv"
+    save_recording(rec, path, overwrite=True)
+    back = load_recording(path)
+    assert back == rec and same_bits(back.frame, rec.frame) and back.links == 2
+    assert [type(v) for v in back.meta.values()] == [type(rec.meta[k]) for k in back.meta]

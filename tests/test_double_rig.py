@@ -119,14 +119,16 @@ def test_capture_refuses_bad_settings_by_name():
         double_rig.capture(1.0, reference="sideways")
 
 
-def test_to_recording_needs_the_two_link_format():
-    frame, meta = double_rig.capture(0.1, start=[0.0, 0.2, 0.0])
-    if "theta3" in data.COLUMNS:
-        rec = double_rig.to_recording(frame, meta)
-        assert rec.frame["theta3"].equals(frame["theta3"])
-    else:
-        with pytest.raises(NotImplementedError, match="no theta3/theta3_dot columns"):
-            double_rig.to_recording(frame, meta)
+def test_to_recording_saves_and_loads_as_a_two_link_file(tmp_path):
+    frame, meta = double_rig.capture(0.1, start=[0.0, 0.2, 0.0], gains=[1, 2, 3, 4, 5, 6])
+    rec = double_rig.to_recording(frame, meta)
+    assert rec.links == 2 and list(rec.frame.columns) == list(data.DOUBLE_COLUMNS)
+    assert rec.frame["theta3"].equals(frame["theta3"])
+    assert [rec.meta[k] for k in data.DOUBLE_GAIN_NAMES] == [1, 2, 3, 4, 5, 6]
+    path = data.save_recording(rec, tmp_path / "double.csv")
+    back = data.load_recording(path)
+    assert back == rec and back.state().shape == (len(frame), 6)
+    assert "# links: 2\n" in path.read_text() and "# Kp3: 3.0 V/rad\n" in path.read_text()
 
 
 # -------------------------------------------------------------------------------- design

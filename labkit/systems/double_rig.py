@@ -459,21 +459,27 @@ def capture(
 
 
 def to_recording(frame: pd.DataFrame, meta: dict[str, Any]):
-    """A :class:`labkit.data.Recording` of a :func:`capture`, once the format takes two links.
+    """A :class:`labkit.data.Recording` of a :func:`capture`: the two-link format.
+
+    Parameters
+    ----------
+    frame, meta : pandas.DataFrame, dict
+        What :func:`capture` returned: columns ``t`` (s), ``theta1``, ``theta2``, ``theta3``
+        (rad), their rates (rad/s) and ``u`` (V); metadata with ``links: 2``, ``reference``
+        and, with the controller on, the six gains (V/rad, V s/rad).
+
+    Returns
+    -------
+    labkit.data.Recording
+        Validated, with ``created`` and ``labkit_version`` filled in (:func:`labkit.data.
+        make_meta`); ``save_recording`` writes it and ``load_recording`` reads it back.
 
     Raises
     ------
-    NotImplementedError
-        While :mod:`labkit.data` does not list ``theta3`` and ``theta3_dot`` among its columns
-        (and the keys ``links``, ``reference``, ``Kp3``, ``Kd3``): the message says so. The
-        frame and metadata of :func:`capture` are complete without it.
+    labkit.data.RecordingError
+        If the frame or metadata are not a valid double-pendulum recording (the message
+        names the column or key).
     """
     from .. import data
 
-    if "theta3" not in data.COLUMNS:
-        raise NotImplementedError(
-            "labkit.data's recording format has no theta3/theta3_dot columns yet (it allows "
-            f"only {', '.join(data.COLUMNS)}) nor the keys links, reference, Kp3, Kd3; use the "
-            "frame and meta of capture() directly"
-        )
     return data.Recording(frame, data.make_meta(**meta))
