@@ -6,10 +6,9 @@ inertia, Coulomb friction on every joint on top of the viscous damping, a voltag
 with back-EMF, an amplifier that saturates, encoders on all three joints that quantize (2048
 counts per revolution) with seeded jitter, velocities as filtered derivatives ``50 s / (s + 50)``
 of the quantized angles, and the state-feedback law running at the loop rate (500 Hz) with one
-sample of delay. It uses the single rig's rig-computer arithmetic (:func:`labkit.simulate.
-encoder_counts`, :func:`~labkit.simulate.velocity_filter_step`, :func:`~labkit.simulate.
-saturate`) and the double pendulum's one compiled right-hand side
-(:func:`labkit.systems.double.lumped_plant`).
+sample of delay. It runs the rig computer's one loop (:mod:`labkit.rig.computer`, over three
+angles: encoders, velocity filters, the law, the clamp and the delay line) and the double
+pendulum's one compiled right-hand side (:func:`labkit.systems.double.lumped_plant`).
 
 Per student: :func:`rig_truth` derives the hidden parameters from the id with SHA-256 (never
 Python's ``hash()``), each within +-15 % (:data:`labkit.rig.sim.SPREAD`) of :data:`NOMINAL`.
@@ -25,9 +24,9 @@ Nominal rig (docs/sources.md section 5 for the QUBE-Servo 2 numbers):
 - friction of the second joint as the first's.
 
 Nothing here is a stub: :func:`capture` runs a whole capture and returns the samples and the
-metadata of the labkit recording format with ``theta3`` and ``theta3_dot`` columns;
-:func:`to_recording` turns them into a :class:`labkit.data.Recording` once that format accepts
-the columns (see its docstring).
+metadata of the labkit recording format with ``theta3`` and ``theta3_dot`` columns (``links:
+2``); :func:`to_recording` turns them into a :class:`labkit.data.Recording`, and
+``open_rig("sim://?links=2")`` (:mod:`labkit.rig.sim`) is this rig behind the rig interface.
 """
 
 from __future__ import annotations
@@ -36,21 +35,15 @@ import hashlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
 
 from ..params import DoublePendulumParams
+from ..rig import computer
 from ..rig.sim import SPREAD
-from ..simulate import (
-    Plant,
-    encoder_counts,
-    saturate,
-    simulate_plant,
-    velocity_filter_coefficients,
-    velocity_filter_step,
-)
+from ..simulate import Plant, simulate_plant
 from . import double
 
 __all__ = [
@@ -66,6 +59,8 @@ __all__ = [
     "CAPTURE_DEFAULTS",
     "state_feedback_law",
     "capture",
+    "Capture",
+    "run_capture",
     "to_recording",
 ]
 
@@ -287,13 +282,15 @@ def state_feedback_law(gains, y, v, reference: str = "up-up") -> float:
     reference : str
         One of :data:`labkit.systems.double.EQUILIBRIA`.
     """
+    return computer.pd_law(gains, y, v, references(reference))
+
+
+def references(reference: str = "up-up") -> tuple[float | None, float, float]:
+    """The per-angle references of the six-state law for :func:`labkit.rig.computer.pd_law`:
+    theta1 as measured, theta2 and theta3 (rad) from the equilibrium ``reference`` (one of
+    :data:`labkit.systems.double.EQUILIBRIA`), wrapped."""
     ref = double.EQUILIBRIA[double._about(reference)]
-    dev = [y[0], y[1] - ref[1], y[2] - ref[2]]
-    for i in (1, 2):
-        dev[i] = math.pi - (math.pi - dev[i]) % (2.0 * math.pi)
-    k = gains
-    return -(k[0] * dev[0] + k[1] * dev[1] + k[2] * dev[2] + k[3] * v[0] + k[4] * v[1]
-             + k[5] * v[2])
+    return (None, float(ref[1]), float(ref[2]))
 
 
 def _positive(name: str, value: Any, unit: str, *, integer: bool = False, zero: bool = False):
@@ -315,7 +312,15 @@ def _gains(gains) -> tuple[float, ...] | None:
     return tuple(double.feedback(np.asarray(gains, dtype=float)).K)
 
 
-def capture(
+class Capture(NamedTuple):
+    """What :func:`run_capture` returns: the samples, their metadata, the final true state."""
+
+    frame: pd.DataFrame
+    meta: dict[str, Any]
+    final: np.ndarray
+
+
+def run_capture(
     duration: float,
     *,
     truth: DoubleRigTruth | str | None = None,
@@ -326,8 +331,9 @@ def capture(
     seed: int = 0,
     trial: int = 0,
     **settings: Any,
-) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """One capture on the simulated double rig: what the rig computer records.
+) -> Capture:
+    """One capture on the simulated double rig: what the rig computer records, and where the
+    rig ends (:func:`capture` without the final state).
 
     The student holds the links at ``start`` and lets go at t = 0 (the filters settled, the
     delay line holding the output computed from that reading); every sample the encoders are
@@ -360,6 +366,9 @@ def capture(
 
     Returns
     -------
+    Capture
+        ``frame``, ``meta`` and ``final``:
+
     frame : pandas.DataFrame
         Columns ``t, theta1, theta2, theta3, theta1_dot, theta2_dot, theta3_dot, u`` (s, rad,
         rad/s, V): what the computer measured and applied.
@@ -368,6 +377,8 @@ def capture(
         ``pendulum`` (True), ``links`` (2), ``source``, ``controller``, ``reference``, the six
         gains (V/rad, V s/rad) when on, ``l1``, ``rig`` (``sim-double:<student>``), ``seed``,
         ``trial``.
+    final : numpy.ndarray
+        The true state at the end, shape (6,), rad and rad/s (where a next capture goes on).
 
     Raises
     ------
@@ -411,36 +422,37 @@ def capture(
     key = _student_key(student.strip()) if student is not None else 0
     rng = np.random.default_rng([key, seed, trial])
     jitter = rng.normal(0.0, noise_std, (steps + 1, 3)) * step_angle
-    coef = velocity_filter_coefficients(wc, rate)
+    coef = computer.velocity_filter_coefficients(wc, rate)
+    refs = references(ref_name)
 
     def read(x, k):
-        return [step_angle * encoder_counts(x[i], step_angle, jitter[k, i] if k >= 0 else 0.0)
-                for i in range(3)]
+        return [step_angle * computer.encoder_counts(
+            x[i], step_angle, jitter[k, i] if k >= 0 else 0.0) for i in range(3)]
 
-    def command(t, y, v):
+    def requested(t, y, rates):
         if on:
-            return state_feedback_law(K, y, v, ref_name)
+            return computer.pd_law(K, y, rates, refs)
         return voltage(t) if callable(voltage) else float(voltage)
 
-    y_prev = read(x0, -1)  # held still before release: settled filters, no jitter
-    vel = [0.0, 0.0, 0.0]
-    line = [saturate(command(0.0, y_prev, vel), u_max)] * delay
+    # held still before release: settled filters, the delay line full of the output there
+    y0 = read(x0, -1)
+    state = computer.settled(y0, computer.saturate(requested(0.0, y0, (0.0,) * 3), u_max),
+                             delay)
     rec = np.empty((steps + 1, 7))
     k_box = [0]
 
     def loop(t: float, x: np.ndarray) -> float:
-        nonlocal y_prev, vel
+        nonlocal state
         k = k_box[0]
-        y = read(x, k)
-        vel = [velocity_filter_step(coef, vel[i], y[i], y_prev[i]) for i in range(3)]
-        y_prev = y
-        line.append(saturate(command(t, y, vel), u_max))
-        u = line.pop(0)
-        rec[k] = (*y, *vel, u)
+        tick = computer.step(coef, state, read(x, k), gains=K if on else None, refs=refs,
+                             u_open=0.0 if on else requested(t, None, None), clamp=u_max)
+        state = tick.state
+        rec[k] = (*state.angles, *state.rates, tick.applied)
         k_box[0] = k + 1
-        return u
+        return tick.applied
 
-    simulate_plant(true_plant(t_truth), x0, steps / rate, loop, rate=rate, substeps=_SUBSTEPS)
+    true = simulate_plant(true_plant(t_truth), x0, steps / rate, loop, rate=rate,
+                          substeps=_SUBSTEPS)
     frame = pd.DataFrame(rec, columns=list(double.STATE_NAMES) + ["u"])
     frame.insert(0, "t", np.arange(steps + 1) / rate)
     meta: dict[str, Any] = {
@@ -455,6 +467,14 @@ def capture(
     }
     if on:
         meta.update(dict(zip(double.GAIN_NAMES, map(float, K), strict=True)))
+    final = true.iloc[-1][list(double.STATE_NAMES)].to_numpy(dtype=np.float64)
+    return Capture(frame, meta, final)
+
+
+def capture(duration: float, **kwargs: Any) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """One capture on the simulated double rig: ``(frame, meta)`` of :func:`run_capture`
+    (same parameters; the docstring there), the samples and the recording metadata."""
+    frame, meta, _ = run_capture(duration, **kwargs)
     return frame, meta
 
 
