@@ -471,3 +471,11 @@ def test_wire_faults_hit_what_the_host_sends_too(corrupt, drop):
         assert emu.wire["rx_corrupted" if corrupt else "rx_dropped_bytes"] == 10
     else:
         assert [r.seq for r in replies] == list(range(1, 11))
+
+
+def test_the_emulator_says_it_is_not_the_double_rig():
+    from labkit.rig.emulator import Emulator, _parser
+
+    with pytest.raises(ValueError, match=r"the double rig \(links=2\) is open_rig"):
+        Emulator({"links": 2})
+    assert "--links" not in _parser().format_help()

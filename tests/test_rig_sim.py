@@ -366,7 +366,8 @@ def test_bad_commands_raise_clear_errors():
 
 def test_options_documented_and_recording_meta():
     assert {"student", "seed", "rate", "counts_per_rev", "noise", "velocity_filter", "delay",
-            "u_max", "pendulum", "m0", "r0", "theta2_reference", "arm_held"} == set(SIM_OPTIONS)
+            "u_max", "pendulum", "m0", "r0", "theta2_reference", "arm_held",
+            "links", "reference"} == set(SIM_OPTIONS)
     with open_rig("sim://?student=jdoe&seed=7&rate=250") as rig:
         rig.set_gains(Kp1=1.5, Kd1=0.1)
         rig.controller_on()
@@ -396,3 +397,76 @@ def test_rig_state_carries_over_between_captures_and_reconfiguration():
         rig.configure(pendulum=True)  # put back on: hanging at rest
         again = rig.capture(0.5)
         assert np.abs(again.frame.theta2).max() <= 2 * COUNT + 1e-12
+
+
+# ------------------------------------------------ issue 13: the double rig, sim://?links=2
+
+
+def _double_lqr(student):
+    from labkit.systems import double, double_design, double_rig
+
+    K = double_design.lqr(double_rig.equivalent_params(student)).K[0]
+    return dict(zip(double.GAIN_NAMES, map(float, K), strict=True))
+
+
+@pytest.mark.parametrize("u_max", [10.0, 5.0])
+def test_the_double_rig_balances_from_a_tilt_of_both_links(tmp_path, u_max):
+    from labkit import data
+    from labkit.systems import double, double_design
+
+    tilt = math.radians(2.5)
+    with open_rig(f"sim://?links=2&student=jdoe&seed=3&u_max={u_max}") as rig:
+        assert rig.name == "sim-double:jdoe" and rig.rate == 500.0
+        rig.set_gains(**_double_lqr("jdoe"))
+        rig.controller_on()
+        rec = rig.capture(5.0, start=double_design.tilted_state(tilt, tilt),
+                          path=tmp_path / "double.csv")
+    dev = np.abs(double.deviation(rec.state()))
+    assert dev[:, 1:3].max() < 0.3 and dev[-250:, 1:3].max() < 0.02
+    assert np.abs(rec.u).max() <= u_max
+    assert rec.links == 2 and rec.kind == "closed_loop" and rec.meta["reference"] == "up-up"
+    assert [rec.meta[k] for k in data.DOUBLE_GAIN_NAMES] == list(_double_lqr("jdoe").values())
+    assert data.load_recording(tmp_path / "double.csv") == rec
+
+
+def test_the_double_rig_is_double_rig_capture_behind_the_rig_interface():
+    from labkit.systems import double_rig
+
+    start = [0.1, 0.3, -0.2]
+    with open_rig("sim://", links=2, student="asmith", seed=5, noise=0.5, delay=2) as rig:
+        assert rig.measurements() == double_rig.measurements("asmith")
+        first = rig.capture(0.4, start=start)
+        rig.set_voltage(lambda t: math.sin(10 * t))
+        second = rig.capture(0.2)  # goes on from where the first ended
+    frame, meta = double_rig.capture(0.4, truth="asmith", start=start, seed=5, trial=1,
+                                     noise=0.5, delay=2)
+    assert first.frame.equals(frame) and first.meta["trial"] == 1 and not meta["controller"]
+    assert first.kind == "free_response" and second.kind == "open_loop"
+    assert abs(second.frame["theta2"].iloc[0] - first.frame["theta2"].iloc[-1]) < 0.05
+    np.testing.assert_allclose(second.u[2:10], [math.sin(10 * t) for t in second.t[:8]])  # delay 2
+    with open_rig("sim://?links=2&student=asmith&seed=6") as rig:  # other noise
+        assert not rig.capture(0.4, start=start).frame.equals(frame)
+
+
+def test_the_double_rig_refuses_what_it_does_not_have():
+    with pytest.raises(ValueError, match="option links must be 1 .* or 2"):
+        open_rig("sim://?links=3")
+    with pytest.raises(ValueError, match=r"option\(s\) pendulum, m0 are the single rig's"):
+        open_rig("sim://?links=2&pendulum=false&m0=0.05")
+    with pytest.raises(ValueError, match="option reference is the double rig's"):
+        open_rig("sim://?reference=up-up")
+    with pytest.raises(ValueError, match="option reference must be one of down-down, up-up"):
+        open_rig("sim://?links=2&reference=up")
+    with open_rig("sim://?links=2&reference=down-down") as rig:
+        assert rig.config == {"pendulum": True, "links": 2, "reference": "down-down"}
+        with pytest.raises(ValueError, match="m0 cannot change on the double rig"):
+            rig.configure(m0=0.1)
+        with pytest.raises(ValueError, match="gain Kd3 must be a finite number in V s/rad"):
+            rig.set_gains(Kd3=math.nan)
+        with pytest.raises(ValueError, match="start must be"):
+            rig.capture(0.1, start=[0.0, 0.1])
+        rig.configure(reference="up-up")
+        assert rig.reference == "up-up" and rig.gains == dict.fromkeys(
+            ("Kp1", "Kp2", "Kp3", "Kd1", "Kd2", "Kd3"), 0.0)
+    with open_rig("sim://") as rig, pytest.raises(TypeError):
+        rig.set_gains(Kp3=1.0)  # the single rig keeps its four gains

@@ -567,6 +567,10 @@ class Emulator:
                  corrupt_rate: float = 0.0, drop_rate: float = 0.0, fault_seed: int = 0,
                  safety: bool = True, out: Any = None, err: Any = None) -> None:
         self.opts = opts = parse_options(options)
+        if opts["links"] != 1:
+            raise ValueError(
+                "the firmware emulator is the single pendulum's rig (protocol v2, four gains); "
+                "the double rig (links=2) is open_rig('sim://?links=2')")
         self.out = out if out is not None else sys.stdout
         self.err = err if err is not None else sys.stderr
         rate = opts["rate"]
@@ -840,6 +844,11 @@ def _start_pair(text: str) -> tuple[float, float]:
     return values[0], (values[1] if len(values) == 2 else 0.0)
 
 
+# simulated-rig options that are no emulator command-line options: the PD law's reference is
+# the host's choice (sent in SET_GAINS); the double rig (links, reference) is not emulated
+_NOT_CLI = ("theta2_reference", "links", "reference")
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="python -m labkit.rig.emulator",
@@ -849,7 +858,7 @@ def _parser() -> argparse.ArgumentParser:
         "quit.",
     )
     for name, (_, default, text) in SIM_OPTIONS.items():
-        if name == "theta2_reference":  # the host's choice, sent in SET_GAINS
+        if name in _NOT_CLI:
             continue
         if name == "rate":
             default, text = 1000, "control loop rate, Hz (a whole number)"
@@ -878,7 +887,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = _parser()
     args = ap.parse_args(argv)
     options = {name: getattr(args, name) for name in SIM_OPTIONS
-               if name != "theta2_reference" and getattr(args, name) is not None}
+               if name not in _NOT_CLI and getattr(args, name) is not None}
     options.setdefault("rate", "1000")
     try:
         emu = Emulator(options, start=args.start, corrupt_rate=args.corrupt_rate,

@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..data import Recording, save_recording
+from ..data import DOUBLE_GAIN_NAMES, META_UNITS, Recording, make_meta, save_recording
 from ..params import PendulumParams
 from ..simulate import VELOCITY_EPS, Plant, lumped_plant, simulate_plant
 from . import Rig, computer, spec
@@ -62,6 +62,7 @@ __all__ = [
     "true_plant",
     "SIM_OPTIONS",
     "SimRig",
+    "DoubleSimRig",
     "open_sim_rig",
 ]
 
@@ -285,6 +286,28 @@ def _to_student(value: Any, name: str) -> str | None:
     return _check_student(value)
 
 
+def _to_links(value: Any, name: str) -> int:
+    if isinstance(value, str) and value.strip() in ("1", "2"):
+        return int(value)
+    if not isinstance(value, bool) and value in (1, 2):
+        return int(value)
+    raise ValueError(
+        f"option {name} must be 1 (the handout's rig) or 2 (the double pendulum of handout "
+        f"section 4), got {value!r}")
+
+
+def _to_double_reference(value: Any, name: str) -> str | None:
+    if value is None:
+        return None
+    from ..systems import double
+
+    if isinstance(value, str) and value.strip() in double.EQUILIBRIA:
+        return value.strip()
+    raise ValueError(
+        f"option {name} must be one of {', '.join(double.EQUILIBRIA)} (the equilibrium the "
+        f"double rig's six-state law is measured from; links=2 only), got {value!r}")
+
+
 #: Options of the simulated rig: name -> (converter, default, description).
 SIM_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
     "student": (_to_student, None, "student id: your own rig (default: the nominal rig)"),
@@ -304,7 +327,14 @@ SIM_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
     "r0": (_to_optional_length, None, "radius of the added mass, m (default: the arm tip)"),
     "theta2_reference": SETUP_OPTIONS["theta2_reference"],
     "arm_held": SETUP_OPTIONS["arm_held"],
+    "links": (_to_links, 1, "links of the pendulum: 1 (the handout's rig) or 2 (the double "
+              "pendulum of handout section 4: DoubleSimRig)"),
+    "reference": (_to_double_reference, None, "links=2 only: equilibrium of the six-state "
+                  "law, down-down, up-up, up-down or down-up (default up-up)"),
 }
+#: Options that the double rig (``links=2``) does not take: it has both links attached, no
+#: added mass and no hand holding the arm; its law's reference is ``reference``.
+_SINGLE_ONLY = ("pendulum", "m0", "r0", "theta2_reference", "arm_held")
 
 
 def parse_options(options: Mapping[str, Any]) -> dict[str, Any]:
@@ -322,6 +352,17 @@ def parse_options(options: Mapping[str, Any]) -> dict[str, Any]:
     out = {}
     for name, (convert, default, _) in SIM_OPTIONS.items():
         out[name] = convert(options[name], name) if name in options else default
+    if out["links"] == 2:
+        single = [k for k in _SINGLE_ONLY if k in options]
+        if single:
+            raise ValueError(
+                f"option(s) {', '.join(single)} are the single rig's; the double rig "
+                "(links=2) has both links attached, no added mass and no held arm (its law's "
+                "equilibrium is the option reference)")
+    elif out["reference"] is not None:
+        raise ValueError(
+            "option reference is the double rig's (links=2); the single rig's PD law takes "
+            "theta2_reference ('down' or 'up')")
     return out
 
 
@@ -382,6 +423,9 @@ class SimRig(Rig):
 
     def __init__(self, **options: Any) -> None:
         opts = parse_options(options)
+        if opts["links"] != 1:
+            raise ValueError("SimRig is the single pendulum's rig; the double rig is "
+                             "open_rig('sim://?links=2') (DoubleSimRig)")
         self._student = opts["student"]
         self._seed = opts["seed"]
         self._truth = rig_truth(self._student)
@@ -560,7 +604,163 @@ class SimRig(Rig):
                 f"+-{self._u_max:g} V)")
 
 
-def open_sim_rig(resource: str = "", **options: Any) -> SimRig:
+class DoubleSimRig(Rig):
+    """The simulated double rig behind ``open_rig("sim://?links=2")`` (handout section 4).
+
+    The rig interface of :class:`labkit.rig.Rig` over :func:`labkit.systems.double_rig.
+    run_capture`: the student's own double rig (``student``, its hidden truth
+    :func:`labkit.systems.double_rig.rig_truth`), the sensor noise seeded with the student,
+    ``seed`` and the trial, and the sensor and loop options of the single rig (``rate``,
+    ``counts_per_rev``, ``noise``, ``velocity_filter``, ``delay``, ``u_max``). The law is
+    the six-state feedback ``u = -(Kp1 th1 + Kp2 phi2 + Kp3 phi3 + Kd1 th1' + Kd2 th2' +
+    Kd3 th3')`` (V) with ``phi2, phi3`` the measured angles from the equilibrium
+    ``reference`` (default ``"up-up"``), run by the rig computer's one loop
+    (:mod:`labkit.rig.computer`). Recordings have ``links: 2`` and the ``theta3`` columns.
+
+    ``start`` of :meth:`capture`: ``(theta1, theta2, theta3)`` in rad or a full state of six
+    values (rad, rad/s), held there and released at t = 0. None: go on from where the last
+    capture left the links (first capture: hanging at rest), the rig computer's filters
+    settled at that reading. There is no approval for the double rig's gains
+    (:attr:`real_rig_verdict` is None).
+    """
+
+    kind = "sim"
+
+    def __init__(self, **options: Any) -> None:
+        opts = parse_options({"links": 2, **options})
+        if opts["links"] != 2:
+            raise ValueError("DoubleSimRig is the double rig: links must be 2")
+        from ..systems import double, double_rig
+
+        self._student = opts["student"]
+        self._seed = opts["seed"]
+        self._truth = double_rig.rig_truth(self._student)
+        self._settings = {k: opts[k] for k in ("rate", "counts_per_rev", "noise",
+                                               "velocity_filter", "delay", "u_max")}
+        self._u_max = opts["u_max"]
+        self._reference = opts["reference"] if opts["reference"] is not None else "up-up"
+        super().__init__(rate=opts["rate"])
+        self._gains = dict.fromkeys(DOUBLE_GAIN_NAMES, 0.0)
+        self._x = double.equilibrium("down-down")  # true state: hanging at rest
+        self.real_rig_verdict: str | None = None
+
+    @property
+    def name(self) -> str:
+        """``"sim-double:<student>"`` or ``"sim-double:nominal"`` (meta ``rig``)."""
+        return f"sim-double:{self._student if self._student is not None else 'nominal'}"
+
+    @property
+    def seed(self) -> int:
+        """Seed of the sensor noise (int)."""
+        return self._seed
+
+    @property
+    def reference(self) -> str:
+        """The equilibrium the six-state law is measured from (meta ``reference``)."""
+        return self._reference
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The set-up: ``pendulum`` (True), ``links`` (2), ``reference``; a copy."""
+        return {"pendulum": True, "links": 2, "reference": self._reference}
+
+    def configure(self, *, reference: str | None = None, **changes: Any) -> None:
+        """Change the set-up: ``reference`` (one of the double's equilibria) only.
+
+        Raises
+        ------
+        ValueError
+            A single-rig setting with another value than the double rig has (the pendulum
+            removed, an added mass, a held arm, a theta2_reference), or a bad reference.
+        """
+        fixed = {"pendulum": True, "m0": 0.0, "r0": 0.0, "theta2_reference": "down",
+                 "arm_held": False}
+        unknown = sorted(set(changes) - set(fixed))
+        if unknown:
+            raise TypeError(f"configure() got unknown setting(s) {', '.join(unknown)}; the "
+                            "double rig takes reference")
+        bad = sorted(k for k, v in changes.items() if v is not None and v != fixed[k])
+        if bad:
+            raise ValueError(
+                f"{', '.join(bad)} cannot change on the double rig (links=2): both links are "
+                "attached, there is no added mass and no held arm; its law's equilibrium is "
+                "configure(reference=...)")
+        super().configure(**changes)
+        if reference is not None:
+            self._reference = _to_double_reference(reference, "reference")
+
+    def set_gains(self, *, Kp1: float = 0.0, Kp2: float = 0.0, Kp3: float = 0.0,
+                  Kd1: float = 0.0, Kd2: float = 0.0, Kd3: float = 0.0) -> None:
+        """Set the six gains of the double rig's law; gains not given are 0.
+
+        Parameters
+        ----------
+        Kp1, Kp2, Kp3 : float
+            On theta1, phi2, phi3 (the angles from the reference equilibrium), V/rad.
+        Kd1, Kd2, Kd3 : float
+            On the filtered rates, V s/rad.
+        """
+        self._check_open()
+        new = {}
+        for key, value in zip(DOUBLE_GAIN_NAMES, (Kp1, Kp2, Kp3, Kd1, Kd2, Kd3), strict=True):
+            if (isinstance(value, bool) or not isinstance(value, int | float | np.number)
+                    or not math.isfinite(value)):
+                raise ValueError(
+                    f"gain {key} must be a finite number in {META_UNITS[key]}, got {value!r}")
+            new[key] = float(value)
+        self._gains = new
+
+    def measurements(self) -> dict[str, float]:
+        """What a ruler and a scale tell about this double rig, SI units
+        (:func:`labkit.systems.double_rig.measurements`: ``l1``, ``link1_length``,
+        ``link1_mass``, ``hub_mass``, ``link2_length``, ``link2_mass``)."""
+        from ..systems import double_rig
+
+        return double_rig.measurements(self._truth)
+
+    def _experiment(self) -> str:
+        if self._on:
+            return "closed_loop" if self._reference == "up-up" else "free_response"
+        open_loop = callable(self._voltage_source) or self._voltage_source != 0.0
+        return "open_loop" if open_loop else "free_response"
+
+    def _capture_meta(self, kind: str, start: Any, notes: str, trial: int) -> dict[str, Any]:
+        return make_meta(
+            kind, rate=self._rate, pendulum=True, links=2, source=self._source(),
+            controller=self._on, **self._gains, reference=self._reference,
+            l1=self.measurements()["l1"], rig=self.name, trial=trial, seed=self._seed,
+            notes=notes,
+        )
+
+    def _output_zero(self) -> None:
+        # no hardware and no loop state kept between captures: 0 V is the rig's state
+        return None
+
+    def _record(self, steps: int, start: Any, meta: dict[str, Any],
+                path: Path | None) -> Recording:
+        from ..systems import double_rig
+
+        gains = [self._gains[k] for k in DOUBLE_GAIN_NAMES] if self._on else None
+        frame, _, final = double_rig.run_capture(
+            steps / self._rate, truth=self._student,
+            start=self._x.copy() if start is None else start, gains=gains,
+            voltage=self._voltage_source, reference=self._reference, seed=self._seed,
+            trial=int(meta["trial"]), **self._settings)
+        self._x = final
+        if path is None:
+            return Recording(frame, meta)
+        recording = Recording(frame, {**meta, "file": str(path)})
+        save_recording(recording, path)
+        return recording
+
+    def _source(self) -> str:
+        st = self._settings
+        return (f"labkit simulated double rig ({st['counts_per_rev']} counts/rev, noise "
+                f"{st['noise']:g} counts, velocity filter {st['velocity_filter']:g} rad/s, "
+                f"delay {st['delay']} sample(s), +-{st['u_max']:g} V)")
+
+
+def open_sim_rig(resource: str = "", **options: Any) -> SimRig | DoubleSimRig:
     """Open a simulated rig (the back end of ``open_rig("sim://...")``).
 
     Parameters
@@ -568,11 +768,14 @@ def open_sim_rig(resource: str = "", **options: Any) -> SimRig:
     resource : str
         The part of the URL after ``sim://`` before the query; must be empty.
     **options
-        See :data:`SIM_OPTIONS` (``student``, ``seed``, ``rate``, ``counts_per_rev``, ...).
+        See :data:`SIM_OPTIONS` (``student``, ``seed``, ``rate``, ``counts_per_rev``, ...);
+        ``links=2`` opens the double rig (:class:`DoubleSimRig`).
     """
     if resource.strip("/"):
         raise ValueError(
             f"sim:// takes no path (got {resource!r}); give options as a query, e.g. "
             "sim://?student=jdoe&seed=3"
         )
+    if parse_options(options)["links"] == 2:
+        return DoubleSimRig(**options)
     return SimRig(**options)
