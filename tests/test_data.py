@@ -1244,6 +1244,8 @@ def test_a_double_recording_has_theta3_in_canonical_order_and_six_states():
                  "# reference: up-up\n",
                  "t,theta1,theta2,theta3,theta1_dot,theta2_dot,theta3_dot,u\n"):
         assert line in text
+    gain_lines = [x.split(":")[0][2:] for x in text.splitlines() if x.startswith("# K")]
+    assert tuple(gain_lines) == data.DOUBLE_GAIN_NAMES  # written in the state's order
     shuffled = rec.frame[list(reversed(rec.frame.columns))]
     assert Recording(shuffled, rec.meta) == rec  # any column order, stored canonically
     assert parse_recording(text) == rec
