@@ -148,18 +148,20 @@ NOMINAL = RigTruth(
 _VARIED = ("J_arm", "l1", "m_p", "L_p", "b1", "b2", "fc1", "fc2", "kt", "Rm")
 
 
-def _student_key(student: str) -> int:
-    digest = hashlib.sha256(("labkit sim rig v1\0" + student).encode("utf-8")).digest()
+def _student_key(student: str, salt: str = "labkit sim rig v1") -> int:
+    """A student's 64-bit seed: SHA-256 of ``salt`` and the id (the same on every machine and
+    Python, unlike ``hash``); each kind of rig has its own salt."""
+    digest = hashlib.sha256((salt + "\0" + student).encode("utf-8")).digest()
     return int.from_bytes(digest[:8], "little")
 
 
-def _check_student(student: Any) -> str | None:
+def _check_student(student: Any, rig: str = "rig") -> str | None:
     if student is None:
         return None
     if not isinstance(student, str) or not student.strip() or "\n" in student:
         raise ValueError(
             f"student must be a non-empty one-line id such as 'jdoe' (or None for the "
-            f"nominal rig), got {student!r}"
+            f"nominal {rig}), got {student!r}"
         )
     return student.strip()
 

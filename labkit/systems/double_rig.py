@@ -31,7 +31,6 @@ metadata of the labkit recording format with ``theta3`` and ``theta3_dot`` colum
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
@@ -42,6 +41,7 @@ import pandas as pd
 
 from ..params import DoublePendulumParams
 from ..rig import computer
+from ..rig import sim as sim_rig
 from ..rig.sim import SPREAD
 from ..simulate import Plant, simulate_plant
 from . import double
@@ -135,19 +135,11 @@ _VARIED = tuple(f.name for f in fields(DoubleRigTruth) if f.name != "g")
 
 
 def _student_key(student: str) -> int:
-    digest = hashlib.sha256(("labkit double rig v1\0" + student).encode("utf-8")).digest()
-    return int.from_bytes(digest[:8], "little")
+    return sim_rig._student_key(student, salt="labkit double rig v1")
 
 
 def _check_student(student: Any) -> str | None:
-    if student is None:
-        return None
-    if not isinstance(student, str) or not student.strip() or "\n" in student:
-        raise ValueError(
-            f"student must be a non-empty one-line id such as 'jdoe' (or None for the nominal "
-            f"double rig), got {student!r}"
-        )
-    return student.strip()
+    return sim_rig._check_student(student, rig="double rig")
 
 
 def rig_truth(student: str | None = None) -> DoubleRigTruth:
