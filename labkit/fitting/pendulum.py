@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from dataclasses import replace as dataclasses_replace
 from typing import Any
 
+import numba
 import numpy as np
 import pandas as pd
 from scipy import optimize, special, stats
@@ -40,20 +41,113 @@ from .oscillation import _extrema, _fft_peak, _uniform, fit_damped_oscillation
 # ======================================================================= pendulum free swing
 
 
+@numba.njit(cache=True)
+def _ellip_agm(m: float) -> tuple[float, float]:
+    """``K(m)`` and ``E(m) - (1 - m) K(m)`` (complete elliptic integrals, ``m = k^2`` in [0, 1]).
+
+    The arithmetic-geometric mean (Abramowitz & Stegun 17.6.1-17.6.4; DLMF 19.8.1, 19.8.6):
+    ``K = pi / (2 AGM(1, sqrt(1 - m)))`` and ``E = K (1 - sum_n 2^(n-1) c_n^2)`` with
+    ``c_0^2 = m``, so ``E - (1 - m) K = K (m / 2 - sum_(n>=1) 2^(n-1) c_n^2)``: no cancellation
+    at small ``m`` (where ``E`` and ``(1 - m) K`` agree to ``m``), unlike the difference of
+    ``scipy.special.ellipe`` and ``ellipk``. ``c_(n+1) = c_n^2 / (4 a_(n+1))`` avoids the
+    cancellation in ``a_n - b_n``. Converges quadratically. ``m >= 1`` gives ``(inf, 1)``
+    and a NaN gives NaNs, as SciPy does.
+    """
+    if m != m:
+        return math.nan, math.nan
+    if m >= 1.0:
+        return math.inf, 1.0
+    b = math.sqrt(1.0 - m)
+    c = 0.5 * m / (1.0 + b)  # c_1 = (a_0 - b_0) / 2 without the cancellation
+    a = 0.5 * (1.0 + b)  # a_1
+    b = math.sqrt(b)  # b_1 = sqrt(a_0 b_0)
+    power = 1.0  # 2^(n-1) at n = 1
+    tail = c * c
+    for _ in range(60):
+        if c <= 1e-17 * a:
+            break
+        c = c * c / (4.0 * (0.5 * (a + b)))  # c_(n+1) = c_n^2 / (4 a_(n+1))
+        a, b = 0.5 * (a + b), math.sqrt(a * b)
+        power *= 2.0
+        tail += power * c * c
+    K = math.pi / (a + b)
+    return K, K * (0.5 * m - tail)
+
+
+@numba.njit(cache=True)
+def _swing_integral_1(a: float) -> tuple[float, float]:
+    """``I(a)`` and ``I'(a)`` of :func:`_swing_integral` for one amplitude (compiled)."""
+    a = abs(a)
+    m = math.sin(0.5 * a) ** 2
+    K, excess = _ellip_agm(m)
+    return 8.0 * excess, 2.0 * math.sin(a) * K
+
+
+@numba.vectorize(cache=True)
+def _swing_integral_value(a):
+    return _swing_integral_1(a)[0]
+
+
+@numba.vectorize(cache=True)
+def _swing_integral_slope(a):
+    return _swing_integral_1(a)[1]
+
+
 def _swing_integral(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``I(a) = int |phi'| dphi / omega0`` over a half swing of amplitude ``a``, and ``I'(a)``.
 
     For the undamped pendulum ``phi'' + omega0^2 sin(phi) = 0`` swinging between ``-a`` and
     ``a``: ``I(a) = 8 [E(m) - (1 - m) K(m)]`` with ``m = sin^2(a/2)`` (complete elliptic
-    integrals), ``I'(a) = 2 sin(a) K(m)``; for small ``a``, ``I = pi a^2 / 2``.
+    integrals), ``I'(a) = 2 sin(a) K(m)``; for small ``a``, ``I = pi a^2 / 2``. Computed by
+    the AGM (:func:`_ellip_agm`), accurate to a few units in the last place at every
+    amplitude, small ones included.
     """
-    a = np.abs(a)
-    m = np.sin(0.5 * a) ** 2
-    K = special.ellipk(m)
-    small = m < 1e-4
-    big = 8.0 * (special.ellipe(m) - (1.0 - m) * K)
-    series = 2.0 * math.pi * m * (1.0 + m / 8.0)
-    return np.where(small, series, big), 2.0 * np.sin(a) * K
+    a = np.asarray(a, dtype=float)
+    return _swing_integral_value(a), _swing_integral_slope(a)
+
+
+@numba.njit(cache=True)
+def _sequence_kernel(a0, w0, sigma, f, drag, count, with_drag):
+    """The Newton iteration of :func:`_swing_sequence`, compiled, one parameter set a row."""
+    n = a0.size
+    out = np.empty((n, count))
+    w2 = w0 * w0
+    iterations = 3 if with_drag else 2
+    for i in range(n):
+        a = a0[i]
+        s = sigma[i]
+        fi = f[i]
+        d = drag[i]
+        out[i, 0] = a
+        for k in range(1, count):
+            Ia, dIa = _swing_integral_1(a)
+            g_a = -2.0 * s * w0 * Ia - 2.0 * fi * a
+            dg_a = -w2 * math.sin(a) - s * w0 * dIa - fi
+            Wa = 0.0
+            if with_drag:
+                Wa = math.sin(a) - a * math.cos(a)
+                g_a -= 4.0 * d * w2 * Wa
+                dg_a -= 2.0 * d * w2 * a * math.sin(a)
+            x = a - g_a / (dg_a if dg_a < 0 else -1e-300)
+            low = 0.0 if with_drag else -a
+            for _ in range(iterations):  # quadratic convergence from a first-order start
+                Ix, dIx = _swing_integral_1(x)
+                g = w2 * (math.cos(x) - math.cos(a)) - s * w0 * (Ia + Ix) - fi * (a + x)
+                dg = -w2 * math.sin(x) - s * w0 * dIx - fi
+                if with_drag:
+                    g -= 2.0 * d * w2 * (Wa + math.sin(x) - x * math.cos(x))
+                    dg -= 2.0 * d * w2 * x * math.sin(x)
+                if not abs(dg) > 1e-300:
+                    dg = -1e-300
+                x = x - g / dg
+                if x < low:  # np.clip(x, low, a); a NaN stays NaN
+                    x = low
+                if x > a:
+                    x = a
+            if w2 * math.sin(a) > fi:  # stuck once gravity cannot beat the friction
+                a = x
+            out[i, k] = a
+    return out
 
 
 def _swing_sequence(a0, w0: float, sigma, f, count: int, drag=None) -> np.ndarray:
@@ -64,61 +158,23 @@ def _swing_sequence(a0, w0: float, sigma, f, count: int, drag=None) -> np.ndarra
     Coulomb work and the potential energy are exact; the viscous work uses the undamped
     velocity profile, averaged over the two amplitudes, ``w0 (I(a_k) + I(a_{k+1})) / 2``
     (relative error in sigma about ``(sigma pi / w0)^2 / 3``, 0.3 % at a decrement of 0.1 per
-    half swing). Solved for ``a_{k+1}`` by Newton's method, vectorized over a batch of
-    parameter sets (shape ``(b,)``); returns shape ``(b, count)``.
+    half swing). Solved for ``a_{k+1}`` by Newton's method (two steps; three with drag, whose
+    iterate is kept in ``[0, a_k]``), vectorized over a batch of parameter sets (shape
+    ``(b,)``; scalars broadcast); returns shape ``(b, count)``. The iteration runs compiled
+    (:func:`_sequence_kernel`): the fits call it hundreds of times.
 
     ``drag`` (1/rad, optional) adds aerodynamic (quadratic) drag ``drag phi' |phi'|`` to the
     left-hand side; its work over a half swing, from the same undamped profile
     ``phi'^2 = 2 w0^2 (cos phi - cos a)`` averaged over the two amplitudes, is
     ``2 drag w0^2 (W(a_k) + W(a_{k+1}))`` with ``W(a) = sin a - a cos a``.
     """
-    if drag is not None:
-        return _swing_sequence_drag(a0, w0, sigma, f, count, drag)
-    a0, sigma, f = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (a0, sigma, f))
-    out = np.empty((a0.size, count))
-    a = a0.copy()
-    out[:, 0] = a
-    w2 = w0 * w0
-    for k in range(1, count):
-        Ia, dIa = _swing_integral(a)
-        g_a = -2.0 * sigma * w0 * Ia - 2.0 * f * a
-        dg_a = -w2 * np.sin(a) - sigma * w0 * dIa - f
-        x = a - g_a / np.where(dg_a < 0, dg_a, -1e-300)
-        for _ in range(2):  # quadratic convergence from a first-order start
-            Ix, dIx = _swing_integral(x)
-            g = w2 * (np.cos(x) - np.cos(a)) - sigma * w0 * (Ia + Ix) - f * (a + x)
-            dg = -w2 * np.sin(x) - sigma * w0 * dIx - f
-            dg = np.where(np.abs(dg) > 1e-300, dg, -1e-300)
-            x = np.clip(x - g / dg, -a, a)
-        a = np.where(w2 * np.sin(a) > f, x, a)  # stuck once gravity cannot beat the friction
-        out[:, k] = a
-    return out
-
-
-def _swing_sequence_drag(a0, w0: float, sigma, f, count: int, drag) -> np.ndarray:
-    """:func:`_swing_sequence` with quadratic drag (the same Newton iteration, one more work)."""
-    a0, sigma, f, d = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (a0, sigma, f, drag))
-    out = np.empty((a0.size, count))
-    a = a0.copy()
-    out[:, 0] = a
-    w2 = w0 * w0
-    for k in range(1, count):
-        Ia, dIa = _swing_integral(a)
-        Wa = np.sin(a) - a * np.cos(a)
-        g_a = -2.0 * sigma * w0 * Ia - 2.0 * f * a - 4.0 * d * w2 * Wa
-        dg_a = -w2 * np.sin(a) - sigma * w0 * dIa - f - 2.0 * d * w2 * a * np.sin(a)
-        x = a - g_a / np.where(dg_a < 0, dg_a, -1e-300)
-        for _ in range(3):
-            Ix, dIx = _swing_integral(x)
-            Wx = np.sin(x) - x * np.cos(x)
-            g = (w2 * (np.cos(x) - np.cos(a)) - sigma * w0 * (Ia + Ix) - f * (a + x)
-                 - 2.0 * d * w2 * (Wa + Wx))
-            dg = -w2 * np.sin(x) - sigma * w0 * dIx - f - 2.0 * d * w2 * x * np.sin(x)
-            dg = np.where(np.abs(dg) > 1e-300, dg, -1e-300)
-            x = np.clip(x - g / dg, 0.0, a)
-        a = np.where(w2 * np.sin(a) > f, x, a)
-        out[:, k] = a
-    return out
+    with_drag = drag is not None
+    a0, sigma, f, d = np.broadcast_arrays(
+        *(np.atleast_1d(np.asarray(v, dtype=float)) for v in (a0, sigma, f,
+                                                              drag if with_drag else 0.0)))
+    return _sequence_kernel(np.ascontiguousarray(a0), float(w0), np.ascontiguousarray(sigma),
+                            np.ascontiguousarray(f), np.ascontiguousarray(d), int(count),
+                            with_drag)
 
 
 def _turning_points(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
