@@ -75,3 +75,52 @@ def test_swing_runs_refuse_bad_input(drag_runs):
                                       m2=0.018)
     with pytest.raises(FitError, match="m2=0.018"):
         fitting.pendulum_damping_runs(drag_runs, m2=18)
+
+
+# ------------------------------------------------- the swing model's integrals and iteration
+
+
+@pytest.mark.parametrize("m", [1e-14, 1e-8, 1e-4, 0.01, 0.3, 0.7, 0.96, 0.9999])
+def test_swing_integral_matches_mpmath_at_every_amplitude(m):
+    """K(m) and E(m) - (1 - m) K(m) from the AGM within a few ulp of mpmath, small m included."""
+    import mpmath
+
+    from labkit.fitting.pendulum import _ellip_agm, _swing_integral
+
+    mpmath.mp.dps = 40
+    K, excess = _ellip_agm(m)
+    Kt = mpmath.ellipk(m)
+    assert K == pytest.approx(float(Kt), rel=4e-15)
+    assert excess == pytest.approx(float(mpmath.ellipe(m) - (1 - mpmath.mpf(m)) * Kt), rel=4e-15)
+    a = 2.0 * math.asin(math.sqrt(m))  # the amplitude whose m this is
+    value, slope = _swing_integral(np.array([a, -a]))
+    assert value[0] == value[1] == pytest.approx(8.0 * excess, rel=1e-15)
+    assert slope[0] == pytest.approx(2.0 * math.sin(a) * K, rel=1e-15)
+    if m < 1e-4:
+        assert value[0] == pytest.approx(math.pi * a * a / 2.0, rel=1e-3)
+
+
+def test_swing_sequence_matches_the_equation_of_motion():
+    """Turning points from the energy balance against solve_ivp of the damped pendulum."""
+    from labkit.fitting.pendulum import _swing_sequence
+
+    w0, sigma, f = 12.0, 0.08, 0.6
+    a0 = 1.2
+
+    def rhs(t, x):
+        return [x[1], -2 * sigma * x[1] - w0**2 * math.sin(x[0]) - f * np.sign(x[1])]
+
+    def turn(t, x):
+        return x[1]
+
+    sol = solve_ivp(rhs, (0, 6), [a0, 0.0], events=turn, rtol=1e-11, atol=1e-12,
+                    max_step=0.01)
+    peaks = np.abs(sol.y_events[0][:, 0])
+    peaks = np.r_[a0, peaks[np.abs(sol.t_events[0]) > 1e-9]][:12]
+    seq = _swing_sequence(a0, w0, sigma, f, peaks.size)[0]
+    # the viscous work uses the undamped profile: error about (sigma pi / w0)^2 / 3 of sigma
+    assert np.max(np.abs(seq - peaks)) < 2e-4
+    both = _swing_sequence(np.array([a0, 0.5]), w0, np.array([sigma, 0.0]), f, 5)
+    assert both.shape == (2, 5) and np.array_equal(both[0], seq[:5])
+    with_drag = _swing_sequence(a0, w0, sigma, f, 5, drag=0.0)
+    assert np.allclose(with_drag, seq[:5], rtol=0, atol=1e-12)
