@@ -39,11 +39,13 @@ from .design import (
     damping_ratios,
     gain_vector,
     natural_frequencies,
+    sampled_closed_loop_poles,
     state_feedback,
 )
 from .simulate import (
     DEFAULT_SUBSTEPS,
     BatchResult,
+    LinearCompensator,
     LinearFeedback,
     _check_timing,
     simulate,
@@ -96,9 +98,22 @@ def _system_about(system: System, about: str | None) -> tuple[System, str]:
     return system, about
 
 
-def _feedback(p, K, input, system: System, about: str) -> LinearFeedback:
-    """The voltage-output controller for gain ``K`` given in ``input`` units (see evaluate)."""
+def _feedback(p, K, input, system: System, about: str) -> LinearFeedback | LinearCompensator:
+    """The voltage-output controller for gain ``K`` given in ``input`` units (see evaluate);
+    a :class:`~labkit.simulate.LinearCompensator` (output feedback) passes as it is."""
     system.check_params(p)
+    if isinstance(K, LinearCompensator):
+        if input is not None:
+            raise ValueError("K is a LinearCompensator (its output is in volts): do not give "
+                             "input=... with it")
+        if (K.n_states != system.n_states
+                or not np.allclose(K.x_ref, system.equilibrium(about))
+                or not set(system.wrap_indices) <= set(K.wrap)):
+            raise ValueError(
+                f"the compensator must be about {about!r} of the {system.name} with the angles "
+                f"{[system.state_names[i] for i in system.wrap_indices]} wrapped, got x_ref = "
+                f"{K.x_ref}, wrap = {K.wrap}")
+        return K
     if isinstance(K, LinearFeedback):
         if input is not None:
             raise ValueError(
@@ -129,6 +144,20 @@ def _feedback(p, K, input, system: System, about: str) -> LinearFeedback:
         )
     Km = system.voltage_gain(p) if input == "torque" else None
     return state_feedback(K, input=input, Km=Km, about=about, system=system)
+
+
+def _poles(A, B, fb, rate: float) -> np.ndarray:
+    """Closed-loop poles of the linear model: eq. (28)-(29) for state feedback, the sampled
+    loop's (s-plane equivalents) for a compensator, whose poles only exist sampled."""
+    if isinstance(fb, LinearCompensator):
+        return sampled_closed_loop_poles(A, B, fb, rate=rate)
+    return closed_loop_poles(A, B, fb.K)
+
+
+def _gain(fb, n: int) -> np.ndarray:
+    """The state-feedback gain of a controller (NaN for a compensator that names none)."""
+    K = fb.K
+    return np.full(n, np.nan) if K is None else np.array(K, dtype=float)
 
 
 def _positive(name: str, value, unit: str, high: float | None = None) -> float:
@@ -502,7 +531,10 @@ def evaluate(
     K : array_like, shape (1, n) or (n,); or dict; or LinearFeedback
         The gain for ``u = -K x``: an array in the units ``input`` names; a dict of rig gains
         ``{Kp1, Kp2, Kd1, Kd2}`` (V/rad, V s/rad; as from :func:`rig_gains`); or a controller
-        from :func:`state_feedback`.
+        from :func:`state_feedback`; or an output-feedback
+        :class:`~labkit.simulate.LinearCompensator` (then the poles are the sampled loop's,
+        :func:`labkit.design.sampled_closed_loop_poles`, and there is no bandwidth warning:
+        the compensator's own filter or observer is what limits it).
     input : {"torque", "voltage"}, optional
         Required for an array ``K``: ``"torque"`` for ``K_tau`` (N m/rad, designed with the
         handout's B; divided by ``p.Km``), ``"voltage"`` for ``K_u`` (V/rad).
@@ -554,11 +586,12 @@ def evaluate(
                            hint=" (a fraction of each signal's largest excursion)")
     t_final = _positive("t_final", t_final, "s", high=MAX_T_FINAL)
     A, B = system.linearize(p, about, input="voltage")
-    poles = closed_loop_poles(A, B, fb.K)
+    poles = _poles(A, B, fb, rate)
     x0s = _initial_states(system, about, {system.tilt: tilts})
     res = _run(p, x0s, t_final, fb, rate, u_max, system)
     with np.errstate(invalid="ignore", over="ignore"):
-        u_dem = -(fb.deviation(res.x) @ fb.K)
+        u_dem = (fb.demand(res.x, res.u) if isinstance(fb, LinearCompensator)
+                 else -(fb.deviation(res.x) @ fb.K))
     rows = [
         closed_loop_metrics(res.t, res.x[i], u_dem[i], u_max=u_max, phi0=tilts[i], settle=settle,
                             system=system, about=about)
@@ -573,7 +606,7 @@ def evaluate(
             + " 1/s are not in the left half plane (eq. (29)); no tilt is recovered for long"
         )
     fastest = float(np.max(np.abs(poles)))
-    if fastest > bandwidth:
+    if fastest > bandwidth and not isinstance(fb, LinearCompensator):
         notes.append(
             f"bandwidth: the fastest closed-loop pole has |s| = {fastest:.3g} rad/s, beyond the "
             f"{bandwidth:.3g} rad/s the rig's loop can follow (its velocity filter); choose "
@@ -599,8 +632,9 @@ def evaluate(
             )
         )
     return Evaluation(
-        K=fb.K.copy(),
-        gains=dict(zip(system.gain_names, (float(k) for k in fb.K), strict=True)),
+        K=_gain(fb, system.n_states),
+        gains=dict(zip(system.gain_names, (float(k) for k in _gain(fb, system.n_states)),
+                       strict=True)),
         poles=poles,
         damping=damping_ratios(poles),
         omega_n=natural_frequencies(poles),
@@ -996,8 +1030,9 @@ def robustness(
     if damp:
         draws[:, damp] = np.maximum(draws[:, damp], 0.0)
     A0, B0 = system.linearize(p, about, input="voltage")
-    nominal = closed_loop_poles(A0, B0, fb.K)
-    s = system.n_states
+    rate = _positive("rate", rate, "Hz")
+    nominal = _poles(A0, B0, fb, rate)
+    s = nominal.size
     poles = np.empty((n, s), dtype=complex)
     recovered = np.empty(n, dtype=bool) if tilt is not None else None
     x0 = _initial_states(system, about, {system.tilt: np.array([tilt or 0.0])})[0]
@@ -1006,7 +1041,8 @@ def robustness(
         pi = dataclasses.replace(p, **dict(zip(names, (float(v) for v in draws[i]),
                                                 strict=True)))
         A, B = system.linearize(pi, about, input="voltage")
-        got = np.linalg.eigvals(A - B @ fb.K[None, :])
+        got = (_poles(A, B, fb, rate) if isinstance(fb, LinearCompensator)
+               else np.linalg.eigvals(A - B @ fb.K[None, :]))
         rows, cols = linear_sum_assignment(np.abs(nominal[:, None] - got[None, :]))
         poles[i] = got[cols[np.argsort(rows)]]
         if recovered is not None:

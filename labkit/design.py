@@ -21,7 +21,12 @@ gains and controllers; no simulation, no plotting, no I/O):
    simulation engine's :class:`~labkit.simulate.LinearFeedback`, one controller type for the
    whole package, run compiled by ``simulate``);
 6. the rig's limits a design must respect: :data:`RIG_U_MAX`, :data:`RIG_RATE`,
-   :data:`RIG_BANDWIDTH` (read in one place).
+   :data:`RIG_BANDWIDTH` (read in one place);
+7. output feedback from the measured angles alone (the handout's "controller based on
+   position information alone"): :func:`discretize`, :func:`observer_gain`,
+   :func:`observer_compensator`, :func:`filtered_derivative`,
+   :func:`sampled_closed_loop_poles` (they build the engine's
+   :class:`~labkit.simulate.LinearCompensator`).
 
 Sections 1-3 work on any ``(A, B)``; sections 4-5 take a :class:`labkit.systems.System`
 (default the single pendulum, :data:`labkit.systems.single.SINGLE`) for its gain names, state
@@ -76,7 +81,7 @@ from scipy.optimize import linear_sum_assignment
 
 from . import validate
 from .rig import spec as _spec
-from .simulate import LinearFeedback
+from .simulate import LinearCompensator, LinearFeedback
 from .systems import System
 from .systems.single import SINGLE
 
@@ -104,6 +109,11 @@ __all__ = [
     "RIG_RATE",
     "RIG_BANDWIDTH",
     "RIG_GAIN_MIN_TILT",
+    "discretize",
+    "observer_gain",
+    "observer_compensator",
+    "filtered_derivative",
+    "sampled_closed_loop_poles",
 ]
 
 #: Default relative tolerance of :func:`verify_placement` (see the module docstring).
@@ -1053,6 +1063,305 @@ RIG_RATE = float(_spec.LOOP_RATE)
 #: Closed-loop poles beyond it ask for rates the controller cannot measure (the handout's
 #: "bandwidth limitation", section 2.3); the 500 Hz sampling (3142 rad/s) is far above.
 RIG_BANDWIDTH = float(_spec.VELOCITY_CUTOFF)
+
+
+# --------------------------------------------------------------------------------------------
+# 7. output feedback: a controller from the measured angles alone (handout section 2, "a
+#    controller based on position information alone")
+
+
+def discretize(A, B, rate: float = RIG_RATE) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretization ``x[k+1] = Phi x[k] + Gamma u[k]`` at ``rate``.
+
+    The plant as the rig's computer sees it: the input is held for one sample ``T = 1/rate``
+    (``scipy.signal.cont2discrete``, method ``"zoh"``: ``Phi = e^{A T}``,
+    ``Gamma = int_0^T e^{A s} ds B``).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix, 1/s (e.g. ``linearize(p, "up", input="voltage")``).
+    B : array_like, shape (n, 1) or (n,)
+        Input matrix (its input's unit: V for the voltage model).
+    rate : float, optional
+        Sample rate, Hz (default :data:`RIG_RATE`).
+
+    Returns
+    -------
+    Phi : ndarray, shape (n, n)
+    Gamma : ndarray, shape (n, 1)
+    """
+    from scipy.signal import cont2discrete
+
+    A, B = _single_input(A, B)
+    rate = validate.positive(rate, "rate", unit="Hz")
+    n = A.shape[0]
+    Phi, Gamma, *_ = cont2discrete((A, B, np.eye(n), np.zeros((n, 1))), 1.0 / rate,
+                                   method="zoh")
+    return np.asarray(Phi, dtype=float), np.asarray(Gamma, dtype=float)
+
+
+def _voltage_gain(p, K, input, system: System, about: str) -> np.ndarray:
+    """``K`` given in ``input`` units as the voltage gain ``K_u`` (shape (n,))."""
+    Km = system.voltage_gain(p) if input == "torque" else None
+    return state_feedback(K, input=input, Km=Km, about=about, system=system).K
+
+
+def observer_gain(Phi, C, poles, *, rate: float = RIG_RATE, rtol: float = 1e-6) -> np.ndarray:
+    """Luenberger observer gain L with ``eig(Phi - L C)`` at ``exp(poles / rate)``.
+
+    Pole placement on the dual pair ``(Phi^T, C^T)`` (``scipy.signal.place_poles``, the method
+    behind ``control.place``; Luenberger, IEEE Trans. Mil. Electron. 8 (1964) 74). The poles
+    are asked for in the s-plane (1/s), like a controller's, and mapped to the z-plane of the
+    sampled loop. The result is checked: the observer's eigenvalues must match the request.
+
+    Parameters
+    ----------
+    Phi : array_like, shape (n, n)
+        The sampled plant's state matrix (:func:`discretize`).
+    C : array_like, shape (r, n)
+        Which combinations of the state are measured (rows of the identity for angles).
+    poles : array_like, shape (n,)
+        Observer poles, 1/s, complex ones in conjugate pairs; no pole more than ``r`` times
+        (SciPy's limit for ``r`` measurements).
+    rate : float, optional
+        Sample rate, Hz (default :data:`RIG_RATE`).
+    rtol : float, optional
+        Relative tolerance of the check of the placed eigenvalues.
+
+    Returns
+    -------
+    ndarray, shape (n, r)
+
+    Raises
+    ------
+    PlacementError
+        The pair is not observable, the poles are not n, not in conjugate pairs, repeated more
+        than ``r`` times, or the placement misses them.
+    """
+    from scipy.signal import place_poles
+
+    Phi = _matrix("Phi", Phi, what="sampled state matrix")
+    C = _matrix("C", C, what="measurement matrix")
+    if Phi.ndim != 2 or Phi.shape[0] != Phi.shape[1] or Phi.size == 0:
+        raise PlacementError(f"Phi must be a square (n, n) matrix, got shape {Phi.shape}")
+    n = Phi.shape[0]
+    if C.ndim == 1:
+        C = C[None, :]
+    if C.ndim != 2 or C.shape[1] != n or C.shape[0] == 0:
+        raise PlacementError(f"C must have shape (r, {n}) for Phi of shape {Phi.shape}, got "
+                             f"{C.shape}")
+    r = C.shape[0]
+    rate = validate.positive(rate, "rate", unit="Hz")
+    requested = _pole_array(poles, n)
+    _conjugate_split(requested)  # conjugate pairs, or a clear error
+    if np.any(requested.real >= 0):
+        raise PlacementError(f"observer poles must have negative real parts (1/s), got "
+                             f"{requested}")
+    scale = float(np.max(np.abs(requested)))
+    for s in requested:
+        times = int(np.count_nonzero(np.abs(requested - s) <= 1e-9 * scale))
+        if times > r:
+            raise PlacementError(
+                f"the observer pole {s:.4g} 1/s is repeated {times} times, more than the {r} "
+                f"measurements allow (scipy.signal.place_poles); spread the poles a little "
+                f"(e.g. {s.real:.3g}, {1.1 * s.real:.3g}, ...)")
+    obs = controllability(Phi.T, C.T)
+    if obs.rank < n:
+        raise PlacementError(
+            f"the measurements C do not observe the state: the observability matrix has rank "
+            f"{obs.rank} < {n}; measure another component")
+    z = np.exp(requested / rate)
+    try:
+        L = place_poles(Phi.T, C.T, z).gain_matrix.T
+    except ValueError as exc:
+        raise PlacementError(f"observer placement failed (scipy.signal.place_poles): {exc}"
+                             ) from None
+    got = np.linalg.eigvals(Phi - L @ C)
+    rows, cols = linear_sum_assignment(np.abs(z[:, None] - got[None, :]))
+    miss = float(np.max(np.abs(z[rows] - got[cols])))
+    if not np.all(np.isfinite(L)) or miss > rtol * max(1.0, float(np.max(np.abs(z)))) * 10:
+        raise PlacementError(f"the observer's eigenvalues miss the request by {miss:.3g} (z "
+                             "plane): ill-conditioned placement, choose less extreme poles")
+    return L
+
+
+def observer_compensator(
+    p,
+    K,
+    poles,
+    *,
+    input: Literal["torque", "voltage"],
+    rate: float = RIG_RATE,
+    about: str | None = None,
+    system: System = SINGLE,
+):
+    """A controller from the measured angles alone: a Luenberger observer and ``u = -K x_hat``.
+
+    The observer runs on the rig's computer at ``rate`` on the zero-order-hold model of the
+    plant (:func:`discretize` of ``system.linearize(p, about, input="voltage")``):
+
+    .. code-block:: text
+
+        x_hat[k+1] = Phi x_hat[k] + Gamma u[k] + L (y[k] - C x_hat[k])
+        u[k]       = -K x_hat[k]        (V; u the applied, clipped value in the first line)
+
+    with ``y`` the measured angles (the single pendulum's ``[theta1, phi]``), ``C`` the rows of
+    the identity that pick them, ``L`` from :func:`observer_gain` and ``x_hat[0]`` the first
+    measured angles with zero rates. Without saturation the closed loop's poles are the
+    controller's (of ``Phi - Gamma K``) and the observer's, the separation principle
+    (:func:`sampled_closed_loop_poles` shows it). The estimate is a prediction (it uses
+    ``y[k]`` for ``x_hat[k+1]``), which costs one sample of delay: at 500 Hz, 2 ms.
+
+    Parameters
+    ----------
+    p : PendulumParams (or the system's ``params_type``)
+        The model the observer runs.
+    K : array_like, shape (n,) or (1, n)
+        The state-feedback gain, in ``input`` units (as for :func:`state_feedback`).
+    poles : array_like, shape (n,)
+        Observer poles, 1/s (usually 2-5 times further left than the controller's).
+    input : {"torque", "voltage"}
+        Units of ``K``.
+    rate : float, optional
+        The rig computer's rate, Hz (default :data:`RIG_RATE`).
+    about : str, optional
+        Equilibrium (default ``system.balance``: upright).
+    system : labkit.systems.System, optional
+
+    Returns
+    -------
+    labkit.simulate.LinearCompensator
+        ``Ad = Phi - L C``, ``Bd = L``, ``Ed = Gamma``, ``Cd = -K_u``, ``Dd = 0``; its ``K``
+        is ``K_u``.
+    """
+    if not isinstance(system, System):
+        raise TypeError(f"system must be a labkit.systems.System, got {type(system).__name__}")
+    about = system.balance if about is None else about
+    system.check_params(p)
+    K_u = _voltage_gain(p, K, input, system, about)
+    A, B = system.linearize(p, about, input="voltage")
+    Phi, Gamma = discretize(A, B, rate)
+    nc = system.n_coordinates
+    C = np.eye(system.n_states)[:nc]
+    L = observer_gain(Phi, C, poles, rate=rate)
+    return LinearCompensator(Phi - L @ C, L, -K_u, np.zeros(nc), Ed=Gamma, init=C.T,
+                             outputs=tuple(range(nc)), about=about,
+                             wrap=system.wrap_indices, system=system, K=K_u)
+
+
+def filtered_derivative(
+    K,
+    *,
+    input: Literal["torque", "voltage"],
+    Km: float | None = None,
+    wc: float = RIG_BANDWIDTH,
+    rate: float = RIG_RATE,
+    about: str | None = None,
+    system: System = SINGLE,
+):
+    """The rig's PD law (handout eq. (17)) with velocities from a filtered difference.
+
+    What the rig's computer does (:mod:`labkit.rig.computer`): each rate is the estimate
+    ``wc s / (s + wc)`` of its measured angle, discretized by Tustin's rule
+    (:func:`labkit.rig.computer.velocity_filter_coefficients`: ``v[k] = a v[k-1] + b (y[k] -
+    y[k-1])``), starting at rest (``v = 0``), and ``u = -(Kp y + Kd v)``. As a compensator
+    with one state per angle, ``w[k] = a v[k-1] - b y[k-1]``:
+
+    .. code-block:: text
+
+        v[k]   = w[k] + b y[k]
+        u[k]   = -Kd w[k] - (Kp + b Kd) y[k]
+        w[k+1] = a w[k] + b (a - 1) y[k],       w[0] = -b y[0]
+
+    The lower ``wc``, the later and smaller the rate estimate: the cost of measuring positions
+    only (the rig's loop is not modelled here: no encoder steps, no loop delay).
+
+    Parameters
+    ----------
+    K : array_like, shape (n,) or (1, n)
+        The state-feedback gain ``[Kp..., Kd...]`` in ``input`` units.
+    input : {"torque", "voltage"}
+        Units of ``K`` (``"torque"`` needs ``Km``).
+    Km : float, optional
+        N m/V, with ``input="torque"`` only.
+    wc : float, optional
+        Filter cut-off, rad/s (default the rig's 50 rad/s, :data:`RIG_BANDWIDTH`).
+    rate : float, optional
+        Sample rate, Hz (default :data:`RIG_RATE`).
+    about : str, optional
+        Equilibrium (default ``system.balance``).
+    system : labkit.systems.System, optional
+
+    Returns
+    -------
+    labkit.simulate.LinearCompensator
+        Its ``K`` is the voltage gain.
+    """
+    from .rig.computer import velocity_filter_coefficients
+    if not isinstance(system, System):
+        raise TypeError(f"system must be a labkit.systems.System, got {type(system).__name__}")
+    about = system.balance if about is None else about
+    K_u = state_feedback(K, input=input, Km=Km, about=about, system=system).K
+    wc = validate.positive(wc, "wc (the velocity filter's cut-off)", unit="rad/s")
+    rate = validate.positive(rate, "rate", unit="Hz")
+    a, b = velocity_filter_coefficients(wc, rate)
+    nc = system.n_coordinates
+    Kp, Kd = K_u[:nc], K_u[nc:]
+    eye = np.eye(nc)
+    return LinearCompensator(a * eye, b * (a - 1.0) * eye, -Kd, -(Kp + b * Kd), init=-b * eye,
+                             outputs=tuple(range(nc)), about=about, wrap=system.wrap_indices,
+                             system=system, K=K_u)
+
+
+def sampled_closed_loop_poles(A, B, controller, *, rate: float = RIG_RATE) -> np.ndarray:
+    """Poles of the sampled linear closed loop (plant held between samples, no saturation).
+
+    The plant is :func:`discretize`\\ d at ``rate``; a :class:`~labkit.simulate.LinearFeedback`
+    closes ``Phi - Gamma K``, a :class:`~labkit.simulate.LinearCompensator` the block matrix
+    of plant and compensator states. Each eigenvalue ``z`` is reported as its s-plane
+    equivalent ``rate * log(z)`` (1/s; ``-inf`` for ``z = 0``), comparable with
+    :func:`closed_loop_poles` of the continuous design (the two agree as ``rate`` grows).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, 1) or (n,)
+        The **voltage** model (the controllers output volts), in the deviation from the
+        controller's reference.
+    controller : LinearFeedback or LinearCompensator
+    rate : float, optional
+        Sample rate, Hz.
+
+    Returns
+    -------
+    ndarray of complex, shape (n + q,)
+        Sorted; ``q`` compensator states.
+    """
+    Phi, Gamma = discretize(A, B, rate)
+    n = Phi.shape[0]
+    if isinstance(controller, LinearFeedback):
+        if controller.K.size != n:
+            raise ValueError(f"the controller has {controller.K.size} gains, the model {n} "
+                             "states")
+        M = Phi - Gamma @ controller.K[None, :]
+    elif isinstance(controller, LinearCompensator):
+        if controller.n_states != n:
+            raise ValueError(f"the compensator is for {controller.n_states} states, the model "
+                             f"has {n}")
+        C = np.eye(n)[list(controller.outputs)]
+        Dc = controller.Dd[None, :] @ C  # u = Cd z + Dc x
+        Cd = controller.Cd[None, :]
+        Ed = controller.Ed[:, None]
+        M = np.block([[Phi + Gamma @ Dc, Gamma @ Cd],
+                      [controller.Bd @ C + Ed @ Dc, controller.Ad + Ed @ Cd]])
+    else:
+        raise TypeError("controller must be a LinearFeedback or a LinearCompensator, got "
+                        f"{type(controller).__name__}")
+    z = np.linalg.eigvals(M).astype(complex)
+    with np.errstate(divide="ignore"):
+        s = np.where(z == 0, -np.inf, float(rate) * np.log(np.where(z == 0, 1.0, z)))
+    return _sort(s)
 
 
 # ------------------------------------------------------- names that moved to labkit.closedloop

@@ -34,7 +34,8 @@ function pointer, so the loops are compiled once for all plants and cached on di
 seconds). A Python controller is called from the compiled loop once per sample (about 2 us of
 overhead a call: 10 s at 500 Hz in about 15 ms); a :class:`LinearFeedback` runs fully
 compiled (about 3 ms), and batches of it are spread over the CPU cores
-(:func:`simulate_batch`). A plain Python function ``f(x, u) -> x_dot`` is accepted as a plant
+(:func:`simulate_batch`); so does a :class:`LinearCompensator` (output feedback with an
+internal state: an observer, a filtered derivative). A plain Python function ``f(x, u) -> x_dot`` is accepted as a plant
 too (NumPy RK4; slower, handy for experiments).
 """
 
@@ -64,6 +65,7 @@ __all__ = [
     "RHS_SIGNATURE",
     "plant_rhs",
     "LinearFeedback",
+    "LinearCompensator",
     "BatchResult",
     "simulate_plant",
     "simulate",
@@ -316,6 +318,216 @@ class LinearFeedback:
         return mask
 
 
+def _comp_matrix(name: str, value, shape: tuple[int, int], what: str) -> np.ndarray:
+    """A finite float64 matrix of ``shape`` for :class:`LinearCompensator` (a row or a column
+    may be given as a 1-D vector), or an error naming the matrix and the shape it needs."""
+    arr = validate.real_array(value, f"LinearCompensator: {name} ({what})")
+    if arr.ndim == 1 and 1 in shape and arr.size == shape[0] * shape[1]:
+        arr = arr.reshape(shape)
+    if arr.shape != shape:
+        raise ValueError(f"LinearCompensator: {name} ({what}) must have shape {shape}, got "
+                         f"shape {arr.shape}")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class LinearCompensator:
+    """A linear discrete-time compensator with internal state, run at the controller's rate.
+
+    Output feedback from measured components of the state (the single pendulum's angles
+    ``y = [theta1, phi]``, ``phi = theta2 - pi`` wrapped): at each sample ``k``
+
+    .. code-block:: text
+
+        y[k]   = (x[k] - x_ref)[outputs]            (wrapped components wrapped)
+        u[k]   = clip(Cd z[k] + Dd y[k], -u_max, u_max)      V, the applied input
+        z[k+1] = Ad z[k] + Bd y[k] + Ed u[k]
+        z[0]   = init y[0]
+
+    ``Ed`` feeds the *applied* (clipped) input back into the compensator's state: an observer
+    that knows the input it is given (``Ed`` = the plant's zero-order-hold input matrix) stays
+    right while the amplifier saturates. With ``Ed = 0`` this is the textbook ``(Ad, Bd, Cd,
+    Dd)`` compensator. ``init`` says how the state starts from the first measurement (e.g.
+    the estimate at the measured angles and zero rates; the rig's velocity filter at rest).
+    :func:`labkit.design.observer_compensator` and :func:`labkit.design.filtered_derivative`
+    build the two the course uses. :func:`simulate`, :func:`simulate_plant` and
+    :func:`simulate_batch` run it compiled, like :class:`LinearFeedback`.
+
+    Parameters
+    ----------
+    Ad : array_like, shape (q, q)
+        State matrix of the compensator (dimensionless, per sample); ``q = 0`` for none.
+    Bd : array_like, shape (q, r)
+        Measurement input matrix (units of z per unit of y).
+    Cd : array_like, shape (q,) or (1, q)
+        Output row, V per unit of z.
+    Dd : array_like, shape (r,) or (1, r)
+        Direct feed-through from the measurement, V per unit of y (rad).
+    Ed : array_like, shape (q,) or (q, 1), optional
+        Column of the applied input, units of z per V (default zeros).
+    init : array_like, shape (q, r), optional
+        ``z[0] = init @ y[0]`` (default zeros).
+    outputs : sequence of int, optional
+        Measured state components, ``r`` of them (default the system's coordinates: the
+        single pendulum's two angles).
+    about : str or array_like, shape (n,)
+        Reference state, as for :class:`LinearFeedback` (default ``"up"``).
+    wrap : sequence of int, optional
+        Components whose deviation is wrapped (default the system's wrapped angles).
+    system : labkit.systems.System, optional
+        The system (default the single pendulum).
+    K : array_like, shape (n,), optional
+        The state-feedback gain (V per state unit) this compensator stands in for, if any:
+        a label for tables (:func:`labkit.closedloop.evaluate` reports it), never used to
+        compute ``u``.
+
+    Raises
+    ------
+    ValueError
+        A matrix that is not finite or whose shape does not fit the others (the message names
+        the matrix and the shape it needs), outputs out of range or repeated.
+    """
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Cd: np.ndarray
+    Dd: np.ndarray
+    Ed: np.ndarray | None = None
+    init: np.ndarray | None = None
+    outputs: tuple[int, ...] | None = None
+    about: str | Sequence[float] = "up"
+    wrap: tuple[int, ...] | None = None
+    system: System | None = field(default=None, repr=False)
+    K: np.ndarray | None = field(default=None, repr=False)
+    x_ref: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        system = _default_system(self.system)
+        Ad = validate.real_array(self.Ad, "LinearCompensator: Ad (compensator state matrix)")
+        if Ad.size == 0:
+            Ad = Ad.reshape(0, 0)
+        if Ad.ndim != 2 or Ad.shape[0] != Ad.shape[1]:
+            raise ValueError("LinearCompensator: Ad (compensator state matrix) must be square "
+                             f"(q, q), got shape {Ad.shape}")
+        q = Ad.shape[0]
+        if isinstance(self.about, str):
+            x_ref = np.array(system.equilibrium(self.about), dtype=np.float64)
+        else:
+            x_ref = validate.real_array(self.about, "LinearCompensator: reference state",
+                                        shape=(system.n_states,), unit="rad, rad/s")
+        n = x_ref.size
+        if self.outputs is None:
+            outputs = tuple(range(system.n_coordinates))
+        else:
+            outputs = tuple(int(i) for i in self.outputs)
+        if (not outputs or len(set(outputs)) != len(outputs)
+                or any(not 0 <= i < n for i in outputs)):
+            raise ValueError(f"LinearCompensator: outputs must be distinct state indices in "
+                             f"0..{n - 1} (the measured components), got {self.outputs!r}")
+        r = len(outputs)
+        Dd = _comp_matrix("Dd", self.Dd, (1, r), f"feed-through, V per measured unit, for "
+                          f"{r} outputs")
+        if q:
+            Bd = _comp_matrix("Bd", self.Bd, (q, r), "measurement input matrix")
+            Cd = _comp_matrix("Cd", self.Cd, (1, q), "output row, V per compensator state")
+            Ed = (np.zeros((q, 1)) if self.Ed is None
+                  else _comp_matrix("Ed", self.Ed, (q, 1), "applied-input column"))
+            init = (np.zeros((q, r)) if self.init is None
+                    else _comp_matrix("init", self.init, (q, r), "z[0] = init @ y[0]"))
+        else:
+            for name in ("Bd", "Cd", "Ed", "init"):
+                v = getattr(self, name)
+                if v is not None and np.size(v) != 0:
+                    raise ValueError(f"LinearCompensator: Ad is empty (no compensator state), "
+                                     f"so {name} must be empty too, got {v!r}")
+            Bd, Cd, Ed, init = (np.zeros((0, r)), np.zeros((1, 0)), np.zeros((0, 1)),
+                                np.zeros((0, r)))
+        if self.wrap is None:
+            wrap = system.wrap_indices if system.n_states == n else ()
+        else:
+            wrap = tuple(int(i) for i in self.wrap)
+        if any(not 0 <= i < n for i in wrap):
+            raise ValueError(f"LinearCompensator: wrap indices must be in 0..{n - 1}, got "
+                             f"{wrap}")
+        K = None
+        if self.K is not None:
+            K = validate.real_array(self.K, "LinearCompensator: K (the gain it stands in for)")
+            K = K.reshape(-1) if K.ndim == 2 and K.shape[0] == 1 else K
+            if K.shape != (n,):
+                raise ValueError(f"LinearCompensator: K must have shape ({n},), got {K.shape}")
+            K.setflags(write=False)
+        values = {"Ad": Ad, "Bd": Bd, "Cd": Cd[0], "Dd": Dd[0], "Ed": Ed[:, 0],
+                  "init": init, "x_ref": x_ref}
+        for name, v in values.items():
+            v = np.ascontiguousarray(v, dtype=np.float64)
+            v.setflags(write=False)
+            object.__setattr__(self, name, v)
+        object.__setattr__(self, "outputs", outputs)
+        object.__setattr__(self, "wrap", wrap)
+        object.__setattr__(self, "system", system)
+        object.__setattr__(self, "K", K)
+
+    @property
+    def n_states(self) -> int:
+        """Number of plant states it is for."""
+        return self.x_ref.size
+
+    @property
+    def order(self) -> int:
+        """Number of compensator states ``q``."""
+        return self.Ad.shape[0]
+
+    @property
+    def _wrap_mask(self) -> np.ndarray:
+        mask = np.zeros(self.n_states, dtype=np.bool_)
+        mask[list(self.wrap)] = True
+        return mask
+
+    def measure(self, x) -> np.ndarray:
+        """The measurement ``y`` of states ``x`` (shape (..., n) -> (..., r)), wrapped."""
+        d = np.asarray(x, dtype=np.float64) - self.x_ref
+        for i in self.wrap:
+            d[..., i] = wrap_angle(d[..., i])
+        return d[..., list(self.outputs)]
+
+    def demand(self, x, u) -> np.ndarray:
+        """What the compensator asked for (before the clip), V, along stored runs.
+
+        Replays the difference equations on every sample of runs ``x`` (shape (..., m, n),
+        as :class:`BatchResult` stores them with ``every=1``) with the applied inputs ``u``
+        (shape (..., m)); the result has the shape of ``u``.
+        """
+        y = self.measure(x)
+        u = np.asarray(u, dtype=np.float64)
+        if u.shape != y.shape[:-1]:
+            raise ValueError(f"u must have shape {y.shape[:-1]} for states of shape "
+                             f"{np.shape(x)}, got {u.shape}")
+        out = np.empty_like(u)
+        with np.errstate(invalid="ignore", over="ignore"):
+            z = y[..., 0, :] @ self.init.T
+            for k in range(u.shape[-1]):
+                yk = y[..., k, :]
+                out[..., k] = z @ self.Cd + yk @ self.Dd
+                z = z @ self.Ad.T + yk @ self.Bd.T + u[..., k, None] * self.Ed
+        return out
+
+    def _python_controller(self, u_max: float) -> Callable[[float, np.ndarray], float]:
+        """A stateful ``(t, x) -> u`` doing the same, for a Python plant (slow path)."""
+        state: dict[str, np.ndarray] = {}
+
+        def controller(t: float, x: np.ndarray) -> float:
+            y = self.measure(x)
+            z = state.get("z")
+            if z is None:
+                z = self.init @ y
+            u = float(z @ self.Cd + y @ self.Dd)
+            applied = min(max(u, -u_max), u_max)
+            state["z"] = self.Ad @ z + self.Bd @ y + applied * self.Ed
+            return u
+
+        return controller
+
+
 # ----------------------------------------------------------------------- compiled kernels
 
 
@@ -469,6 +681,100 @@ def _run_callable_batch(f, params, X0, u_max, h, n, steps, Xout, Uout, every):
                 _rk4(f, params, X[i], U[i], h, n, w)
 
 
+@numba.njit(cache=True)
+def _comp_measure(x, x_ref, wrap, outs, y):  # pragma: no cover - compiled
+    # y = (x - x_ref)[outs], wrapped where wrap is set
+    for j in range(outs.shape[0]):
+        i = outs[j]
+        d = x[i] - x_ref[i]
+        if wrap[i]:
+            d = _wrap(d)
+        y[j] = d
+
+
+@numba.njit(cache=True)
+def _comp_demand(z, y, Cd, Dd):  # pragma: no cover - compiled
+    u = 0.0
+    for i in range(z.shape[0]):
+        u += Cd[i] * z[i]
+    for j in range(y.shape[0]):
+        u += Dd[j] * y[j]
+    return u
+
+
+@numba.njit(cache=True)
+def _comp_update(z, y, u, Ad, Bd, Ed, zn):  # pragma: no cover - compiled
+    # z <- Ad z + Bd y + Ed u (u the applied input); zn: scratch of z's size
+    q = z.shape[0]
+    for i in range(q):
+        acc = Ed[i] * u
+        for j in range(q):
+            acc += Ad[i, j] * z[j]
+        for j in range(y.shape[0]):
+            acc += Bd[i, j] * y[j]
+        zn[i] = acc
+    for i in range(q):
+        z[i] = zn[i]
+
+
+@numba.njit(cache=True)
+def _comp_start(y, init, z):  # pragma: no cover - compiled
+    for i in range(z.shape[0]):
+        acc = 0.0
+        for j in range(y.shape[0]):
+            acc += init[i, j] * y[j]
+        z[i] = acc
+
+
+@numba.njit(cache=True)
+def _run_compensator(f, params, X, U, Ad, Bd, Cd, Dd, Ed, init, x_ref, wrap, outs, u_max, h,
+                     n):  # pragma: no cover - compiled
+    # the whole run under a LinearCompensator: X (N+1, s) with X[0] set, U (N+1,)
+    w = np.empty((5, X.shape[1]))
+    q = Ad.shape[0]
+    y = np.empty(outs.shape[0])
+    z = np.empty(q)
+    zn = np.empty(q)
+    last = X.shape[0] - 1
+    for k in range(last + 1):
+        _comp_measure(X[k], x_ref, wrap, outs, y)
+        if k == 0:
+            _comp_start(y, init, z)
+        u = min(max(_comp_demand(z, y, Cd, Dd), -u_max), u_max)
+        U[k] = u
+        if k < last:
+            _comp_update(z, y, u, Ad, Bd, Ed, zn)
+            X[k + 1, :] = X[k, :]
+            _rk4(f, params, X[k + 1], u, h, n, w)
+
+
+@numba.njit(cache=True, parallel=True)
+def _run_compensator_batch(f, params, X0, Ad, Bd, Cd, Dd, Ed, init, x_ref, wrap, outs, u_max,
+                           h, n, steps, Xout, Uout, every):  # pragma: no cover - compiled
+    # as _run_linear_batch, under a LinearCompensator (each run its own compensator state)
+    m, s = X0.shape
+    q = Ad.shape[0]
+    for i in numba.prange(m):
+        w = np.empty((5, s))
+        y = np.empty(outs.shape[0])
+        z = np.empty(q)
+        zn = np.empty(q)
+        x = X0[i].copy()
+        j = 0
+        for k in range(steps + 1):
+            _comp_measure(x, x_ref, wrap, outs, y)
+            if k == 0:
+                _comp_start(y, init, z)
+            u = min(max(_comp_demand(z, y, Cd, Dd), -u_max), u_max)
+            if k % every == 0 or k == steps:
+                Xout[i, j, :] = x
+                Uout[i, j] = u
+                j += 1
+            if k < steps:
+                _comp_update(z, y, u, Ad, Bd, Ed, zn)
+                _rk4(f, params, x, u, h, n, w)
+
+
 # ----------------------------------------------------------------------- input checking
 
 
@@ -579,10 +885,18 @@ def _run(plant, x0, steps, controller, rate, u_max, substeps):
                         controller._wrap_mask, u_max, h, substeps)
             _check_finite(t, X)
             return t, X, U
+    if isinstance(controller, LinearCompensator):
+        _check_compensator(controller, x0.size)
+        if compiled:
+            _run_compensator(plant.rhs, plant.params, X, U, *_compensator_args(controller),
+                             u_max, h, substeps)
+            _check_finite(t, X)
+            return t, X, U
+        controller = controller._python_controller(u_max)
     if not callable(controller):
         raise TypeError(
-            "controller must be None, a LinearFeedback or a callable (t, x) -> u (V), "
-            f"got {controller!r}"
+            "controller must be None, a LinearFeedback, a LinearCompensator or a callable "
+            f"(t, x) -> u (V), got {controller!r}"
         )
     if compiled:
         _ACTIVE_CONTROLLERS.stack.append(controller)
@@ -602,6 +916,20 @@ def _run(plant, x0, steps, controller, rate, u_max, substeps):
                 X[k + 1] = _rk4_python(plant, X[k], u, h, substeps)
     _check_finite(t, X)
     return t, X, U
+
+
+def _check_compensator(controller: LinearCompensator, n_states: int) -> None:
+    if controller.n_states != n_states:
+        raise ValueError(
+            f"the LinearCompensator is for {controller.n_states} states (its reference "
+            f"{controller.x_ref}) but the plant has {n_states}"
+        )
+
+
+def _compensator_args(c: LinearCompensator) -> tuple:
+    """The compiled kernels' arguments for ``c``, up to the reference and the outputs."""
+    return (c.Ad, c.Bd, c.Cd, c.Dd, c.Ed, c.init, c.x_ref, c._wrap_mask,
+            np.array(c.outputs, dtype=np.int64))
 
 
 def _zero_input(t: float, x: np.ndarray) -> float:
@@ -665,7 +993,7 @@ def simulate_plant(
     plant: Plant | Callable,
     x0,
     t_final: float,
-    controller: Controller | LinearFeedback | None = None,
+    controller: Controller | LinearFeedback | LinearCompensator | None = None,
     *,
     rate: float = 500.0,
     u_max: float | None = None,
@@ -690,8 +1018,8 @@ def simulate_plant(
         Duration, s; a whole number of samples (``t_final * rate`` an integer).
     controller : callable or LinearFeedback or None, optional
         ``controller(t, x) -> u`` with ``t`` in s and the raw state ``x`` (a copy), returning
-        the input (V for the rotary pendulum); a :class:`LinearFeedback` (runs compiled);
-        ``None`` for ``u = 0``. A callable may keep state (the simulated rig's digital loop
+        the input (V for the rotary pendulum); a :class:`LinearFeedback` or a
+        :class:`LinearCompensator` (run compiled on a :class:`Plant`); ``None`` for ``u = 0``. A callable may keep state (the simulated rig's digital loop
         does): it is called exactly once per sample, in time order.
     rate : float, optional
         Controller sample rate, Hz (default 500, the rig's loop rate).
@@ -733,7 +1061,7 @@ def simulate(
     p,
     x0,
     t_final: float,
-    controller: Controller | LinearFeedback | None = None,
+    controller: Controller | LinearFeedback | LinearCompensator | None = None,
     *,
     rate: float = 500.0,
     u_max: float | None = None,
@@ -759,7 +1087,8 @@ def simulate(
     controller : callable or LinearFeedback or None, optional
         ``controller(t, x) -> u`` (V). It gets the **raw** state ``x``: for the upright form
         ``phi = wrap_angle(x[1] - pi)`` yourself (:func:`labkit.model.wrap_angle`), or pass
-        ``LinearFeedback(K, about="up")``, which does so (and runs compiled). None: ``u = 0``.
+        ``LinearFeedback(K, about="up")``, which does so (and runs compiled), or a
+        :class:`LinearCompensator` (output feedback, compiled too). None: ``u = 0``.
     rate : float, optional
         Controller sample rate, Hz (default 500).
     u_max : float or None, optional
@@ -832,7 +1161,7 @@ def simulate_batch(
     p,
     x0s,
     t_final: float,
-    controller: Controller | LinearFeedback | None = None,
+    controller: Controller | LinearFeedback | LinearCompensator | None = None,
     *,
     rate: float = 500.0,
     u_max: float | None = None,
@@ -858,6 +1187,8 @@ def simulate_batch(
         Duration, s (a multiple of ``1/rate``).
     controller : LinearFeedback, callable or None
         - :class:`LinearFeedback`: ``u = -K (x - x_ref)``, run fully compiled (fast path).
+        - :class:`LinearCompensator`: output feedback with its own state (each run its own),
+          run fully compiled too.
           A plain gain array is refused, as by :func:`simulate`: it does not say its
           reference or its input (a torque gain ``K_tau`` is ``LinearFeedback(K_tau / Km)``).
         - a callable ``controller(t, X) -> U`` taking the raw states ``X`` of shape (n, s)
@@ -905,9 +1236,11 @@ def simulate_batch(
 
     if controller is None:
         controller = LinearFeedback(np.zeros(s), about=np.zeros(s), wrap=())
-    elif not isinstance(controller, LinearFeedback) and not callable(controller):
+    elif not isinstance(controller, LinearFeedback | LinearCompensator) and not callable(
+            controller):
         raise TypeError(
-            "controller must be None, a LinearFeedback or a callable (t, X) -> U (V), got "
+            "controller must be None, a LinearFeedback, a LinearCompensator or a callable "
+            "(t, X) -> U (V), got "
             f"{type(controller).__name__}: a plain gain array does not say its reference or "
             "its input; wrap a voltage gain as LinearFeedback(K, about='up') (a torque gain "
             "designed on linearize(p, input='torque') as LinearFeedback(K_tau / p.Km))"
@@ -920,6 +1253,11 @@ def simulate_batch(
         _run_linear_batch(plant.rhs, plant.params, X0, controller.K, controller.x_ref,
                           controller._wrap_mask, umax, h, int(substeps), steps, Xout, Uout,
                           every)
+        return BatchResult(t, Xout, Uout, plant.state_names)
+    if isinstance(controller, LinearCompensator):
+        _check_compensator(controller, s)
+        _run_compensator_batch(plant.rhs, plant.params, X0, *_compensator_args(controller),
+                               umax, h, int(substeps), steps, Xout, Uout, every)
         return BatchResult(t, Xout, Uout, plant.state_names)
 
     def step(k: int, X: np.ndarray) -> np.ndarray:
