@@ -59,13 +59,14 @@ def _hand_written(c: LinearCompensator, u_max: float):
 
 
 @pytest.fixture(scope="module")
-def odd_compensator():
-    """A stable compensator with every matrix nonzero (seeded), strong enough to saturate."""
+def odd_compensator(K_u):
+    """A compensator with every matrix nonzero (seeded) that balances the pendulum from 0.15
+    rad and saturates at 2 V for part of the run (so the clip, Ed and init all matter)."""
     rng = np.random.default_rng(14)
     Ad = 0.9 * np.eye(3) + 0.02 * rng.standard_normal((3, 3))
-    return LinearCompensator(Ad, rng.standard_normal((3, 2)), rng.standard_normal(3),
-                             [-2.0, 40.0], Ed=0.01 * rng.standard_normal(3),
-                             init=rng.standard_normal((3, 2)))
+    return LinearCompensator(Ad, 0.1 * rng.standard_normal((3, 2)),
+                             0.1 * rng.standard_normal(3), -K_u[:2],
+                             Ed=0.5 * rng.standard_normal(3), init=rng.standard_normal((3, 2)))
 
 
 def test_compensator_equals_a_hand_written_loop(params, odd_compensator):
@@ -74,7 +75,8 @@ def test_compensator_equals_a_hand_written_loop(params, odd_compensator):
     hand, asked = _hand_written(c, u_max)
     ref = simulate(params, x0, 1.0, hand, u_max=u_max)
     got = simulate(params, x0, 1.0, c, u_max=u_max)
-    assert (ref["u"].abs() == u_max).any()  # the saturation (and so Ed) is exercised
+    saturated = (ref["u"].abs() == u_max).mean()
+    assert 0.0 < saturated < 0.5  # the clip is exercised, and is not all there is
     cols = ["theta1", "theta2", "theta1_dot", "theta2_dot", "u"]
     np.testing.assert_allclose(got[cols].to_numpy(), ref[cols].to_numpy(), rtol=0,
                                atol=1e-10)
