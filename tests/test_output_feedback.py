@@ -234,3 +234,27 @@ def test_observer_design_errors(params, K_u):
     np.testing.assert_allclose(np.sort(np.linalg.eigvals(Phi - L @ np.eye(4)[:2]).real),
                                np.exp(np.array([-30.0, -30.0, -20.0, -20.0]) / 500.0),
                                rtol=1e-6)
+
+
+def test_observer_poles_check(params):
+    from labkit import checks
+
+    ctrl = POLES  # slowest decay 4.2 1/s, fastest |s| 12 1/s
+    assert not checks.observer_poles(..., params, ctrl)  # unanswered: falsy, no error
+    ok = checks.observer_poles(3 * ctrl, params, ctrl)
+    assert ok and "balances from 0.1 rad" in repr(ok)
+    with pytest.raises(checks.AnswerError, match=r"slowest observer pole .* move it left"):
+        checks.observer_poles(1.5 * ctrl, params, ctrl)
+    with pytest.raises(checks.AnswerError, match=r"beyond 10 times .* move it right"):
+        checks.observer_poles(12 * ctrl, params, ctrl)
+    with pytest.raises(checks.AnswerError, match=r"without its conjugate"):
+        checks.observer_poles([-20, -25, -30 + 5j, -30 + 4j], params, ctrl)
+    with pytest.raises(checks.AnswerError, match=r"negative real part"):
+        checks.observer_poles(-3 * ctrl, params, ctrl)
+    with pytest.raises(checks.AnswerError, match=r"cannot be placed"):
+        checks.observer_poles([-20.0, -20.0, -20.0, -30.0], params, ctrl)
+    with pytest.raises(checks.AnswerError, match=r"my_observer_poles"):
+        checks.observer_poles("fast", params, ctrl)
+    # a pendulum this controller and observer cannot balance from 0.6 rad at 1 V
+    with pytest.raises(checks.AnswerError, match=r"does not balance"):
+        checks.observer_poles(3 * ctrl, params, ctrl, tilt=0.6, u_max=1.0)

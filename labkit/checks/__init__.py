@@ -27,7 +27,7 @@ shared validators of :mod:`labkit.validate`. Every check is importable from here
 """
 
 from ._core import AnswerError, CheckResult, answered
-from .design import matched_gain, voltage_limited_poles
+from .design import matched_gain, observer_poles, voltage_limited_poles
 from .identification import closed_form_identification, friction_model, least_sensitive_m1
 from .prelab import arm_identification, down_linearization, pendulum_damping
 from .verification import largest_discrepancy, linear_validity_limit, prediction_linearization
@@ -51,6 +51,7 @@ __all__ = [
     # notebook 03 (controller design)
     "matched_gain",
     "voltage_limited_poles",
+    "observer_poles",
     # notebook 04 (double pendulum)
     "second_mass_position",
     "unstable_poles",

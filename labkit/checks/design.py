@@ -25,7 +25,7 @@ from ._core import (
     params_arg,
 )
 
-__all__ = ["matched_gain", "voltage_limited_poles"]
+__all__ = ["matched_gain", "voltage_limited_poles", "observer_poles"]
 
 
 
@@ -387,3 +387,117 @@ def voltage_limited_poles(poles, p, *, tilt: float = 0.1, settling_max: float = 
     )
 
 
+
+
+#: Observer poles at least this many times the controller's slowest decay rate, and at most
+#: :data:`OBSERVER_MAX_FACTOR` times its fastest pole magnitude: the usual window (Franklin,
+#: Powell & Workman, *Digital Control of Dynamic Systems*, 3rd ed., ch. 8: estimator poles two
+#: to six times faster than the controller's).
+OBSERVER_MIN_FACTOR = 2.0
+OBSERVER_MAX_FACTOR = 10.0
+
+
+@checked
+def observer_poles(poles, p, controller_poles, *, tilt: float = 0.1,
+                   u_max: float | None = None) -> CheckResult:
+    """Check a choice of observer poles for a controller from the measured angles alone.
+
+    The observer (:func:`labkit.design.observer_compensator`) estimates the rates from the
+    measured angles; its poles should make the estimate settle faster than the controller
+    acts, but not so fast that it follows every encoder step (noise is not in the model, so
+    the window is a rule: every observer pole's decay rate ``|Re s|`` at least
+    :data:`OBSERVER_MIN_FACTOR` times the controller's slowest, no observer pole beyond
+    :data:`OBSERVER_MAX_FACTOR` times the controller's fastest ``|s|``). Then the controller
+    with this observer is run on the nonlinear model with the rig's rate and saturation from
+    ``tilt``: it must balance again.
+
+    Parameters
+    ----------
+    poles : 4 numbers
+        Observer poles, 1/s (complex ones in conjugate pairs; none more than twice, the two
+        measured angles allow no more).
+    p : PendulumParams
+        The identified parameters.
+    controller_poles : 4 numbers
+        The state-feedback design's closed-loop poles, 1/s.
+    tilt : float, optional
+        Initial tilt, rad (default 0.1).
+    u_max : float, optional
+        Voltage limit, V (default :data:`labkit.design.RIG_U_MAX`).
+
+    Returns
+    -------
+    CheckResult
+        Correct (with the peak voltage and settling time), or unanswered.
+
+    Raises
+    ------
+    AnswerError
+        Poles outside the window (the message says which way to move them), unstable, not in
+        conjugate pairs, repeated more than twice, a closed loop that falls, or arguments of
+        the wrong kind.
+    """
+    from .. import design
+    from ..model import linearize
+    from ..report import fmt_poles as _fmt_poles
+
+    name = "observer poles"
+    if _unanswered(poles):
+        return CheckResult(name, "unanswered", "not answered yet: fill in my_observer_poles")
+    p = params_arg(p, "p")
+    tilt = validate.real(tilt, "tilt", unit="rad")
+    if not 0 < abs(tilt) < math.pi / 2:
+        raise AnswerError(f"tilt must be nonzero and below pi/2 rad (the horizontal) in "
+                          f"magnitude, got {tilt!r} rad")
+    u_max = (design.RIG_U_MAX if u_max is None
+             else validate.positive(u_max, "u_max", unit="V"))
+    ctrl = validate.array(controller_poles, "controller_poles", unit="1/s", complex_ok=True,
+                          max_abs=_POLE_MAX).ravel()
+    if ctrl.size != 4 or np.any(ctrl.real >= 0):
+        raise AnswerError("controller_poles must be the 4 stable closed-loop poles of the "
+                          f"state-feedback design (1/s), got {ctrl}")
+    arr = validate.array(poles, "my_observer_poles", unit="1/s", complex_ok=True,
+                         finite=False).ravel()
+    if arr.size != 4:
+        raise AnswerError(f"my_observer_poles must be 4 poles (the observer estimates 4 "
+                          f"states), got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise AnswerError("my_observer_poles contains NaN or infinite entries")
+    if np.any(arr.real >= 0):
+        raise AnswerError("every observer pole needs a negative real part: an unstable "
+                          "observer's estimate runs away from the state")
+    lonely = _unpaired(arr)
+    if lonely is not None:
+        raise AnswerError(f"my_observer_poles has the complex pole {lonely:.4g} without its "
+                          f"conjugate {lonely.conjugate():.4g}: the observer is a real system")
+    slow_ctrl = float(np.min(-ctrl.real))
+    fast_ctrl = float(np.max(np.abs(ctrl)))
+    slow_obs = float(np.min(-arr.real))
+    fast_obs = float(np.max(np.abs(arr)))
+    if slow_obs < OBSERVER_MIN_FACTOR * slow_ctrl:
+        raise AnswerError(
+            f"the slowest observer pole decays at {slow_obs:.3g} 1/s, less than "
+            f"{OBSERVER_MIN_FACTOR:g} times the controller's slowest ({slow_ctrl:.3g} 1/s): "
+            "the estimate would lag the state the controller acts on; move it left")
+    if fast_obs > OBSERVER_MAX_FACTOR * fast_ctrl:
+        raise AnswerError(
+            f"an observer pole at |s| = {fast_obs:.3g} 1/s, beyond {OBSERVER_MAX_FACTOR:g} "
+            f"times the controller's fastest ({fast_ctrl:.3g} 1/s): such an observer follows "
+            "every encoder step (noise); move it right")
+    A, B = linearize(p, "up", input="voltage")
+    try:
+        K = design.place(A, B, ctrl)
+        obs = design.observer_compensator(p, K, arr, input="voltage")
+    except design.PlacementError as exc:
+        raise AnswerError(f"these poles cannot be placed: {_one_line(exc)}") from None
+    ev = design.evaluate(p, obs, tilts=[tilt], u_max=u_max)
+    run = ev.runs.iloc[0]
+    if not run["stabilized"]:
+        raise AnswerError(f"from a tilt of {tilt:g} rad the controller with this observer does "
+                          "not balance the nonlinear model again: check that the poles are "
+                          "the observer's, not the controller's")
+    return CheckResult(
+        name, "correct",
+        f"{_fmt_poles(arr, 1)}: balances from {tilt:g} rad, peak "
+        f"{run['peak_voltage']:.2f} V, settles in {run['settling_time']:.2f} s",
+    )
