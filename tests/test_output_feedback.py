@@ -242,7 +242,8 @@ def test_observer_poles_check(params):
     ctrl = POLES  # slowest decay 4.2 1/s, fastest |s| 12 1/s
     assert not checks.observer_poles(..., params, ctrl)  # unanswered: falsy, no error
     ok = checks.observer_poles(3 * ctrl, params, ctrl)
-    assert ok and "balances from 0.1 rad" in repr(ok)
+    assert ok and repr(ok).startswith("[ok] observer poles: from 0.1 rad: peak")
+    assert len(repr(ok)) <= 72
     with pytest.raises(checks.AnswerError, match=r"slowest observer pole .* move it left"):
         checks.observer_poles(1.5 * ctrl, params, ctrl)
     with pytest.raises(checks.AnswerError, match=r"beyond 10 times .* move it right"):

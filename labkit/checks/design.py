@@ -439,7 +439,6 @@ def observer_poles(poles, p, controller_poles, *, tilt: float = 0.1,
     """
     from .. import design
     from ..model import linearize
-    from ..report import fmt_poles as _fmt_poles
 
     name = "observer poles"
     if _unanswered(poles):
@@ -498,6 +497,6 @@ def observer_poles(poles, p, controller_poles, *, tilt: float = 0.1,
                           "the observer's, not the controller's")
     return CheckResult(
         name, "correct",
-        f"{_fmt_poles(arr, 1)}: balances from {tilt:g} rad, peak "
-        f"{run['peak_voltage']:.2f} V, settles in {run['settling_time']:.2f} s",
+        f"from {tilt:g} rad: peak {run['peak_voltage']:.2f} V, settles in "
+        f"{run['settling_time']:.2f} s",
     )
