@@ -35,8 +35,8 @@ seconds). A Python controller is called from the compiled loop once per sample (
 overhead a call: 10 s at 500 Hz in about 15 ms); a :class:`LinearFeedback` runs fully
 compiled (about 3 ms), and batches of it are spread over the CPU cores
 (:func:`simulate_batch`); so does a :class:`LinearCompensator` (output feedback with an
-internal state: an observer, a filtered derivative). A plain Python function ``f(x, u) -> x_dot`` is accepted as a plant
-too (NumPy RK4; slower, handy for experiments).
+internal state: an observer, a filtered derivative). A plain Python function
+``f(x, u) -> x_dot`` is accepted as a plant too (NumPy RK4; slower, handy for experiments).
 """
 
 from __future__ import annotations
@@ -1019,8 +1019,9 @@ def simulate_plant(
     controller : callable or LinearFeedback or None, optional
         ``controller(t, x) -> u`` with ``t`` in s and the raw state ``x`` (a copy), returning
         the input (V for the rotary pendulum); a :class:`LinearFeedback` or a
-        :class:`LinearCompensator` (run compiled on a :class:`Plant`); ``None`` for ``u = 0``. A callable may keep state (the simulated rig's digital loop
-        does): it is called exactly once per sample, in time order.
+        :class:`LinearCompensator` (run compiled on a :class:`Plant`); ``None`` for
+        ``u = 0``. A callable may keep state (the simulated rig's digital loop does): it is
+        called exactly once per sample, in time order.
     rate : float, optional
         Controller sample rate, Hz (default 500, the rig's loop rate).
     u_max : float or None, optional
