@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from labkit import closedloop, design, example_params
 from labkit.model import linearize, wrap_angle
@@ -259,3 +261,33 @@ def test_observer_poles_check(params):
     # a pendulum this controller and observer cannot balance from 0.6 rad at 1 V
     with pytest.raises(checks.AnswerError, match=r"does not balance"):
         checks.observer_poles(3 * ctrl, params, ctrl, tilt=0.6, u_max=1.0)
+
+
+_JUNK = st.one_of(st.none(), st.text(max_size=3), st.floats(), st.just([]),
+                  st.lists(st.floats(), max_size=5), st.just({"a": 1.0}))
+
+
+@settings(max_examples=40, deadline=None)
+@given(poles=st.one_of(_JUNK, st.lists(st.complex_numbers(max_magnitude=300), min_size=4,
+                                        max_size=4)),
+       p=st.one_of(st.just("P"), _JUNK, st.dictionaries(
+           st.sampled_from(["m1", "m2", "l1", "l2", "b1", "Km"]),
+           st.floats(min_value=1e-300, max_value=1e300), min_size=1, max_size=2)),
+       ctrl=st.one_of(st.just(POLES), _JUNK),
+       tilt=st.one_of(st.just(0.1), _JUNK), u_max=st.one_of(st.none(), _JUNK))
+def test_observer_poles_check_answers_or_refuses_any_input(params, poles, p, ctrl, tilt,
+                                                            u_max):
+    from labkit import checks
+
+    if p == "P":
+        p = params
+    elif isinstance(p, dict) and p and set(p) <= {"m1", "m2", "l1", "l2", "b1", "Km"}:
+        p = params.with_(**p)  # a valid parameter set of any magnitude (a unit slip)
+    try:
+        result = checks.observer_poles(poles, p, ctrl, tilt=tilt, u_max=u_max)
+    except checks.AnswerError as exc:
+        message = str(exc).strip()
+    else:
+        assert isinstance(result, checks.CheckResult)
+        message = result.message
+    assert message, "a result or an error without a message"
