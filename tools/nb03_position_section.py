@@ -103,7 +103,8 @@ my_observer_poles = 3.0 * pos_poles  # the controller's pattern, three times as 
 ### END SOLUTION
 """, {"grade": False, "grade_id": EXERCISE, "locked": False, "solution": True}),
         _code("pos-observer-check", r"""
-# the check builds its own controller from ident.params: a reassigned p or pos_poles cannot fool it
+# the check designs its own controller on ident.params: a reassigned p or pos_poles cannot
+# fool it
 print(checks.observer_poles(my_observer_poles, ident.params,
                             design.poles_from_specs([0.7, 0.9], [6.0, 12.0]), u_max=U_MAX))
 """, {"grade": False, "grade_id": "pos-observer-selfcheck", "locked": True,
