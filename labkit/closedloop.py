@@ -433,12 +433,14 @@ class Evaluation:
     Attributes
     ----------
     K : ndarray, shape (n,)
-        Voltage gains ``K_u`` for ``u = -K_u [theta1, phi, theta1_dot, phi_dot]``, V/rad, V s/rad.
+        Voltage gains ``K_u`` for ``u = -K_u [theta1, phi, theta1_dot, phi_dot]``, V/rad, V s/rad
+        (for a compensator the gain it stands in for, NaN if it names none).
     gains : dict
         The same as rig gains ``Kp1, Kp2`` (V/rad), ``Kd1, Kd2`` (V s/rad), handout eq. (17)
         (the system's ``gain_names``).
     poles : ndarray of complex, shape (n,)
-        Closed-loop poles of the linearized model, ``eig(A - B_u K_u)`` (eq. (28)-(29)), 1/s.
+        Closed-loop poles of the linearized model, ``eig(A - B_u K_u)`` (eq. (28)-(29)), 1/s;
+        for a compensator the sampled loop's, ``n`` plus its order.
     damping : ndarray, shape (n,)
         Damping ratio of each pole (dimensionless).
     omega_n : ndarray, shape (n,)
