@@ -4,9 +4,11 @@ One job: take a gain (or a controller of :func:`labkit.design.state_feedback`) a
 parameters and say how the design does on the nonlinear model under the sampled, saturated
 controller: :func:`evaluate` (poles, damping, and settling, overshoot, voltage and saturation
 from a set of initial tilts, with warnings at the rig's voltage and bandwidth limits,
-handout section 2.3), :func:`region_of_attraction` (a map over the initial tilt, its rate and
-the arm angle, and the largest recovered tilt) and :func:`robustness` (Monte Carlo over the
-identified parameters' uncertainty). They call the engine
+handout section 2.3), :func:`region_of_attraction` (a map over any initial states of the
+system, by default the tilt, its rate and the arm angle, and the largest recovered tilt,
+:func:`max_tilt`) and :func:`robustness` (Monte Carlo over the identified parameters'
+uncertainty); :func:`run` is one such run from a state of your choice and :func:`recovered`
+the one test of "balanced again" they all use. They call the engine
 (:func:`labkit.simulate.simulate_batch`); they compute, never plot (:mod:`labkit.plots` draws
 their results). The linear part is handout eq. (28)-(29).
 
@@ -64,8 +66,11 @@ __all__ = [
     "Robustness",
     "closed_loop_metrics",
     "saturation_cause",
+    "run",
+    "recovered",
     "evaluate",
     "region_of_attraction",
+    "max_tilt",
     "robustness",
     "MAX_T_FINAL",
     "MAX_RUNS",
@@ -152,7 +157,7 @@ def _tilts(tilts) -> np.ndarray:
     return arr
 
 
-def _run(p, x0s, t_final, fb, rate, u_max, system, every=1) -> BatchResult:
+def _batch(p, x0s, t_final, fb, rate, u_max, system, every=1) -> BatchResult:
     """simulate_batch of the system's model."""
     return simulate_batch(p, x0s, t_final, fb, rate=rate, u_max=u_max, every=every,
                           system=system)
@@ -168,7 +173,7 @@ def _initial_states(system: System, about: str, offsets: Mapping[int, np.ndarray
     return x0s
 
 
-def _max_tilt(system: System, about: str, x) -> np.ndarray:
+def _peak_deviation(system: System, about: str, x) -> np.ndarray:
     """Largest ``|deviation|`` of the wrapped angles over the last two axes of ``x``
     (states ``(..., m, n)``), rad; inf for a run that is not finite throughout."""
     w = list(system.wrap_indices)
@@ -181,22 +186,107 @@ def _max_tilt(system: System, about: str, x) -> np.ndarray:
 
 def _recovered(x: np.ndarray, max_abs_phi: np.ndarray, system: System = SINGLE,
                about: str | None = None) -> np.ndarray:
-    """Recovered runs (see :data:`RECOVERY_TOL`) from final states ``x`` (k, n) and each run's
-    largest wrapped-angle deviation ``|phi|`` (rad, inf for a run that diverged): the one test
-    of "balanced again" behind :func:`closed_loop_metrics`, :func:`region_of_attraction` and
-    :func:`robustness`."""
+    """Recovered runs (see :data:`RECOVERY_TOL`) from final states ``x`` (..., n) and each
+    run's largest wrapped-angle deviation ``|phi|`` (rad, inf for a run that diverged): the one
+    test of "balanced again" behind :func:`recovered`, :func:`closed_loop_metrics`,
+    :func:`region_of_attraction` and :func:`robustness`."""
     w = list(system.wrap_indices)
     with np.errstate(invalid="ignore"):
         x = np.where(np.isfinite(x), x, np.nan)
-        phi = system.deviation(x, about)[:, w]
-        rates = x[:, system.n_coordinates:]
+        phi = system.deviation(x, about)[..., w]
+        rates = x[..., system.n_coordinates:]
         ok = (
-            np.isfinite(x).all(axis=1)
+            np.isfinite(x).all(axis=-1)
             & (max_abs_phi < RECOVERY_TOL["fall"])
-            & (np.abs(phi) <= RECOVERY_TOL["phi"]).all(axis=1)
-            & (np.abs(rates) <= RECOVERY_TOL["rates"]).all(axis=1)
+            & (np.abs(phi) <= RECOVERY_TOL["phi"]).all(axis=-1)
+            & (np.abs(rates) <= RECOVERY_TOL["rates"]).all(axis=-1)
         )
     return ok
+
+
+def recovered(x, *, system: System = SINGLE, about: str | None = None):
+    """Whether runs balanced again (:data:`RECOVERY_TOL`): no wrapped angle ever reached the
+    horizontal and at the end every wrapped angle and every rate is within its tolerance.
+
+    Parameters
+    ----------
+    x : array_like, shape (m, n) or (k, m, n); or pandas.DataFrame
+        States over time of one run or of ``k`` runs, in the system's order and SI units
+        (NaN/inf where a run diverged); or a run as :func:`run` returns it (the system's state
+        columns are used).
+    system : labkit.systems.System, optional
+        The system (default the single pendulum).
+    about : str, optional
+        The equilibrium balanced about (default ``system.balance``: upright).
+
+    Returns
+    -------
+    bool, or ndarray of bool, shape (k,)
+
+    Raises
+    ------
+    ValueError
+        A DataFrame without the system's state columns, or states of the wrong shape.
+    """
+    system, about = _system_about(system, about)
+    names = list(system.state_names)
+    if isinstance(x, pd.DataFrame):
+        missing = [c for c in names if c not in x.columns]
+        if missing:
+            raise ValueError(f"the run has no column(s) {missing}: the {system.name}'s states "
+                             f"are {', '.join(names)}")
+        x = x[names].to_numpy(dtype=float)
+    x = validate.real_array(x, "x", unit="rad, rad/s", finite=False)
+    if x.ndim not in (2, 3) or x.shape[-1] != system.n_states or x.shape[-2] == 0:
+        raise ValueError(
+            f"x must be the states of one run, shape (m, {system.n_states}), or of several, "
+            f"shape (k, m, {system.n_states}) ({', '.join(names)}), got shape {x.shape}"
+        )
+    ok = _recovered(x[..., -1, :], _peak_deviation(system, about, x), system, about)
+    return bool(ok) if x.ndim == 2 else ok
+
+
+def run(p, K, x0, t_final: float = 5.0, *, input: Literal["torque", "voltage"] | None = None,
+        rate: float = RIG_RATE, u_max: float | None = RIG_U_MAX, system: System = SINGLE,
+        about: str | None = None) -> pd.DataFrame:
+    """One closed-loop run of a design on the system's nonlinear model, sampled at the rig's
+    rate (zero-order hold) and clamped at its saturation: what every evaluation here runs,
+    for one initial state of your choice (:func:`labkit.simulate.simulate` with the design's
+    controller).
+
+    Parameters
+    ----------
+    p : PendulumParams (or the system's ``params_type``)
+    K : array_like, dict or LinearFeedback
+        The gain, as for :func:`evaluate`.
+    x0 : array_like, shape (n,)
+        Initial state in the system's order, raw angles (the single pendulum upright is
+        ``[0, pi, 0, 0]``), SI units.
+    t_final : float, optional
+        s (default 5; a whole number of samples).
+    input : {"torque", "voltage"}, optional
+        Units of an array ``K``, as for :func:`evaluate`.
+    rate : float, optional
+        Controller rate, Hz (default :data:`RIG_RATE`).
+    u_max : float or None, optional
+        Saturation, V (default :data:`RIG_U_MAX`); None for none.
+    system : labkit.systems.System, optional
+        The system (default the single pendulum).
+    about : str, optional
+        The equilibrium the law acts about (default ``system.balance``: upright).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``t`` (s), the system's states, ``u`` (the applied voltage, V), one row per sample;
+        :func:`recovered` says whether it balanced.
+    """
+    system, about = _system_about(system, about)
+    fb = _feedback(p, K, input, system, about)
+    t_final = _positive("t_final", t_final, "s", high=MAX_T_FINAL)
+    rate = _positive("rate", rate, "Hz")
+    u_max = None if u_max is None else _positive("u_max", u_max, "V")
+    return simulate(p, x0, t_final, fb, rate=rate, u_max=u_max, system=system)
 
 
 def _settling_time(t: np.ndarray, y: np.ndarray, fraction: float) -> float:
@@ -556,7 +646,7 @@ def evaluate(
     A, B = system.linearize(p, about, input="voltage")
     poles = closed_loop_poles(A, B, fb.K)
     x0s = _initial_states(system, about, {system.tilt: tilts})
-    res = _run(p, x0s, t_final, fb, rate, u_max, system)
+    res = _batch(p, x0s, t_final, fb, rate, u_max, system)
     with np.errstate(invalid="ignore", over="ignore"):
         u_dem = -(fb.deviation(res.x) @ fb.K)
     rows = [
@@ -622,41 +712,113 @@ class RegionOfAttraction:
 
     Attributes
     ----------
-    phi : ndarray, shape (a,)
-        Initial pendulum tilts ``theta2 - pi``, rad.
-    phi_dot : ndarray, shape (b,)
-        Initial pendulum rates, rad/s.
-    theta1 : ndarray, shape (c,)
-        Initial arm angles, rad.
-    recovered : ndarray of bool, shape (c, b, a)
-        ``recovered[k, j, i]``: the run from ``[theta1[k], pi + phi[i], 0, phi_dot[j]]``
-        balanced again (see :data:`RECOVERY_TOL`); for another system, the equilibrium with
-        ``phi`` added to ``system.tilt``, ``phi_dot`` to its rate and ``theta1`` to
-        ``system.arm``.
+    axes : tuple of str
+        The state components the grid varies (the system's state names), in order: the first
+        is a map's horizontal axis, the second its vertical one. The single pendulum's default
+        map: ``("theta2", "theta2_dot", "theta1")``.
+    grids : tuple of ndarray
+        Their initial values as deviations from the equilibrium, in the state's unit (rad,
+        rad/s), one array per axis: for the default map the tilt ``phi = theta2 - pi``, its
+        rate and the arm angle. :meth:`values` and :meth:`label` give one by name.
+    recovered : ndarray of bool, shape ``(len(grids[-1]), ..., len(grids[0]))``
+        The axes in reverse order (an image: rows the second axis, columns the first):
+        ``recovered[j, i]`` of a two-axis map is the run from ``x_eq + grids[0][i] e_a +
+        grids[1][j] e_b`` (``a, b`` the two axes; every other state at the equilibrium)
+        balanced again (see :data:`RECOVERY_TOL`). The default map: ``recovered[k, j, i]``
+        from ``[theta1[k], pi + phi[i], 0, phi_dot[j]]``.
+    peak_voltage : ndarray, same shape
+        Largest applied ``|u|`` of each run, V (the clamp ``u_max`` where it saturated).
     max_tilt : float
-        Largest tilt from rest (arm at 0) up to which every tilt is recovered, rad, from a
-        finer scan (resolution ``tilt_resolution``); the model is symmetric (``x -> -x``), so
-        the same holds for negative tilts. ``pi/2`` means "every tilt below the horizontal".
+        Largest ``s`` (rad) up to which every tilt from rest ``x_eq + s d`` along
+        :attr:`direction` is recovered, from a finer scan (resolution ``tilt_resolution``;
+        :func:`max_tilt`). The models are odd (``x -> -x`` maps runs onto runs), so the same
+        holds for ``-s``. ``pi/2`` means "every tilt below the horizontal".
+    direction : dict
+        The scan's direction, state name -> component, the largest ``|component|`` 1
+        (default ``{"theta2": 1.0}``: the system's tilt alone).
     tilt_resolution : float
         Step of that scan, rad.
     t_final, rate, u_max : float
         Run length (s), sample rate (Hz) and saturation (V) used.
+    system : labkit.systems.System
+    about : str
+        The equilibrium balanced about.
     """
 
-    phi: np.ndarray
-    phi_dot: np.ndarray
-    theta1: np.ndarray
+    axes: tuple[str, ...]
+    grids: tuple[np.ndarray, ...]
     recovered: np.ndarray
+    peak_voltage: np.ndarray = field(repr=False)
     max_tilt: float
+    direction: dict
     tilt_resolution: float
     t_final: float
     rate: float
     u_max: float
+    system: System = field(default=SINGLE, repr=False)
+    about: str = "up"
 
     @property
     def fraction(self) -> float:
         """Fraction of the grid's initial states that are recovered."""
         return float(np.mean(self.recovered))
+
+    def values(self, name: str) -> np.ndarray:
+        """The grid of state ``name`` (a deviation from the equilibrium, the state's unit).
+
+        Raises
+        ------
+        ValueError
+            ``name`` is not one of :attr:`axes`.
+        """
+        if name not in self.axes:
+            raise ValueError(f"the map's axes are {', '.join(self.axes)}; {name!r} is not one "
+                             "of them")
+        return self.grids[self.axes.index(name)]
+
+    def label(self, name: str) -> str:
+        """What the grid of state ``name`` is, with its unit, for an axis label: the state's
+        name minus its equilibrium value, e.g. ``"theta2 - pi (rad)"``, ``"theta3 (rad)"``."""
+        self.values(name)  # a clear error for a name that is not an axis
+        return _deviation_label(self.system, self.about, self.system.state_names.index(name))
+
+    # the default map's three axes by their single-pendulum names
+    def _named(self, i: int | None, what: str) -> np.ndarray:
+        name = None if i is None else self.system.state_names[i]
+        if name not in self.axes:
+            raise AttributeError(f"this map does not vary {what} (its axes are "
+                                 f"{', '.join(self.axes)}): use values(name)")
+        return self.values(name)
+
+    @property
+    def phi(self) -> np.ndarray:
+        """The grid of the tilted angle (``system.tilt``), rad: ``values("theta2")``."""
+        return self._named(self.system.tilt, "the tilt")
+
+    @property
+    def phi_dot(self) -> np.ndarray:
+        """The grid of the tilted angle's rate, rad/s: ``values("theta2_dot")``."""
+        return self._named(self.system.rate_index(self.system.tilt), "the tilt's rate")
+
+    @property
+    def theta1(self) -> np.ndarray:
+        """The grid of the arm angle (``system.arm``), rad: ``values("theta1")``."""
+        return self._named(self.system.arm, "the arm angle")
+
+
+def _deviation_label(system: System, about: str, i: int) -> str:
+    """``"<state name> - <equilibrium value> (<unit>)"`` for component ``i``."""
+    name, unit = system.state_names[i], system.state_units[i]
+    v = float(system.equilibrium(about)[i])
+    if v == 0.0:
+        return f"{name} ({unit})"
+    for k, text in ((1, "pi"), (2, "2pi")):
+        if math.isclose(abs(v), k * math.pi):
+            value = text
+            break
+    else:
+        value = f"{abs(v):.4g}"
+    return f"{name} {'-' if v > 0 else '+'} {value} ({unit})"
 
 
 def _grid(name: str, values, unit: str) -> np.ndarray:
@@ -670,14 +832,109 @@ def _grid(name: str, values, unit: str) -> np.ndarray:
     return arr
 
 
+def _state_index(system: System, name, what: str, *, coordinate: bool = False) -> int:
+    names = system.state_names[:system.n_coordinates] if coordinate else system.state_names
+    if not isinstance(name, str) or name not in names:
+        raise ValueError(f"{what} must name {'a coordinate' if coordinate else 'a state'} of "
+                         f"the {system.name} ({', '.join(names)}), got {name!r}")
+    return system.state_names.index(name)
+
+
+def _map_grid(p, system: System, about: str, grid, phi, phi_dot, theta1
+              ) -> dict[str, np.ndarray]:
+    """The validated grid, state name -> values (deviations), from ``grid`` or the default
+    map's ``phi``, ``phi_dot`` and ``theta1``."""
+    if grid is not None:
+        if phi is not None or phi_dot is not None or theta1 is not None:
+            raise ValueError("give either grid={state name: values} or phi, phi_dot and "
+                             "theta1 (the default map's axes), not both")
+        if not isinstance(grid, Mapping) or not grid:
+            raise ValueError(f"grid must be a non-empty dict state name -> initial values "
+                             f"(deviations from the equilibrium), got {grid!r}")
+        out = {}
+        for name, values in grid.items():
+            i = _state_index(system, name, "each key of grid")
+            out[name] = _grid(f"grid[{name!r}]", values, system.state_units[i])
+        return out
+    tilt = system.tilt
+    if phi is None:
+        phi = np.linspace(-math.pi / 2, math.pi / 2, 41)
+    if phi_dot is None:
+        A, _ = system.linearize(p, about, input="torque")
+        lam = float(np.max(np.linalg.eigvals(A).real))
+        phi_dot = np.linspace(-lam, lam, 31)
+    theta1 = _grid("theta1", (0.0,) if theta1 is None else theta1, "rad")
+    out = {system.state_names[tilt]: _grid("phi", phi, "rad"),
+           system.state_names[system.rate_index(tilt)]: _grid("phi_dot", phi_dot, "rad/s")}
+    if system.arm is not None:
+        out[system.state_names[system.arm]] = theta1
+    elif np.any(theta1 != 0.0):
+        raise ValueError(f"the {system.name} has no arm (system.arm is None): theta1 must be "
+                         f"(0,), got {theta1}")
+    return out
+
+
+def _direction(system: System, direction) -> dict[str, float]:
+    """The scan direction, state name -> component, scaled to a largest |component| of 1."""
+    if direction is None:
+        return {system.state_names[system.tilt]: 1.0}
+    if not isinstance(direction, Mapping) or not direction:
+        raise ValueError(f"direction must be a non-empty dict coordinate name -> component "
+                         f"(e.g. {{{system.state_names[system.tilt]!r}: 1.0}}), got "
+                         f"{direction!r}")
+    out = {}
+    for name, value in direction.items():
+        _state_index(system, name, "each key of direction", coordinate=True)
+        out[name] = validate.real(value, f"direction[{name!r}]")
+    scale = max(abs(v) for v in out.values())
+    if scale == 0.0:
+        raise ValueError(f"direction must have a nonzero component, got {direction!r}")
+    return {k: v / scale for k, v in out.items()}
+
+
+def _roa_settings(p, K, input, system, about, t_final, rate, u_max, tilt_resolution):
+    system, about = _system_about(system, about)
+    fb = _feedback(p, K, input, system, about)
+    u_max = _positive("u_max", u_max, "V")
+    rate = _positive("rate", rate, "Hz")
+    res_tilt = validate.real(tilt_resolution, "tilt_resolution", unit="rad",
+                             low=MIN_TILT_RESOLUTION, high=math.pi / 4,
+                             hint=" (the step of the tilt scan for max_tilt)")
+    t_final = _positive("t_final", t_final, "s", high=MAX_T_FINAL)
+    return system, about, fb, t_final, rate, u_max, res_tilt
+
+
+def _scan(p, fb, d: dict[str, float], resolution, t_final, rate, u_max, system,
+          about) -> float:
+    """Largest tilt ``s`` from rest along ``d`` before the first one that is not recovered,
+    rad (steps of ``resolution`` up to the horizontal; batches of growing size, stopping at
+    the first batch with a failure: the same answer as running every step)."""
+    tilts = np.arange(resolution, math.pi / 2, resolution)
+    offsets = {system.state_names.index(k): v for k, v in d.items()}
+    every = max(1, round(rate / 100.0))  # 100 stored samples per second: the fall check
+    start, size = 0, 32
+    while start < tilts.size:
+        chunk = tilts[start:start + size]
+        x0s = _initial_states(system, about, {i: c * chunk for i, c in offsets.items()})
+        ok = _roa_runs(p, x0s, t_final, fb, rate, u_max, every, system, about)
+        if not ok.all():
+            k = start + int(np.argmin(ok))
+            return float(tilts[k - 1]) if k > 0 else 0.0
+        start += size
+        size *= 2
+    return math.pi / 2
+
+
 def region_of_attraction(
     p,
     K,
     *,
     input: Literal["torque", "voltage"] | None = None,
+    grid: Mapping[str, Sequence[float]] | None = None,
     phi=None,
     phi_dot=None,
-    theta1=(0.0,),
+    theta1=None,
+    direction: Mapping[str, float] | None = None,
     t_final: float = 5.0,
     rate: float = RIG_RATE,
     u_max: float = RIG_U_MAX,
@@ -687,15 +944,19 @@ def region_of_attraction(
 ) -> RegionOfAttraction:
     """Which initial states the design balances on the nonlinear model with saturation.
 
-    Every initial state ``[theta1, pi + phi, 0, phi_dot]`` of the grid is run for ``t_final``
-    on the point-mass model (handout eq. (8)-(11); another system's model with ``system``,
-    ``phi`` on ``system.tilt``, ``theta1`` on ``system.arm``) under the sampled, saturated
-    controller
+    Every initial state of the grid is run for ``t_final`` on the system's nonlinear model
+    (the single pendulum's point-mass model, handout eq. (8)-(11), unless ``system`` says
+    otherwise) under the sampled, saturated controller
     (:func:`labkit.simulate.simulate_batch`) and marked recovered or not
-    (:data:`RECOVERY_TOL`). A finer scan of tilts from rest gives
-    :attr:`RegionOfAttraction.max_tilt`.
+    (:data:`RECOVERY_TOL`). A finer scan of tilts from rest along ``direction`` gives
+    :attr:`RegionOfAttraction.max_tilt` (:func:`max_tilt`).
     Linear analysis (eq. (28)) promises stability only near upright; this map shows how far
     "near" reaches once the motor saturates and the model is nonlinear.
+
+    The grid is either ``grid``, any state components of the system by name, or the default
+    map over the tilt ``phi`` (on ``system.tilt``), its rate ``phi_dot`` and the arm angle
+    ``theta1`` (on ``system.arm``): the initial states ``[theta1, pi + phi, 0, phi_dot]`` of
+    the single pendulum.
 
     Parameters
     ----------
@@ -704,6 +965,11 @@ def region_of_attraction(
         The gain, as for :func:`evaluate`.
     input : {"torque", "voltage"}, optional
         Units of an array ``K``, as for :func:`evaluate`.
+    grid : dict, optional
+        State name -> initial values, as deviations from the equilibrium in the state's unit,
+        each strictly increasing, e.g. ``{"theta2": phi2, "theta3": phi3}`` for the double
+        pendulum's two tilts (:data:`labkit.systems.double.DOUBLE`); every state not named
+        starts at the equilibrium. Not with ``phi``, ``phi_dot`` or ``theta1``.
     phi : array_like, optional
         Initial tilts, rad, increasing (default 41 values over ``[-pi/2, pi/2]``).
     phi_dot : array_like, optional
@@ -711,6 +977,9 @@ def region_of_attraction(
         ``[-lambda, lambda]`` with ``lambda`` the unstable open-loop pole, eq. (25)).
     theta1 : array_like, optional
         Initial arm angles, rad (default ``(0,)``; only ``(0,)`` for a system without an arm).
+    direction : dict, optional
+        Coordinate name -> component of the max-tilt scan (default the tilt alone, e.g.
+        ``{"theta2": 1.0, "theta3": 1.0}``: the double's second link tilted twice as far).
     t_final, rate, u_max : float, optional
         Run length (s, default 5), sample rate (Hz), saturation (V).
     tilt_resolution : float, optional
@@ -723,59 +992,92 @@ def region_of_attraction(
     Returns
     -------
     RegionOfAttraction
+
+    Raises
+    ------
+    ValueError
+        A grid or direction naming no state of the system, a grid that is not increasing or
+        larger than :data:`MAX_RUNS`, both ``grid`` and the default map's arguments, bad gains
+        or settings.
     """
-    system, about = _system_about(system, about)
-    fb = _feedback(p, K, input, system, about)
-    u_max = _positive("u_max", u_max, "V")
-    rate = _positive("rate", rate, "Hz")
-    res_tilt = validate.real(tilt_resolution, "tilt_resolution", unit="rad",
-                             low=MIN_TILT_RESOLUTION, high=math.pi / 4,
-                             hint=" (the step of the tilt scan for max_tilt)")
-    t_final = _positive("t_final", t_final, "s", high=MAX_T_FINAL)
-    if phi is None:
-        phi = np.linspace(-math.pi / 2, math.pi / 2, 41)
-    if phi_dot is None:
-        A, _ = system.linearize(p, about, input="torque")
-        lam = float(np.max(np.linalg.eigvals(A).real))
-        phi_dot = np.linspace(-lam, lam, 31)
-    phi = _grid("phi", phi, "rad")
-    phi_dot = _grid("phi_dot", phi_dot, "rad/s")
-    theta1 = _grid("theta1", theta1, "rad")
-    if system.arm is None and np.any(theta1 != 0.0):
-        raise ValueError(f"the {system.name} has no arm (system.arm is None): theta1 must be "
-                         f"(0,), got {theta1}")
-    runs = theta1.size * phi_dot.size * phi.size
+    system, about, fb, t_final, rate, u_max, res_tilt = _roa_settings(
+        p, K, input, system, about, t_final, rate, u_max, tilt_resolution)
+    axes = _map_grid(p, system, about, grid, phi, phi_dot, theta1)
+    d = _direction(system, direction)
+    sizes = [v.size for v in axes.values()]
+    runs = math.prod(sizes)
     if runs > MAX_RUNS:
         raise ValueError(
-            f"the grid theta1 x phi_dot x phi has {theta1.size} x {phi_dot.size} x {phi.size} "
-            f"= {runs} initial states, more than the {MAX_RUNS} runs one map may make: use "
-            "coarser grids"
+            f"the grid {' x '.join(axes)} has {' x '.join(map(str, sizes))} = {runs} initial "
+            f"states, more than the {MAX_RUNS} runs one map may make: use coarser grids"
         )
-    T1, PD, PH = np.meshgrid(theta1, phi_dot, phi, indexing="ij")
-    tilt = system.tilt
-    grid = {tilt: PH.ravel(), system.rate_index(tilt): PD.ravel()}
-    if system.arm is not None:
-        grid[system.arm] = T1.ravel()
-    x0s = _initial_states(system, about, grid)
+    names = list(axes)
+    mesh = np.meshgrid(*[axes[n] for n in reversed(names)], indexing="ij")
+    shape = mesh[0].shape
+    offsets = {system.state_names.index(n): m.ravel()
+               for n, m in zip(reversed(names), mesh, strict=True)}
+    x0s = _initial_states(system, about, offsets)
     every = max(1, round(rate / 100.0))  # 100 stored samples per second: the fall check
-    rec = _roa_runs(p, x0s, t_final, fb, rate, u_max, every, system, about)
-    tilts = np.arange(res_tilt, math.pi / 2, res_tilt)
-    scan = _initial_states(system, about, {tilt: tilts})
-    ok = _roa_runs(p, scan, t_final, fb, rate, u_max, every, system, about)
-    first_fail = np.flatnonzero(~ok)
-    max_tilt = float(tilts[first_fail[0] - 1]) if first_fail.size and first_fail[0] > 0 else (
-        0.0 if first_fail.size else math.pi / 2
-    )
+    res = _batch(p, x0s, t_final, fb, rate, u_max, system, every=every)
+    rec = _recovered(res.final, _peak_deviation(system, about, res.x), system, about)
+    with np.errstate(invalid="ignore"):
+        peak = np.abs(res.u).max(axis=1)
     return RegionOfAttraction(
-        phi=phi, phi_dot=phi_dot, theta1=theta1, recovered=rec.reshape(T1.shape),
-        max_tilt=max_tilt, tilt_resolution=res_tilt, t_final=float(t_final), rate=rate,
-        u_max=u_max,
+        axes=tuple(names), grids=tuple(axes[n] for n in names), recovered=rec.reshape(shape),
+        peak_voltage=peak.reshape(shape),
+        max_tilt=_scan(p, fb, d, res_tilt, t_final, rate, u_max, system, about),
+        direction=d, tilt_resolution=res_tilt, t_final=float(t_final), rate=rate, u_max=u_max,
+        system=system, about=about,
     )
+
+
+def max_tilt(
+    p,
+    K,
+    *,
+    input: Literal["torque", "voltage"] | None = None,
+    direction: Mapping[str, float] | None = None,
+    t_final: float = 5.0,
+    rate: float = RIG_RATE,
+    u_max: float = RIG_U_MAX,
+    tilt_resolution: float = 0.005,
+    system: System = SINGLE,
+    about: str | None = None,
+) -> float:
+    """The largest tilt from rest the design balances: :attr:`RegionOfAttraction.max_tilt`
+    without the map.
+
+    Tilts ``s = tilt_resolution, 2 tilt_resolution, ...`` up to the horizontal are released
+    from rest at ``x_eq + s d`` (``d`` the ``direction``, its largest component 1) and run as
+    for :func:`region_of_attraction`; the answer is the last ``s`` before the first one that
+    is not recovered (0 if the first is not, ``pi/2`` if none fails). The runs stop at the
+    first batch with a failure.
+
+    Parameters
+    ----------
+    p, K, input
+        As for :func:`region_of_attraction`.
+    direction : dict, optional
+        Coordinate name -> component (default the system's tilt alone: ``{"theta2": 1.0}``;
+        the double pendulum's ``{"theta2": 1.0, "theta3": 1.0}`` tilts the second link
+        twice as far from vertical as the first).
+    t_final, rate, u_max, tilt_resolution, system, about
+        As for :func:`region_of_attraction`.
+
+    Returns
+    -------
+    float
+        rad.
+    """
+    system, about, fb, t_final, rate, u_max, res_tilt = _roa_settings(
+        p, K, input, system, about, t_final, rate, u_max, tilt_resolution)
+    return _scan(p, fb, _direction(system, direction), res_tilt, t_final, rate, u_max, system,
+                 about)
 
 
 def _roa_runs(p, x0s, t_final, fb, rate, u_max, every, system, about) -> np.ndarray:
-    res = _run(p, x0s, t_final, fb, rate, u_max, system, every=every)
-    return _recovered(res.final, _max_tilt(system, about, res.x), system, about)
+    res = _batch(p, x0s, t_final, fb, rate, u_max, system, every=every)
+    return _recovered(res.final, _peak_deviation(system, about, res.x), system, about)
 
 
 @dataclass(frozen=True, eq=False)
@@ -1016,7 +1318,7 @@ def robustness(
                 recovered[i] = False
                 continue
             x = df[columns].to_numpy()
-            peak = _max_tilt(system, about, x)
+            peak = _peak_deviation(system, about, x)
             recovered[i] = bool(_recovered(x[-1:], np.array([peak]), system, about)[0])
     stable = np.all(poles.real < 0, axis=1)
     spread = pd.DataFrame(

@@ -216,34 +216,73 @@ def evaluation_response(axes, evaluation, *, demand=False):
     return out
 
 
-def region_of_attraction(ax, roa, *, theta1_index=0):
-    """The recovered initial states ``(phi, phi_dot)`` of a region-of-attraction map.
+def region_of_attraction(ax, roa, *, index=0):
+    """The recovered initial states of a region-of-attraction map, over its first two axes.
+
+    The horizontal axis is the map's first state (``roa.axes[0]``: the single pendulum's tilt
+    ``theta2 - pi`` by default), the vertical its second (its rate; the double pendulum's
+    ``theta3`` for ``grid={"theta2": ..., "theta3": ...}``), labelled with the system's state
+    names and units (:meth:`labkit.closedloop.RegionOfAttraction.label`).
 
     Parameters
     ----------
     ax : matplotlib Axes
     roa : labkit.closedloop.RegionOfAttraction
-    theta1_index : int, optional
-        Which initial arm angle of the map to show (default the first).
+        A map over at least two states.
+    index : int or tuple of int, optional
+        Which values of the further axes to show (default the first of each; the single
+        pendulum's default map: the first initial arm angle).
 
     Returns
     -------
     dict
-        ``mesh`` (the QuadMesh), ``max_tilt`` (a one-element list: the segment
-        ``-max_tilt .. +max_tilt`` on ``phi_dot = 0``, where that from-rest figure holds).
+        ``mesh`` (the QuadMesh), ``max_tilt`` (the segment ``-max_tilt .. +max_tilt`` along
+        the scan's direction, a one-element list; empty when the direction leaves the two
+        axes shown or a further axis shown is not at 0, where that from-rest figure does not
+        hold).
+
+    Raises
+    ------
+    ValueError
+        A map over one state, or an ``index`` that does not fit its further axes.
     """
+    import numpy as np
     from matplotlib.colors import ListedColormap
 
-    rec = roa.recovered[theta1_index]
-    mesh = ax.pcolormesh(roa.phi, roa.phi_dot, rec.astype(float), shading="nearest",
+    axes = roa.axes
+    if len(axes) < 2:
+        raise ValueError(f"the map varies only {axes[0]}: a picture needs two axes (give "
+                         "region_of_attraction a grid of two states)")
+    extra = axes[2:]
+    sizes = [roa.values(name).size for name in extra]
+    idx = (index,) if isinstance(index, int | np.integer) else tuple(index)
+    if not extra and index == 0:
+        idx = ()
+    if len(idx) != len(extra) or not all(
+            isinstance(k, int | np.integer) and not isinstance(k, bool) and 0 <= k < n
+            for k, n in zip(idx, sizes, strict=False)):
+        further = ", ".join(f"{e}: 0..{n - 1}" for e, n in zip(extra, sizes, strict=True))
+        raise ValueError(f"index must give one position per further axis of the map "
+                         f"({further or 'it has none: leave index out'}), got {index!r}")
+    # recovered has the axes reversed: (..., axes[1], axes[0])
+    rec = roa.recovered[tuple(reversed(idx)) + (slice(None), slice(None))]
+    x, y = axes[0], axes[1]
+    mesh = ax.pcolormesh(roa.values(x), roa.values(y), rec.astype(float), shading="nearest",
                          cmap=ListedColormap(["#f2c6c2", "#b9dfb3"]), vmin=0, vmax=1)
-    m = roa.max_tilt
-    lines = ax.plot([-m, m], [0.0, 0.0], color="k", lw=1.5, marker="|", ms=14, mew=1.5,
-                    label=f"largest recovered tilt from rest (phi_dot0 = 0): +-{m:.3f} rad")
-    ax.set_xlabel("initial tilt phi0 (rad)")
-    ax.set_ylabel("initial rate phi_dot0 (rad/s)")
-    ax.set_title(f"recovered (green), theta1(0) = {roa.theta1[theta1_index]:.3g} rad")
-    ax.legend(loc="lower left", fontsize="small")
+    lines = []
+    d = roa.direction
+    at_rest = all(roa.values(name)[k] == 0.0 for name, k in zip(extra, idx, strict=True))
+    if set(d) <= {x, y} and at_rest:  # the scan is from rest, every other state at 0
+        m = roa.max_tilt
+        dx, dy = d.get(x, 0.0) * m, d.get(y, 0.0) * m
+        lines = ax.plot([-dx, dx], [-dy, dy], color="k", lw=1.5, marker="|", ms=14, mew=1.5,
+                        label=f"largest recovered tilt from rest: +-{m:.3f} rad")
+        ax.legend(loc="lower left", fontsize="small")
+    ax.set_xlabel(f"initial {roa.label(x)}")
+    ax.set_ylabel(f"initial {roa.label(y)}")
+    rest = ", ".join(f"initial {roa.label(name)}: {roa.values(name)[k]:.3g}"
+                     for name, k in zip(extra, idx, strict=True))
+    ax.set_title("recovered (green)" + (f", {rest}" if rest else ""))
     return {"mesh": mesh, "max_tilt": lines}
 
 

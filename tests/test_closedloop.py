@@ -9,9 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from labkit import closedloop, design, example_params
+from labkit import closedloop, design, example_params, plots
 from labkit.model import linearize, wrap_angle
-from labkit.simulate import LinearFeedback, simulate
+from labkit.simulate import LinearFeedback, simulate, simulate_plant
+from labkit.systems import double, double_design, double_rig
+from labkit.systems.double import DOUBLE
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +27,8 @@ def AB(params):
 
 
 def test_the_old_import_path_is_the_new_module():
-    for name in closedloop.__all__:
+    for name in design._MOVED:  # what moved out of design (run, recovered, max_tilt are new)
+        assert name in closedloop.__all__
         assert getattr(design, name) is getattr(closedloop, name), name
     from labkit.design import evaluate, region_of_attraction, robustness  # noqa: F401
 
@@ -341,3 +344,187 @@ def test_design_figures_stop_at_the_fall_and_mark_the_from_rest_tilt(class_rig_u
     (mark,) = art["max_tilt"]
     np.testing.assert_allclose(mark.get_ydata(), [0.0, 0.0])  # on phi_dot = 0 only
     np.testing.assert_allclose(mark.get_xdata(), [-roa.max_tilt, roa.max_tilt])
+
+
+# --------------------------------------------------------------------------------------------
+# the double pendulum through the seam (issue 13): the same evaluation, system=DOUBLE
+
+P2 = double_rig.equivalent_params()
+TILT2 = math.radians(2.5)
+
+
+@pytest.fixture(scope="module")
+def K2():
+    return double_design.lqr(P2).K[0]
+
+
+def test_region_of_attraction_over_two_named_states(K2):
+    grid = np.radians([-30.0, -2.0, 0.0, 2.0, 30.0])
+    roa = closedloop.region_of_attraction(P2, K2, input="voltage", system=DOUBLE,
+                                          grid={"theta2": grid, "theta3": grid[1:4]},
+                                          tilt_resolution=math.radians(1.0))
+    assert roa.axes == ("theta2", "theta3") and roa.about == "up-up"
+    assert roa.recovered.shape == (3, 5)  # rows theta3, columns theta2
+    np.testing.assert_array_equal(roa.values("theta3"), grid[1:4])
+    np.testing.assert_array_equal(roa.phi, grid)  # the tilted state is theta2
+    assert roa.recovered[1, 2] and roa.recovered[1, 3] and roa.recovered[0, 1]
+    assert not roa.recovered[1, 0] and not roa.recovered[2, 4]
+    # x -> -x maps runs onto runs
+    np.testing.assert_array_equal(roa.recovered, roa.recovered[::-1, ::-1])
+    assert roa.peak_voltage.max() == pytest.approx(10.0)  # the clamp, from 30 degrees
+    assert roa.label("theta2") == "theta2 - pi (rad)" and roa.label("theta3") == "theta3 (rad)"
+    with pytest.raises(AttributeError, match="does not vary the tilt's rate"):
+        roa.phi_dot  # noqa: B018
+    with pytest.raises(ValueError, match="'theta1' is not one"):
+        roa.values("theta1")
+    # max_tilt from the scan along theta2: the run there balances, one step further not
+    assert math.radians(2.0) <= roa.max_tilt < math.radians(30.0)
+    x0 = double_design.tilted_state(roa.max_tilt)
+    assert closedloop.recovered(closedloop.run(P2, K2, x0, input="voltage", system=DOUBLE),
+                                system=DOUBLE)
+    x1 = double_design.tilted_state(roa.max_tilt + math.radians(1.0))
+    assert not closedloop.recovered(closedloop.run(P2, K2, x1, input="voltage", system=DOUBLE),
+                                    system=DOUBLE)
+
+
+def test_max_tilt_scans_until_the_first_failure(K_moderate, params):
+    # the scan stops at the first batch with a failure; its answer is the full scan's
+    step = 0.01
+    tilts = np.arange(step, math.pi / 2, step)
+    full = closedloop.region_of_attraction(params, K_moderate, input="torque", t_final=2.0,
+                                           grid={"theta2": tilts}, tilt_resolution=0.5)
+    first = int(np.argmin(full.recovered))
+    assert 0 < first and not full.recovered[first]
+    got = closedloop.max_tilt(params, K_moderate, input="torque", t_final=2.0,
+                              tilt_resolution=step)
+    assert got == tilts[first - 1]
+    # the direction is scaled to a largest component of 1
+    assert closedloop.max_tilt(params, K_moderate, input="torque", t_final=2.0,
+                               tilt_resolution=step, direction={"theta2": 3.0}) == got
+
+
+def test_max_tilt_of_the_double_depends_on_the_direction(K2):
+    kw = dict(input="voltage", system=DOUBLE, tilt_resolution=math.radians(1.0))
+    alike = closedloop.max_tilt(P2, K2, **kw)
+    folded = closedloop.max_tilt(P2, K2, direction={"theta2": 1.0, "theta3": 1.0}, **kw)
+    # folding the second link against the first is the fast unstable mode: far less room
+    assert math.radians(1.0) <= folded < alike
+    x0 = double_design.tilted_state(folded, folded)
+    assert closedloop.recovered(closedloop.run(P2, K2, x0, input="voltage", system=DOUBLE),
+                                system=DOUBLE)
+
+
+def test_region_of_attraction_refuses_bad_grids_and_directions(K2, K_moderate, params):
+    kw = dict(input="voltage", system=DOUBLE)
+    with pytest.raises(ValueError, match=r"each key of grid must name a state of the double "
+                                         r"rotary pendulum \(theta1, theta2, theta3, "):
+        closedloop.region_of_attraction(P2, K2, grid={"phi2": [0.0]}, **kw)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        closedloop.region_of_attraction(P2, K2, grid={"theta3": [0.1, 0.0]}, **kw)
+    with pytest.raises(ValueError, match="non-empty dict"):
+        closedloop.region_of_attraction(P2, K2, grid={}, **kw)
+    with pytest.raises(ValueError, match="not both"):
+        closedloop.region_of_attraction(params, K_moderate, input="torque", phi=[0.1],
+                                        grid={"theta2": [0.1]})
+    big = np.linspace(-1.0, 1.0, 400)
+    with pytest.raises(ValueError, match=r"theta2 x theta3 has 400 x 400 = 160000"):
+        closedloop.region_of_attraction(P2, K2, grid={"theta2": big, "theta3": big}, **kw)
+    with pytest.raises(ValueError, match=r"must name a coordinate .*theta1, theta2, theta3\)"):
+        closedloop.max_tilt(P2, K2, direction={"theta2_dot": 1.0}, **kw)
+    with pytest.raises(ValueError, match="nonzero component"):
+        closedloop.max_tilt(P2, K2, direction={"theta2": 0.0}, **kw)
+    with pytest.raises(ValueError, match=r"direction\['theta3'\]"):
+        closedloop.max_tilt(P2, K2, direction={"theta3": "1"}, **kw)
+
+
+def test_run_is_the_engine_at_the_rigs_rate_and_clamp(K2):
+    x0 = double_design.tilted_state(TILT2, TILT2)
+    df = closedloop.run(P2, K2, x0, input="voltage", system=DOUBLE)
+    ref = simulate_plant(double.plant(P2), x0, 5.0, double.feedback(K2), rate=500.0,
+                         u_max=10.0)
+    assert df.equals(ref)
+    named = closedloop.run(P2, dict(zip(double.GAIN_NAMES, K2, strict=True)), x0,
+                           system=DOUBLE)
+    assert named.equals(df)
+    tight = closedloop.run(P2, K2, x0, 1.0, input="voltage", u_max=2.0, system=DOUBLE)
+    assert tight["u"].abs().max() == pytest.approx(2.0)
+    free = closedloop.run(P2, K2, x0, 1.0, input="voltage", u_max=None, system=DOUBLE)
+    assert free["u"].abs().max() > 2.0
+    with pytest.raises(ValueError, match="input="):
+        closedloop.run(P2, K2, x0, system=DOUBLE)
+    with pytest.raises(TypeError, match="DoublePendulumParams"):
+        closedloop.run(P2.single(), K2, x0, input="voltage", system=DOUBLE)
+
+
+def test_recovered_is_the_one_criterion(K_moderate, params):
+    up = np.tile(double.equilibrium(), (10, 1))
+    assert closedloop.recovered(up, system=DOUBLE) is True
+    fallen = up.copy()
+    fallen[5, 2] = math.pi / 2  # the second link reached the horizontal once
+    assert not closedloop.recovered(fallen, system=DOUBLE)
+    late = up.copy()
+    late[-1, 4] = 0.3  # still swinging at the end
+    assert not closedloop.recovered(late, system=DOUBLE)
+    nan = up.copy()
+    nan[-1, 0] = np.nan
+    assert not closedloop.recovered(nan, system=DOUBLE)
+    batch = closedloop.recovered(np.stack([up, fallen, late]), system=DOUBLE)
+    assert batch.tolist() == [True, False, False]
+    # the single pendulum's evaluation says the same as recovered on its runs
+    ev = design.evaluate(params, K_moderate, input="torque", tilts=[0.2, 1.2], t_final=3.0)
+    got = closedloop.recovered(ev.response.x)
+    assert got.tolist() == ev.runs["stabilized"].tolist() == [True, False]
+    assert closedloop.recovered(ev.response.frame(0)) is True
+    with pytest.raises(ValueError, match=r"no column\(s\) \['theta3'"):
+        closedloop.recovered(ev.response.frame(0), system=DOUBLE)
+    with pytest.raises(ValueError, match=r"shape \(m, 6\)"):
+        closedloop.recovered(np.zeros((5, 4)), system=DOUBLE)
+
+
+def test_robustness_of_the_double_is_seeded_and_sees_a_wrong_model(K2):
+    kw = dict(input="voltage", n=8, tilt=TILT2, system=DOUBLE)
+    a = closedloop.robustness(P2, K2, {"m1": 0.002, "l2": 0.002}, seed=1, **kw)
+    b = closedloop.robustness(P2, K2, {"m1": 0.002, "l2": 0.002}, seed=1, **kw)
+    assert a.draws.equals(b.draws) and a.recovered.all() and a.stable.all()
+    # a badly wrong second link: the gain designed for 0.13 m is far off for another length
+    bad = closedloop.robustness(P2, K2, {"l3": 0.05}, seed=2, **kw)
+    assert not bad.recovered.all()
+    with pytest.raises(ValueError, match="fields of DoublePendulumParams .*m9"):
+        closedloop.robustness(P2, K2, {"m9": 1.0}, **kw)
+
+
+def test_the_map_figure_is_labelled_from_the_system(K2):
+    from matplotlib.figure import Figure
+
+    grid = np.radians([-4.0, 0.0, 4.0])
+    roa = closedloop.region_of_attraction(P2, K2, input="voltage", system=DOUBLE, t_final=1.0,
+                                          grid={"theta2": grid, "theta3": grid},
+                                          direction={"theta2": 1.0, "theta3": 1.0},
+                                          tilt_resolution=math.radians(1.0))
+    ax = Figure().add_subplot()
+    art = plots.region_of_attraction(ax, roa)
+    assert ax.get_xlabel() == "initial theta2 - pi (rad)"
+    assert ax.get_ylabel() == "initial theta3 (rad)"
+    (mark,) = art["max_tilt"]  # along the direction: both axes
+    np.testing.assert_allclose(mark.get_xdata(), [-roa.max_tilt, roa.max_tilt])
+    np.testing.assert_allclose(mark.get_ydata(), [-roa.max_tilt, roa.max_tilt])
+    with pytest.raises(ValueError, match="it has none"):
+        plots.region_of_attraction(ax, roa, index=1)
+    line = closedloop.region_of_attraction(P2, K2, input="voltage", system=DOUBLE,
+                                           t_final=1.0, grid={"theta3": grid},
+                                           tilt_resolution=math.radians(1.0))
+    with pytest.raises(ValueError, match="a picture needs two axes"):
+        plots.region_of_attraction(ax, line)
+    # a map over three states: the further axis by index, named in the title
+    three = closedloop.region_of_attraction(P2, K2, input="voltage", system=DOUBLE,
+                                            t_final=1.0, tilt_resolution=math.radians(1.0),
+                                            grid={"theta2": grid, "theta3": grid,
+                                                  "theta1": [0.0, 0.5]})
+    assert three.recovered.shape == (2, 3, 3)
+    art = plots.region_of_attraction(ax, three, index=1)
+    np.testing.assert_array_equal(art["mesh"].get_array().reshape(3, 3),
+                                  three.recovered[1].astype(float))
+    assert "theta1 (rad): 0.5" in ax.get_title() and art["max_tilt"] == []  # not from rest
+    assert len(plots.region_of_attraction(ax, three, index=0)["max_tilt"]) == 1
+    with pytest.raises(ValueError, match=r"theta1: 0\.\.1"):
+        plots.region_of_attraction(ax, three, index=2)

@@ -159,39 +159,17 @@ def test_initial_voltage_is_the_proportional_part():
     assert double_design.initial_voltage(K, 0.01, 0.02) == pytest.approx(2.1)
 
 
-def test_region_of_attraction_small_tilts_recover_large_do_not(K):
-    grid = np.radians([-30.0, -2.0, 0.0, 2.0, 30.0])
-    roa = double_design.region_of_attraction(P, K, phi2=grid, phi3=grid)
-    assert roa.recovered.shape == (5, 5)
-    assert roa.recovered[2, 2] and roa.recovered[2, 3] and roa.recovered[1, 1]
-    assert not roa.recovered[0, 0] and not roa.recovered[4, 4]
-    assert roa.max_tilt() == pytest.approx(math.radians(2.0))
-    assert 0 < roa.fraction < 1
-    assert roa.peak_voltage.max() == pytest.approx(10.0)
-    with pytest.raises(ValueError, match="phi2 must be a non-empty increasing"):
-        double_design.region_of_attraction(P, K, phi2=[0.1, 0.0])
+def test_tilted_state_tilts_the_links_from_upright():
+    x = double_design.tilted_state(0.1, -0.2)
+    np.testing.assert_array_equal(x, double.equilibrium("up-up") + [0, 0.1, -0.2, 0, 0, 0])
+    assert double_design.tilted_state(0.1, about="down-down")[1] == 0.1
 
 
-def test_recovered_flags_falls_and_divergence():
-    up = np.tile(double.equilibrium(), (10, 1))
-    assert double_design.recovered(up)
-    fallen = up.copy()
-    fallen[5, 1] = 0.0
-    assert not double_design.recovered(fallen)
-    nan = up.copy()
-    nan[-1, 0] = np.nan
-    assert not double_design.recovered(nan)
-    assert list(double_design.recovered(np.stack([up, fallen]))) == [True, False]
-
-
-def test_robustness_is_seeded_and_sees_a_wrong_model(K):
-    nominal = double_rig.equivalent_params()
-    a = double_design.robustness(nominal, K, {"m1": 0.002, "l2": 0.002}, n=8, seed=1)
-    b = double_design.robustness(nominal, K, {"m1": 0.002, "l2": 0.002}, n=8, seed=1)
-    np.testing.assert_array_equal(a.samples, b.samples)
-    assert a.balanced.all() and a.stable.all()
-    # a badly wrong second link: the gain designed for 0.2 m is far off for a much shorter one
-    bad = double_design.robustness(nominal, K, {"l3": 0.05}, n=8, seed=2)
-    assert not bad.balanced.all()
-    with pytest.raises(ValueError, match="unknown parameter"):
-        double_design.robustness(nominal, K, {"m9": 1.0})
+def test_the_evaluation_moved_to_the_generic_closed_loop():
+    # issue 13: run, recovered, region_of_attraction and robustness are labkit.closedloop's
+    # (with system=DOUBLE, tested in tests/test_closedloop.py); the old names say where
+    for name in ("run", "recovered", "region_of_attraction", "robustness", "RECOVERY_TOL"):
+        with pytest.raises(AttributeError, match=rf"{name} moved .*labkit\.closedloop"):
+            getattr(double_design, name)
+    with pytest.raises(AttributeError, match="has no attribute 'rnu'"):
+        double_design.rnu  # noqa: B018

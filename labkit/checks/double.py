@@ -15,6 +15,7 @@ import math
 import numpy as np
 import sympy as sp
 
+from .. import closedloop
 from ..params import DoublePendulumParams
 from ..systems import double, double_design
 from ._core import AnswerError, CheckResult
@@ -127,8 +128,9 @@ def balancing_gain(K, p: DoublePendulumParams, *, tilt: float = math.radians(2.5
     default clamp.
 
     The gain is run on the nonlinear point-mass model, sampled at ``rate`` and clamped at
-    ``u_max``, from both links tilted alike by ``tilt`` (``phi3 = 0``) and from the second
-    link tilted twice as far (``phi3 = tilt``), both signs.
+    ``u_max`` (:func:`labkit.closedloop.run` with ``system=DOUBLE``), from both links tilted
+    alike by ``tilt`` (``phi3 = 0``) and from the second link tilted twice as far
+    (``phi3 = tilt``), both signs, and must balance (:func:`labkit.closedloop.recovered`).
 
     Parameters
     ----------
@@ -161,8 +163,9 @@ def balancing_gain(K, p: DoublePendulumParams, *, tilt: float = math.radians(2.5
     for phi3 in (0.0, tilt):
         for sign in (1.0, -1.0):
             x0 = double_design.tilted_state(sign * tilt, sign * phi3)
-            df = double_design.run(p, Ka, x0, 5.0, rate=rate, u_max=u_max)
-            if not double_design.recovered(df[list(double.STATE_NAMES)].to_numpy()):
+            df = closedloop.run(p, Ka, x0, 5.0, input="voltage", rate=rate, u_max=u_max,
+                                system=double.DOUBLE)
+            if not closedloop.recovered(df, system=double.DOUBLE):
                 how = "both links alike" if phi3 == 0 else "the second link twice as far"
                 raise AnswerError(
                     f"{name}: the design does not balance from {math.degrees(tilt):.1f} degrees "
