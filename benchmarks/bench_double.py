@@ -2,14 +2,18 @@
 
 - 10 s of the up-up closed loop at 500 Hz (the default LQR gain of
   :mod:`labkit.systems.double_design`, from both links tilted by 2.5 degrees, the second relative
-  to the first as well) with :func:`labkit.simulate.simulate_plant` and the compiled plant of
-  :func:`labkit.systems.double.plant`, against ``control.input_output_response`` of the same
-  loop as an ``nlsys`` with continuous state feedback, its solver tolerance the loosest that
-  reaches 1e-6 rad of a tight ``solve_ivp`` reference. Target: labkit at least 20x faster.
-- A 50 x 50 region-of-attraction batch over the two initial tilts (3 s each,
-  :func:`labkit.systems.double_design.region_of_attraction`) against the same runs with
-  python-control; python-control is timed on 10 of the 2500 runs and scaled (all 2500 take
-  minutes). Target: labkit at least 20x faster.
+  to the first as well) with :func:`labkit.closedloop.run` (``system=DOUBLE``: the engine and
+  the compiled plant of :func:`labkit.systems.double.plant`), against
+  ``control.input_output_response`` of the same loop as an ``nlsys`` with continuous state
+  feedback, its solver tolerance the loosest that reaches 1e-6 rad of a tight ``solve_ivp``
+  reference (:func:`benchmarks._util.control_baseline`, as bench_simulate). Target: labkit at
+  least 20x faster.
+- A 50 x 50 region-of-attraction map over the two initial tilts (3 s each,
+  :func:`labkit.closedloop.region_of_attraction` with ``grid={"theta2": ..., "theta3": ...}``)
+  against the same runs with python-control; python-control is timed on 10 of the 2500 runs
+  and scaled (all 2500 take minutes). labkit's time includes its max-tilt scan (a few dozen
+  more runs) that python-control's does not: the ratio is conservative. Target: labkit at
+  least 20x faster.
 
 Both are ratios measured in the same run on the same machine.
 """
@@ -20,11 +24,12 @@ import math
 
 import control
 import numpy as np
-from scipy.integrate import solve_ivp
 
-from benchmarks._util import best_time, report
+from benchmarks._util import best_time, control_baseline, report
+from labkit import closedloop
 from labkit.params import example_double_params
 from labkit.systems import double, double_design
+from labkit.systems.double import DOUBLE
 
 RATE = 500.0
 
@@ -33,7 +38,6 @@ def main() -> bool:
     p = example_double_params()
     K = double_design.lqr(p).K[0]
     fb = double.feedback(K)
-    plant = double.plant(p)
     tilt = math.radians(2.5)
     x0 = double_design.tilted_state(tilt, tilt)
     ok = True
@@ -41,32 +45,27 @@ def main() -> bool:
     def closed_loop(t, x, u, params):
         return double.dynamics(p, x, p.Km * fb(t, x))
 
-    sys = control.nlsys(closed_loop, None, inputs=0, outputs=6, states=6, name="double loop")
-    T = np.arange(int(10 * RATE) + 1) / RATE
-    ref = solve_ivp(lambda t, x: closed_loop(t, x, None, None), (0, 10), x0, method="DOP853",
-                    rtol=1e-12, atol=1e-13, t_eval=T).y
-    for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
-        kw = {"rtol": rtol, "atol": rtol * 1e-2}
-        resp = control.input_output_response(sys, T, 0, X0=x0, solve_ivp_kwargs=kw)
-        err = float(np.abs(resp.states - ref)[:3].max())
-        if err <= 1e-6:
-            break
-    t_ctl = best_time(lambda: control.input_output_response(sys, T, 0, X0=x0,
-                                                            solve_ivp_kwargs=kw), repeat=3)
-    print(f"      control.input_output_response: {t_ctl * 1e3:.1f} ms at rtol {rtol:g} "
-          f"(error {err:.1e} rad)")
-    double_design.run(plant, fb, x0, 10.0, u_max=None)  # compile / load the cache
-    t_lab = best_time(lambda: double_design.run(plant, fb, x0, 10.0, u_max=None), repeat=7)
+    base = control_baseline(closed_loop, x0, 10.0, RATE, n_angles=3, name="double loop")
+
+    def run():
+        return closedloop.run(p, fb, x0, 10.0, u_max=None, system=DOUBLE)
+
+    run()  # compile / load the cache
+    t_lab = best_time(run, repeat=7)
     report("double: 10 s closed loop @ 500 Hz (ms)", t_lab * 1e3, "info", True)
-    ok &= report("double: speed-up vs control.input_output_response (x)", t_ctl / t_lab, ">= 20",
-                 t_ctl / t_lab >= 20)
+    ok &= report("double: speed-up vs control.input_output_response (x)",
+                 base.seconds / t_lab, ">= 20", base.seconds / t_lab >= 20)
 
     grid = np.radians(np.linspace(-6.0, 6.0, 50))
-    double_design.region_of_attraction(plant, fb, phi2=grid[:2], phi3=grid[:1], t_final=3.0)
-    t_roa = best_time(lambda: double_design.region_of_attraction(
-        plant, fb, phi2=grid, phi3=grid, t_final=3.0), repeat=2)
-    roa = double_design.region_of_attraction(plant, fb, phi2=grid, phi3=grid, t_final=3.0)
-    T3 = T[: int(3 * RATE) + 1]
+
+    def roa(phi2, phi3):
+        return closedloop.region_of_attraction(p, fb, grid={"theta2": phi2, "theta3": phi3},
+                                               t_final=3.0, system=DOUBLE)
+
+    roa(grid[:2], grid[:1])  # compile / load the cache
+    t_roa = best_time(lambda: roa(grid, grid), repeat=2)
+    result = roa(grid, grid)
+    T3 = np.arange(int(3 * RATE) + 1) / RATE
     starts = [double_design.tilted_state(a, b) for a in grid[::5] for b in grid[:1]]
 
     def clamped(t, x, u, params):  # the ROA runs are clamped at the sim rig's 10 V
@@ -76,12 +75,13 @@ def main() -> bool:
 
     def ctl_batch():
         for s in starts:
-            control.input_output_response(sys_clamped, T3, 0, X0=s, solve_ivp_kwargs=kw)
+            control.input_output_response(sys_clamped, T3, 0, X0=s,
+                                          solve_ivp_kwargs=base.solve_ivp_kwargs)
 
     t_ctl_roa = best_time(ctl_batch, repeat=1) / len(starts) * grid.size**2
     print(f"      python-control, 2500 runs (from {len(starts)}): {t_ctl_roa:.1f} s")
     report("double: ROA 50x50, 3 s each (s)", t_roa, "info", True,
-           f"({roa.fraction:.0%} of the grid balanced)")
+           f"({result.fraction:.0%} of the grid balanced)")
     ok &= report("double: ROA speed-up vs python-control (x)", t_ctl_roa / t_roa, ">= 20",
                  t_ctl_roa / t_roa >= 20)
     return bool(ok)

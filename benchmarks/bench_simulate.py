@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import math
 
-import control
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.signal import place_poles
 
-from benchmarks._util import best_time, report
+from benchmarks._util import best_time, control_baseline, report
 from labkit import model
 from labkit.params import example_params
 from labkit.simulate import LinearFeedback, simulate, simulate_batch
@@ -60,20 +59,7 @@ def main() -> bool:
     def closed_loop(t, x, u, params):
         return model.dynamics(p, x, p.Km * fb(t, x))
 
-    sys = control.nlsys(closed_loop, None, inputs=0, outputs=4, states=4, name="closed loop")
-    T = np.arange(int(10 * RATE) + 1) / RATE
-    ref = solve_ivp(lambda t, x: closed_loop(t, x, None, None), (0, 10), x0, method="DOP853",
-                    rtol=1e-12, atol=1e-13, t_eval=T).y
-    for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
-        kw = {"rtol": rtol, "atol": rtol * 1e-2}
-        resp = control.input_output_response(sys, T, 0, X0=x0, solve_ivp_kwargs=kw)
-        ctl_err = float(np.abs(resp.states - ref)[:2].max())
-        if ctl_err <= 1e-6:
-            break
-    t_ctl = best_time(lambda: control.input_output_response(sys, T, 0, X0=x0,
-                                                            solve_ivp_kwargs=kw), repeat=3)
-    print(f"      control.input_output_response: {t_ctl * 1e3:.1f} ms at rtol {rtol:g} "
-          f"(error {ctl_err:.1e} rad)")
+    t_ctl = control_baseline(closed_loop, x0, 10.0, RATE, n_angles=2).seconds
 
     def py_controller(t, x):
         phi = math.pi - (math.pi - (x[1] - math.pi)) % (2 * math.pi)

@@ -1004,12 +1004,12 @@ def region_of_attraction(
         p, K, input, system, about, t_final, rate, u_max, tilt_resolution)
     axes = _map_grid(p, system, about, grid, phi, phi_dot, theta1)
     d = _direction(system, direction)
-    sizes = [v.size for v in axes.values()]
+    sizes = [v.size for v in reversed(axes.values())]  # the shape of the result
     runs = math.prod(sizes)
     if runs > MAX_RUNS:
         raise ValueError(
-            f"the grid {' x '.join(axes)} has {' x '.join(map(str, sizes))} = {runs} initial "
-            f"states, more than the {MAX_RUNS} runs one map may make: use coarser grids"
+            f"the grid {' x '.join(reversed(axes))} has {' x '.join(map(str, sizes))} = {runs} "
+            f"initial states, more than the {MAX_RUNS} runs one map may make: use coarser grids"
         )
     names = list(axes)
     mesh = np.meshgrid(*[axes[n] for n in reversed(names)], indexing="ij")

@@ -1,8 +1,10 @@
 """Physical parameters of the rotary inverted pendulum (handout section 1.2, Figure 1).
 
-One frozen dataclass, SI units, validated on construction. Everything downstream (model,
-simulation, design) takes a :class:`PendulumParams`, so a bad number is caught here, once, with
-a message that names the field.
+One frozen dataclass per system, SI units, validated on construction from one table of its
+fields (unit, meaning, check) through one shared helper. Everything downstream (model,
+simulation, design) takes a :class:`PendulumParams` (the double pendulum a
+:class:`DoublePendulumParams`), so a bad number is caught here, once, with a message that
+names the field.
 """
 
 from __future__ import annotations
@@ -16,46 +18,83 @@ from . import validate
 
 __all__ = ["PendulumParams", "FIELDS", "UNITS", "MAX_JSON_CHARS", "example_params"]
 
-#: Unit of every field, in the order of the constructor.
-UNITS: dict[str, str] = {
-    "m1": "kg",
-    "m2": "kg",
-    "l1": "m",
-    "l2": "m",
-    "b1": "N m s/rad",
-    "b2": "N m s/rad",
-    "Km": "N m/V",
-    "g": "m/s^2",
-}
-FIELDS: tuple[str, ...] = tuple(UNITS)
+@dataclass(frozen=True)
+class _Field:
+    """One row of a parameter table: the field's SI unit, what it means (for messages) and its
+    check: ``> 0``, or ``>= 0`` for a damping (``damping=True``); ``hint`` is added to the
+    message of a refused value."""
 
-_MEANING = {
-    "m1": "effective point mass at the arm tip (arm, hub and rotor inertia over l1^2)",
-    "m2": "pendulum point mass",
-    "l1": "arm length, motor axis to pendulum joint",
-    "l2": "pendulum length, joint to point mass",
-    "b1": "viscous damping of the arm joint",
-    "b2": "viscous damping of the pendulum joint",
-    "Km": "gain from computer output (V) to motor torque",
-    "g": "gravitational acceleration",
+    unit: str
+    meaning: str
+    damping: bool = False
+    hint: str = ""
+
+
+def _check_field(cls: str, name: str, spec: _Field, value: Any) -> float:
+    """One field as a float, through the shared validators (:mod:`labkit.validate`)."""
+    what = f"{cls}.{name} ({spec.meaning})"
+    if spec.damping:
+        return validate.real(value, what, unit=spec.unit, low=0.0,
+                             hint=" (a damping cannot be negative)")
+    return validate.positive(value, what, unit=spec.unit, hint=spec.hint)
+
+
+def _unknown_message(cls: type, unknown: set[str]) -> str:
+    return (f"unknown parameter(s) {', '.join(sorted(unknown))}; {cls.__name__} has "
+            f"{', '.join(cls._TABLE)}")
+
+
+class _TableParams:
+    """What the parameter dataclasses share, driven by their table ``_TABLE`` (field name ->
+    :class:`_Field`, in the order of the constructor): validation on construction, ``with_``
+    and ``to_dict``. A subclass is a frozen dataclass whose fields are the table's keys."""
+
+    _TABLE: dict[str, _Field] = {}
+
+    def __post_init__(self) -> None:
+        for name, spec in self._TABLE.items():
+            object.__setattr__(self, name, _check_field(type(self).__name__, name, spec,
+                                                        getattr(self, name)))
+
+    def with_(self, **changes: float):
+        """Return a copy with some fields changed (validated like the constructor)."""
+        unknown = set(changes) - set(self._TABLE)
+        if unknown:
+            raise ValueError(_unknown_message(type(self), unknown))
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, float]:
+        """The fields as a plain ``dict`` (SI units, see the class's units table)."""
+        return {name: getattr(self, name) for name in self._TABLE}
+
+
+_ARM_MASS = _Field("kg", "effective point mass at the arm tip (arm, hub and rotor inertia "
+                   "over l1^2)")
+_ARM_DAMPING = _Field("N m s/rad", "viscous damping of the arm joint", damping=True)
+_KM = _Field("N m/V", "gain from computer output (V) to motor torque")
+_G = _Field("m/s^2", "gravitational acceleration")
+
+#: The single pendulum's fields (PendulumParams), in the order of the constructor.
+_SINGLE_TABLE: dict[str, _Field] = {
+    "m1": _ARM_MASS,
+    "m2": _Field("kg", "pendulum point mass"),
+    "l1": _Field("m", "arm length, motor axis to pendulum joint"),
+    "l2": _Field("m", "pendulum length, joint to point mass"),
+    "b1": _ARM_DAMPING,
+    "b2": _Field("N m s/rad", "viscous damping of the pendulum joint", damping=True),
+    "Km": _KM,
+    "g": _G,
 }
-_POSITIVE = {"m1", "m2", "l1", "l2", "Km", "g"}  # > 0; the dampings may be 0
+#: Unit of every field, in the order of the constructor.
+UNITS: dict[str, str] = {name: spec.unit for name, spec in _SINGLE_TABLE.items()}
+FIELDS: tuple[str, ...] = tuple(UNITS)
 #: Longest JSON text :meth:`PendulumParams.from_json` reads, characters (a parameter set
 #: written by :meth:`PendulumParams.to_json` is about 300).
 MAX_JSON_CHARS = 100_000
 
 
-def _check_field(name: str, value: Any) -> float:
-    """One field as a float, through the shared validators (:mod:`labkit.validate`)."""
-    what = f"PendulumParams.{name} ({_MEANING[name]})"
-    if name in _POSITIVE:
-        return validate.positive(value, what, unit=UNITS[name])
-    return validate.real(value, what, unit=UNITS[name], low=0.0,
-                         hint=" (a damping cannot be negative)")
-
-
 @dataclass(frozen=True, kw_only=True)
-class PendulumParams:
+class PendulumParams(_TableParams):
     """Parameters of the handout's point-mass rotary pendulum (Figure 1, eq. (3)-(11)).
 
     Parameters
@@ -100,20 +139,7 @@ class PendulumParams:
     Km: float
     g: float = 9.81
 
-    def __post_init__(self) -> None:
-        for name in FIELDS:
-            object.__setattr__(self, name, _check_field(name, getattr(self, name)))
-
-    def with_(self, **changes: float) -> PendulumParams:
-        """Return a copy with some fields changed (validated like the constructor)."""
-        unknown = set(changes) - set(FIELDS)
-        if unknown:
-            raise ValueError(_unknown_message(unknown))
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict[str, float]:
-        """The fields as a plain ``dict`` (SI units, see :data:`UNITS`)."""
-        return {name: getattr(self, name) for name in FIELDS}
+    _TABLE = _SINGLE_TABLE
 
     def to_json(self) -> str:
         """JSON text of the fields, with a ``units`` entry for the reader.
@@ -183,7 +209,7 @@ class PendulumParams:
                     )
         unknown = set(data) - set(FIELDS)
         if unknown:
-            raise ValueError(f"{source}: {_unknown_message(unknown)}")
+            raise ValueError(f"{source}: {_unknown_message(cls, unknown)}")
         missing = [name for name in FIELDS if name != "g" and name not in data]
         if missing:
             raise ValueError(
@@ -194,12 +220,6 @@ class PendulumParams:
             return cls(**data)
         except ValueError as exc:
             raise ValueError(f"{source}: {exc}") from None
-
-
-def _unknown_message(unknown: set[str]) -> str:
-    return (
-        f"unknown parameter(s) {', '.join(sorted(unknown))}; PendulumParams has {', '.join(FIELDS)}"
-    )
 
 
 def example_params() -> PendulumParams:
@@ -217,59 +237,36 @@ def example_params() -> PendulumParams:
 
 # ============================================================================================
 # The double rotary pendulum (handout section 4): the arm with a two-link pendulum on it.
-# Kept apart from PendulumParams above (its own fields, units and checks); used by
-# labkit.systems.double.
+# Its own fields and units, checked by the same table-driven helper as PendulumParams's;
+# used by labkit.systems.double.
 
 __all__ += ["DoublePendulumParams", "DOUBLE_UNITS", "DOUBLE_FIELDS", "example_double_params"]
 
+#: The double pendulum's fields (DoublePendulumParams), in the order of the constructor: the
+#: single pendulum's table with the second link's rows.
+_DOUBLE_TABLE: dict[str, _Field] = {
+    "m1": _ARM_MASS,
+    "m2": _Field("kg", "point mass on the first pendulum link"),
+    "m3": _Field("kg", "point mass on the second pendulum link",
+                 hint=" (with m3 = 0 the point-mass model's mass matrix is singular: the "
+                      "second link has no inertia)"),
+    "l1": _Field("m", "arm length, motor axis to the first pendulum joint"),
+    "l2": _Field("m", "first joint to the point mass m2"),
+    "L2": _Field("m", "first joint to the second joint (length of the first link)"),
+    "l3": _Field("m", "second joint to the point mass m3"),
+    "b1": _ARM_DAMPING,
+    "b2": _Field("N m s/rad", "viscous damping of the first pendulum joint", damping=True),
+    "b3": _Field("N m s/rad", "viscous damping of the second pendulum joint", damping=True),
+    "Km": _KM,
+    "g": _G,
+}
 #: Unit of every field of :class:`DoublePendulumParams`, in the order of the constructor.
-DOUBLE_UNITS: dict[str, str] = {
-    "m1": "kg",
-    "m2": "kg",
-    "m3": "kg",
-    "l1": "m",
-    "l2": "m",
-    "L2": "m",
-    "l3": "m",
-    "b1": "N m s/rad",
-    "b2": "N m s/rad",
-    "b3": "N m s/rad",
-    "Km": "N m/V",
-    "g": "m/s^2",
-}
+DOUBLE_UNITS: dict[str, str] = {name: spec.unit for name, spec in _DOUBLE_TABLE.items()}
 DOUBLE_FIELDS: tuple[str, ...] = tuple(DOUBLE_UNITS)
-
-_DOUBLE_MEANING = {
-    "m1": "effective point mass at the arm tip (arm, hub and rotor inertia over l1^2)",
-    "m2": "point mass on the first pendulum link",
-    "m3": "point mass on the second pendulum link",
-    "l1": "arm length, motor axis to the first pendulum joint",
-    "l2": "first joint to the point mass m2",
-    "L2": "first joint to the second joint (length of the first link)",
-    "l3": "second joint to the point mass m3",
-    "b1": "viscous damping of the arm joint",
-    "b2": "viscous damping of the first pendulum joint",
-    "b3": "viscous damping of the second pendulum joint",
-    "Km": "gain from computer output (V) to motor torque",
-    "g": "gravitational acceleration",
-}
-_DOUBLE_DAMPINGS = {"b1", "b2", "b3"}  # >= 0; everything else > 0
-
-
-def _check_double_field(name: str, value: Any) -> float:
-    """One field as a float, through the shared validators (:mod:`labkit.validate`)."""
-    unit = DOUBLE_UNITS[name]
-    what = f"DoublePendulumParams.{name} ({_DOUBLE_MEANING[name]})"
-    if name in _DOUBLE_DAMPINGS:
-        return validate.real(value, what, unit=unit, low=0.0,
-                             hint=" (a damping cannot be negative)")
-    hint = (" (with m3 = 0 the point-mass model's mass matrix is singular: the second link "
-            "has no inertia)") if name == "m3" else ""
-    return validate.positive(value, what, unit=unit, hint=hint)
 
 
 @dataclass(frozen=True, kw_only=True)
-class DoublePendulumParams:
+class DoublePendulumParams(_TableParams):
     """Parameters of the point-mass double rotary pendulum (handout section 4).
 
     The handout's Figure 1 extended by a second link: the arm (effective point mass ``m1`` at
@@ -326,23 +323,7 @@ class DoublePendulumParams:
     Km: float
     g: float = 9.81
 
-    def __post_init__(self) -> None:
-        for name in DOUBLE_FIELDS:
-            object.__setattr__(self, name, _check_double_field(name, getattr(self, name)))
-
-    def with_(self, **changes: float) -> DoublePendulumParams:
-        """Return a copy with some fields changed (validated like the constructor)."""
-        unknown = set(changes) - set(DOUBLE_FIELDS)
-        if unknown:
-            raise ValueError(
-                f"unknown parameter(s) {', '.join(sorted(unknown))}; DoublePendulumParams has "
-                f"{', '.join(DOUBLE_FIELDS)}"
-            )
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict[str, float]:
-        """The fields as a plain ``dict`` (SI units, see :data:`DOUBLE_UNITS`)."""
-        return {name: getattr(self, name) for name in DOUBLE_FIELDS}
+    _TABLE = _DOUBLE_TABLE
 
     def single(self) -> PendulumParams:
         """The single pendulum that the arm and the first link form when ``m3 -> 0``.

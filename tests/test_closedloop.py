@@ -427,7 +427,7 @@ def test_region_of_attraction_refuses_bad_grids_and_directions(K2, K_moderate, p
         closedloop.region_of_attraction(params, K_moderate, input="torque", phi=[0.1],
                                         grid={"theta2": [0.1]})
     big = np.linspace(-1.0, 1.0, 400)
-    with pytest.raises(ValueError, match=r"theta2 x theta3 has 400 x 400 = 160000"):
+    with pytest.raises(ValueError, match=r"theta3 x theta2 has 400 x 400 = 160000"):
         closedloop.region_of_attraction(P2, K2, grid={"theta2": big, "theta3": big}, **kw)
     with pytest.raises(ValueError, match=r"must name a coordinate .*theta1, theta2, theta3\)"):
         closedloop.max_tilt(P2, K2, direction={"theta2_dot": 1.0}, **kw)

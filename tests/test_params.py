@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -183,3 +184,41 @@ def test_constructor_messages_through_the_shared_validators():
     with pytest.raises(TypeError):  # InputError is a TypeError too
         PendulumParams(**{**GOOD, "l1": "0.085"})
     assert PendulumParams(**{**GOOD, "m1": np.array(3)}).m1 == 3.0
+
+
+# ---------------------------- issue 13: one table-driven helper for both parameter dataclasses
+
+
+def _both():
+    from labkit.params import (
+        DOUBLE_FIELDS,
+        DOUBLE_UNITS,
+        DoublePendulumParams,
+        example_double_params,
+    )
+
+    return [(PendulumParams, example_params(), FIELDS, UNITS),
+            (DoublePendulumParams, example_double_params(), DOUBLE_FIELDS, DOUBLE_UNITS)]
+
+
+@pytest.mark.parametrize("which", [0, 1], ids=["single", "double"])
+def test_both_parameter_sets_check_every_field_from_their_table(which):
+    cls, p, fields, units = _both()[which]
+    assert tuple(f.name for f in __import__("dataclasses").fields(cls)) == fields
+    assert p.to_dict() == {name: getattr(p, name) for name in fields}
+    for name in fields:
+        unit = re.escape(units[name])
+        with pytest.raises(ValueError, match=rf"{cls.__name__}\.{name} \(.+\) must be .*"
+                                             rf"{unit}.*got -1\.0"):
+            p.with_(**{name: -1.0})
+        with pytest.raises(ValueError, match=rf"{cls.__name__}\.{name} .*finite"):
+            p.with_(**{name: math.inf})
+        if name.startswith("b"):  # the dampings may be 0
+            assert p.with_(**{name: 0}).to_dict()[name] == 0.0
+        else:
+            with pytest.raises(ValueError, match=rf"{name} .*must be > 0"):
+                p.with_(**{name: 0.0})
+    with pytest.raises(ValueError, match=rf"unknown parameter\(s\) x9; {cls.__name__} has "
+                                         rf"{', '.join(fields)}$"):
+        p.with_(x9=1.0)
+    assert cls(**p.to_dict()) == p and type(p.with_(g=9.8)) is cls

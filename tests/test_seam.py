@@ -255,10 +255,10 @@ def test_region_of_attraction_stops_at_the_static_torque_limit():
     roa = closedloop.region_of_attraction(
         P, _gain(), input="voltage", phi=np.linspace(-1.0, 1.0, 11), phi_dot=[-2.0, 0.0, 2.0],
         t_final=2.0, u_max=U_MAX, tilt_resolution=0.01, system=SHAFT)
-    assert roa.recovered.shape == (1, 3, 11)
+    assert roa.recovered.shape == (3, 11)  # no arm: the map is (phi_dot, phi) alone
     static = math.asin(P.Km * U_MAX / (P.m * P.g * P.l))  # 30 degrees
     assert 0.8 * static < roa.max_tilt <= static
-    assert roa.recovered[0, 1, 5] and not roa.recovered[0, 1, 0]
+    assert roa.recovered[1, 5] and not roa.recovered[1, 0]
     with pytest.raises(ValueError, match="has no arm"):
         closedloop.region_of_attraction(P, _gain(), input="voltage", theta1=[0.0, 0.5],
                                         system=SHAFT)
