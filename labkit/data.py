@@ -1902,7 +1902,7 @@ def make_meta(
     return _normalize_meta(meta)
 
 
-_SUMMARY_COLUMNS = ("file", "experiment", "pendulum", "Kp1", "m0", "trial", "rows",
+_SUMMARY_COLUMNS = ("file", "experiment", "pendulum", "links", "Kp1", "m0", "trial", "rows",
                     "duration", "rate", "incomplete")
 
 
@@ -1928,9 +1928,10 @@ def list_recordings(
     Returns
     -------
     pandas.DataFrame
-        Columns ``file`` (name within the folder), ``experiment``, ``pendulum``, ``Kp1``
-        (V/rad), ``m0`` (kg), ``trial``, ``rows``, ``duration`` (s), ``rate`` (Hz),
-        ``incomplete`` (and ``error``); NaN/NA where a file lacks a value.
+        Columns ``file`` (name within the folder), ``experiment``, ``pendulum``, ``links``
+        (1, or 2 for the double pendulum of handout section 4), ``Kp1`` (V/rad), ``m0`` (kg),
+        ``trial``, ``rows``, ``duration`` (s), ``rate`` (Hz), ``incomplete`` (and
+        ``error``); NaN/NA where a file lacks a value.
     """
     if not isinstance(errors, str) or errors not in ("raise", "report"):
         raise RecordingError(f"errors must be 'raise' or 'report', got {errors!r}")
@@ -1960,14 +1961,14 @@ def list_recordings(
         m = rec.meta
         records.append({
             "file": path.name, "experiment": m["experiment"], "pendulum": m["pendulum"],
-            "Kp1": m.get("Kp1", np.nan), "m0": m.get("m0", np.nan), "trial": m.get("trial"),
+            "links": rec.links, "Kp1": m.get("Kp1", np.nan), "m0": m.get("m0", np.nan), "trial": m.get("trial"),
             "rows": len(rec), "duration": rec.duration, "rate": m["rate"],
             "incomplete": rec.incomplete, "error": "",
         })
     columns = list(_SUMMARY_COLUMNS) + (["error"] if errors == "report" else [])
     table = pd.DataFrame.from_records(records, columns=columns)
-    table["trial"] = table["trial"].astype("Int64")
-    table["rows"] = table["rows"].astype("Int64")
+    for column in ("links", "trial", "rows"):
+        table[column] = table[column].astype("Int64")
     return table
 
 

@@ -532,8 +532,9 @@ def test_list_recordings(tmp_path):
     (tmp_path / "notes.txt").write_text("not a recording")
     table = list_recordings(tmp_path)
     assert table["file"].tolist() == ["a.csv", "b.csv", "c.csv"]
-    assert list(table.columns) == ["file", "experiment", "pendulum", "Kp1", "m0", "trial",
-                                   "rows", "duration", "rate", "incomplete"]
+    assert list(table.columns) == ["file", "experiment", "pendulum", "links", "Kp1", "m0",
+                                   "trial", "rows", "duration", "rate", "incomplete"]
+    assert table["links"].tolist() == [1, 1, 1]
     assert table["rows"].tolist() == [11, 6, 8]
     assert table["incomplete"].tolist() == [False, False, True]
     b = table.set_index("file").loc["b.csv"]

@@ -129,6 +129,13 @@ def test_to_recording_saves_and_loads_as_a_two_link_file(tmp_path):
     back = data.load_recording(path)
     assert back == rec and back.state().shape == (len(frame), 6)
     assert "# links: 2\n" in path.read_text() and "# Kp3: 3.0 V/rad\n" in path.read_text()
+    # the folder's table says which files are the double's
+    data.save_recording(data.Recording(rec.frame.drop(columns=["theta3", "theta3_dot"]),
+                                       {k: v for k, v in rec.meta.items() if k not in (
+                                           "links", "reference", "Kp3", "Kd3")}),
+                        tmp_path / "single.csv")
+    table = data.list_recordings(tmp_path)
+    assert table.set_index("file")["links"].to_dict() == {"double.csv": 2, "single.csv": 1}
 
 
 # -------------------------------------------------------------------------------- design

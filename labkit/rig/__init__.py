@@ -513,7 +513,12 @@ def open_rig(url: str = "sim://", **options: Any) -> Rig:
     **options
         Back-end options; for ``sim://`` see :data:`labkit.rig.sim.SIM_OPTIONS` (``student``,
         ``seed``, ``rate``, ``counts_per_rev``, ``noise``, ``velocity_filter``, ``delay``,
-        ``u_max``, ``pendulum``, ``m0``, ``r0``, ``theta2_reference``, ``arm_held``); for
+        ``u_max``, ``pendulum``, ``m0``, ``r0``, ``theta2_reference``, ``arm_held``; and
+        ``links``: 1, the handout's rig (default), or 2, the double pendulum of handout
+        section 4 (:class:`labkit.rig.sim.DoubleSimRig`: six gains, ``links: 2`` recordings,
+        none of the single rig's set-up options), with ``reference``, the equilibrium its
+        six-state law is measured from, ``"down-down"``, ``"up-up"`` (default), ``"up-down"``
+        or ``"down-up"``, e.g. ``"sim://?links=2&reference=up-up"``); for
         ``serial://`` see :data:`labkit.rig.serial.SERIAL_OPTIONS` (``voltage_clamp``, the
         trip limits, ``watchdog_timeout`` - the lab's by default, and only ever lowered
         (:mod:`labkit.rig.limits`) - ``decimation``, ``recordings``, ``student``, ...).
