@@ -54,7 +54,7 @@ def second_mass_position(r3) -> CheckResult:
     """
     name = "Exercise 1 (position of m3)"
     if _unanswered(r3):
-        return CheckResult(name, "unanswered", "not answered yet: replace the ... with your r3")
+        return CheckResult(name, "unanswered", "not answered yet: replace the ...")
     from ..derivation_double import positions
 
     try:
@@ -92,7 +92,7 @@ def second_mass_position(r3) -> CheckResult:
                     f"{vals['theta3']:.3f}) rad, l1, L2, l3 = ({vals['l1']:.3f}, "
                     f"{vals['L2']:.3f}, {vals['l3']:.3f}) m{hint}"
                 )
-    return CheckResult(name, "correct", "correct: r3 matches the derivation at random values")
+    return CheckResult(name, "correct", "correct: r3 matches the derivation")
 
 
 def unstable_poles(counts, p: DoublePendulumParams) -> CheckResult:
@@ -105,9 +105,9 @@ def unstable_poles(counts, p: DoublePendulumParams) -> CheckResult:
     p : DoublePendulumParams
         The parameters the linearization is taken at.
     """
-    name = "Exercise 2 (stability of the equilibria)"
+    name = "Exercise 2 (unstable poles)"
     if _unanswered(counts):
-        return CheckResult(name, "unanswered", "not answered yet: fill in the four counts")
+        return CheckResult(name, "unanswered", "not answered yet: fill in the counts")
     if not isinstance(counts, dict) or set(counts) != set(double.EQUILIBRIA):
         raise AnswerError(f"{name}: give a dict with exactly the keys "
                           f"{', '.join(double.EQUILIBRIA)}, got {counts!r}")
@@ -119,7 +119,7 @@ def unstable_poles(counts, p: DoublePendulumParams) -> CheckResult:
             hint = (" (count only poles with positive real part: the arm's pole at 0 is "
                     "marginal, not unstable)") if n == want + 1 else ""
             raise AnswerError(f"{name}: the count for {key!r} is wrong{hint}")
-    return CheckResult(name, "correct", "correct: the four counts match the eigenvalues of A")
+    return CheckResult(name, "correct", "correct: they match eig(A)")
 
 
 def balancing_gain(K, p: DoublePendulumParams, *, tilt: float = math.radians(2.5),
@@ -142,9 +142,9 @@ def balancing_gain(K, p: DoublePendulumParams, *, tilt: float = math.radians(2.5
     u_max : float, optional
         V (default 5, the serial rig's default clamp).
     """
-    name = "Exercise 3 (a design within 5 V)"
+    name = "Exercise 3 (a gain within 5 V)"
     if _unanswered(K):
-        return CheckResult(name, "unanswered", "not answered yet: replace the ... with K")
+        return CheckResult(name, "unanswered", "not answered yet: replace the ...")
     try:
         Ka = np.asarray(K, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -173,5 +173,5 @@ def balancing_gain(K, p: DoublePendulumParams, *, tilt: float = math.radians(2.5
                     f"{double_design.initial_voltage(Ka, tilt, phi3):.1f} V at release. Try a "
                     "gentler design (a larger R, or slower poles)"
                 )
-    return CheckResult(name, "correct", f"correct: it balances from {math.degrees(tilt):.1f} "
-                       f"degrees within {u_max:g} V on the nonlinear model")
+    # at most 72 characters printed: the notebook's narrowest window
+    return CheckResult(name, "correct", f"correct: balances from {math.degrees(tilt):.1f} deg")
