@@ -1961,8 +1961,8 @@ def list_recordings(
         m = rec.meta
         records.append({
             "file": path.name, "experiment": m["experiment"], "pendulum": m["pendulum"],
-            "links": rec.links, "Kp1": m.get("Kp1", np.nan), "m0": m.get("m0", np.nan), "trial": m.get("trial"),
-            "rows": len(rec), "duration": rec.duration, "rate": m["rate"],
+            "links": rec.links, "Kp1": m.get("Kp1", np.nan), "m0": m.get("m0", np.nan),
+            "trial": m.get("trial"), "rows": len(rec), "duration": rec.duration, "rate": m["rate"],
             "incomplete": rec.incomplete, "error": "",
         })
     columns = list(_SUMMARY_COLUMNS) + (["error"] if errors == "report" else [])
