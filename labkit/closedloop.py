@@ -280,6 +280,12 @@ def run(p, K, x0, t_final: float = 5.0, *, input: Literal["torque", "voltage"] |
     pandas.DataFrame
         ``t`` (s), the system's states, ``u`` (the applied voltage, V), one row per sample;
         :func:`recovered` says whether it balanced.
+
+    Raises
+    ------
+    ValueError
+        Bad gains or settings, an initial state of the wrong shape, a ``t_final`` that is no
+        whole number of samples, or a run that diverges (the engine names the time).
     """
     system, about = _system_about(system, about)
     fb = _feedback(p, K, input, system, about)

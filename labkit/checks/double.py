@@ -163,9 +163,13 @@ def balancing_gain(K, p: DoublePendulumParams, *, tilt: float = math.radians(2.5
     for phi3 in (0.0, tilt):
         for sign in (1.0, -1.0):
             x0 = double_design.tilted_state(sign * tilt, sign * phi3)
-            df = closedloop.run(p, Ka, x0, 5.0, input="voltage", rate=rate, u_max=u_max,
-                                system=double.DOUBLE)
-            if not closedloop.recovered(df, system=double.DOUBLE):
+            try:
+                df = closedloop.run(p, Ka, x0, 5.0, input="voltage", rate=rate, u_max=u_max,
+                                    system=double.DOUBLE)
+                balanced = closedloop.recovered(df, system=double.DOUBLE)
+            except ValueError:  # the run diverged
+                balanced = False
+            if not balanced:
                 how = "both links alike" if phi3 == 0 else "the second link twice as far"
                 raise AnswerError(
                     f"{name}: the design does not balance from {math.degrees(tilt):.1f} degrees "
