@@ -19,11 +19,20 @@ Command line (``make notebooks``)::
     python -m labkit.release solutions notebooks [--check] [--force]
 
 ``--check`` writes nothing and exits 1 when a student notebook is missing or stale.
+
+No answer before its check: for each solution code cell (an exercise), the names it binds at
+top level, plus the names the notebook lists for it in ``metadata.labkit.answer_names``
+(``{"<grade_id of the solution cell>": ["name", ...]}``: derived values that would give the
+answer away), must not be bound by any visible cell (a code cell that is not a solution cell)
+that runs before the exercise's check, the first graded or locked code cell after the
+solution cell (:func:`answer_leaks`, part of :func:`find_leaks`). Cells after the check may show
+labkit's own answer, gated with ``labkit.checks.answered``.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import copy
 import hashlib
 import json
@@ -37,6 +46,8 @@ __all__ = [
     "TEXT_STUB",
     "student_version",
     "find_leaks",
+    "answer_leaks",
+    "top_level_names",
     "release",
     "ReleaseError",
 ]
@@ -135,15 +146,22 @@ def _regions(source: str) -> list[str]:
     return lines
 
 
-def find_leaks(solution, student) -> list[str]:
+def find_leaks(solution, student, *, source_name: str = "") -> list[str]:
     """Everything in a student notebook that should not be there.
 
     Returns a list of human-readable problems (empty when clean): stored outputs or execution
     counts, nbgrader markers, any line of solution code or hidden test from the solution
     notebook (ignoring blank lines, comments and lines that also occur outside the regions),
-    and written answers of markdown solution cells.
+    written answers of markdown solution cells, and any answer a visible cell binds before
+    its exercise's check (:func:`answer_leaks`).
+
+    Raises
+    ------
+    ReleaseError
+        The solution's ``metadata.labkit.answer_names`` is malformed or names an exercise
+        that is not there, or a cell is not valid Python (see :func:`answer_leaks`).
     """
-    problems: list[str] = []
+    problems: list[str] = answer_leaks(solution, source_name=source_name)
     for i, cell in enumerate(student.cells):
         if cell.cell_type == "code" and (cell.get("outputs") or cell.get("execution_count")):
             problems.append(f"cell {i} has stored output or an execution count")
@@ -168,6 +186,275 @@ def find_leaks(solution, student) -> list[str]:
         for line in cell.source.splitlines():
             if line.strip() in secret:
                 problems.append(f"cell {i} leaks the solution line {line.strip()!r}")
+    return problems
+
+
+# --- no answer before its check ------------------------------------------------------------
+
+#: Cell magics whose body is Python run in the notebook's namespace.
+_PYTHON_CELL_MAGICS = ("time", "timeit", "prun", "capture")
+
+
+def _python_source(source: str, where: str) -> str:
+    """The cell's source as plain Python: IPython's own transformer turns ``%magic`` and
+    ``!shell`` lines into calls (``x = !ls`` still binds ``x``); a timing cell magic's body
+    is kept, any other cell magic (``%%bash``, ...) is no Python at all."""
+    from IPython.core.inputtransformer2 import TransformerManager
+
+    stripped = source.lstrip()
+    if stripped.startswith("%%"):
+        first, _, body = stripped.partition("\n")
+        if first[2:].split(" ")[0] not in _PYTHON_CELL_MAGICS:
+            return ""
+        source = body
+    try:
+        return TransformerManager().transform_cell(source)
+    except Exception as exc:  # IPython's transformer raises several types on broken input
+        raise ReleaseError(f"{where} cannot be read as IPython input ({exc})") from None
+
+
+class _Bindings(ast.NodeVisitor):
+    """Names bound in the module scope of one cell (see :func:`top_level_names`)."""
+
+    def __init__(self) -> None:
+        self.names: set[str] = set()
+
+    def _target(self, node) -> None:
+        if isinstance(node, ast.Name):
+            self.names.add(node.id)
+        elif isinstance(node, ast.Tuple | ast.List):
+            for elt in node.elts:
+                self._target(elt)
+        elif isinstance(node, ast.Starred):
+            self._target(node.value)
+        else:  # d[k] = ..., obj.attr = ...: binds no name, but its parts are evaluated
+            self.visit(node)
+
+    def visit_Assign(self, node):
+        for target in node.targets:
+            self._target(target)
+        self.visit(node.value)
+
+    def visit_AugAssign(self, node):
+        self._target(node.target)
+        self.visit(node.value)
+
+    def visit_AnnAssign(self, node):
+        self._target(node.target)
+        if node.value is not None:
+            self.visit(node.value)
+
+    def visit_For(self, node):
+        self._target(node.target)
+        self.generic_visit(node)
+
+    visit_AsyncFor = visit_For
+
+    def visit_withitem(self, node):
+        if node.optional_vars is not None:
+            self._target(node.optional_vars)
+        self.visit(node.context_expr)
+
+    def visit_NamedExpr(self, node):
+        self._target(node.target)
+        self.visit(node.value)
+
+    def visit_ExceptHandler(self, node):
+        if node.name:
+            self.names.add(node.name)
+        self.generic_visit(node)
+
+    def visit_MatchAs(self, node):
+        if node.name:
+            self.names.add(node.name)
+        self.generic_visit(node)
+
+    def visit_MatchStar(self, node):
+        if node.name:
+            self.names.add(node.name)
+
+    def visit_MatchMapping(self, node):
+        if node.rest:
+            self.names.add(node.rest)
+        self.generic_visit(node)
+
+    def visit_Import(self, node):
+        for alias in node.names:
+            self.names.add(alias.asname or alias.name.split(".")[0])
+
+    def visit_ImportFrom(self, node):
+        for alias in node.names:
+            if alias.name != "*":
+                self.names.add(alias.asname or alias.name)
+
+    def visit_Global(self, node):  # only reached inside functions: see _function
+        self.names.update(node.names)
+
+    def _function(self, node) -> None:
+        self.names.add(node.name)
+        # decorators, defaults and annotations run in the cell's scope (a walrus there binds)
+        for expr in node.decorator_list:
+            self.visit(expr)
+        if not isinstance(node, ast.ClassDef):
+            self.visit(node.args)
+        else:
+            for expr in [*node.bases, *node.keywords]:
+                self.visit(expr)
+        # the body has its own scope: only its `global` statements bind names here
+        for inner in node.body:
+            for sub in ast.walk(inner):
+                if isinstance(sub, ast.Global):
+                    self.names.update(sub.names)
+
+    visit_FunctionDef = visit_AsyncFunctionDef = visit_ClassDef = _function
+
+    def visit_arguments(self, node):
+        for expr in [*node.defaults, *node.kw_defaults]:
+            if expr is not None:
+                self.visit(expr)
+
+    def visit_Lambda(self, node):
+        self.visit(node.args)  # its body has its own scope
+
+    def _comprehension(self, node):
+        # the loop variables are local to the comprehension; a walrus inside binds here
+        for sub in ast.walk(node):
+            if isinstance(sub, ast.NamedExpr):
+                self._target(sub.target)
+
+    visit_ListComp = visit_SetComp = visit_DictComp = visit_GeneratorExp = _comprehension
+
+
+def top_level_names(source: str, where: str = "cell") -> set[str]:
+    """The names one notebook cell binds in the notebook's namespace.
+
+    Assignments (tuple and starred targets included), augmented and annotated assignments,
+    ``for`` and ``with`` targets, the walrus ``:=`` (also inside a comprehension), ``except
+    ... as``, ``match`` captures, ``def`` and ``class``, imports, and the names a function
+    defined in the cell declares ``global``. Compound statements (``if``, ``try``, loops) are
+    looked into; function, class and lambda bodies are not (their names are local).
+    IPython syntax (``%matplotlib``, ``!ls``, ``%%time``) is read as IPython reads it.
+
+    Raises
+    ------
+    ReleaseError
+        The cell is not valid Python; the message names ``where``.
+    """
+    code = _python_source(source, where)
+    try:
+        tree = ast.parse(code)
+    except SyntaxError as exc:
+        raise ReleaseError(
+            f"{where} is not valid Python (line {exc.lineno}: {exc.msg})"
+        ) from None
+    visitor = _Bindings()
+    visitor.visit(tree)
+    return visitor.names
+
+
+def _without_hidden_tests(source: str) -> str:
+    out, inside = [], False
+    for line in source.splitlines():
+        if "BEGIN HIDDEN TESTS" in line:
+            inside = True
+        elif "END HIDDEN TESTS" in line:
+            inside = False
+        elif not inside:
+            out.append(line)
+    return "\n".join(out)
+
+
+def _answer_names(solution, where: str, exercises: dict[str, int]) -> dict[str, list[str]]:
+    """``metadata.labkit.answer_names`` of a solution notebook, checked."""
+    meta = solution.get("metadata", {}).get("labkit", {})
+    names = meta.get("answer_names", {}) if hasattr(meta, "get") else {}
+    field = f"{where}: metadata.labkit.answer_names"
+    if not isinstance(names, dict):
+        raise ReleaseError(
+            f"{field} must be a dict {{grade_id of a solution cell: [names]}}, got "
+            f"{type(names).__name__}"
+        )
+    for grade_id, listed in names.items():
+        if grade_id not in exercises:
+            known = ", ".join(sorted(exercises)) or "none"
+            raise ReleaseError(
+                f"{field} names the exercise {grade_id!r}, which is not the grade_id of a "
+                f"solution code cell in this notebook (they are: {known})"
+            )
+        if not isinstance(listed, list) or not all(
+            isinstance(n, str) and n.isidentifier() for n in listed
+        ):
+            raise ReleaseError(
+                f"{field}[{grade_id!r}] must be a list of Python names, got {listed!r}"
+            )
+    return names
+
+
+def answer_leaks(solution, *, source_name: str = "") -> list[str]:
+    """Answers that a visible cell of a solution notebook binds before their exercise's check.
+
+    An exercise is a solution code cell (nbgrader ``solution: true``); its answers are the
+    names it binds at top level (:func:`top_level_names`) and those listed for its grade_id
+    in ``metadata.labkit.answer_names``. Its check is the first graded or locked code cell
+    after it (the end of the notebook if there is none). Every visible code cell (not a
+    solution cell; hidden tests are not visible) above that check must bind none of them.
+
+    Returns
+    -------
+    list of str
+        One problem per (cell, name): the notebook, the cell's id, the name and the exercise.
+
+    Raises
+    ------
+    ReleaseError
+        A malformed ``answer_names`` (not a dict of lists of names), a grade_id there that is
+        no solution code cell, or a cell that is not valid Python.
+    """
+    where = source_name or "notebook"
+    cells = solution.cells
+
+    def grading(cell) -> dict:
+        return cell.get("metadata", {}).get("nbgrader", {})
+
+    def label(i: int) -> str:
+        cell_id = cells[i].get("id")
+        return f"cell {cell_id!r} (cell {i})" if cell_id else f"cell {i}"
+
+    exercises = {
+        grading(c).get("grade_id", f"cell {i}"): i
+        for i, c in enumerate(cells)
+        if c.cell_type == "code" and grading(c).get("solution")
+    }
+    extra = _answer_names(solution, where, exercises)
+    bound: dict[int, set[str]] = {}
+    for i, cell in enumerate(cells):
+        if cell.cell_type == "code":
+            source = cell.source if grading(cell).get("solution") else _without_hidden_tests(
+                cell.source)
+            bound[i] = top_level_names(source, f"{where}: {label(i)}")
+    problems: list[str] = []
+    for grade_id, start in exercises.items():
+        end = next(
+            (
+                j
+                for j in range(start + 1, len(cells))
+                if cells[j].cell_type == "code"
+                and (grading(cells[j]).get("grade") or grading(cells[j]).get("locked"))
+                and not grading(cells[j]).get("solution")
+            ),
+            len(cells),
+        )
+        answers = bound[start] | set(extra.get(grade_id, []))
+        check = label(end) if end < len(cells) else "the end of the notebook"
+        for j in range(end):
+            if j == start or j not in bound or grading(cells[j]).get("solution"):
+                continue
+            for name in sorted(bound[j] & answers):
+                problems.append(
+                    f"{where}: {label(j)} binds {name!r}, an answer of exercise {grade_id!r} "
+                    f"({label(start)}), before that exercise's check ({check}): compute it "
+                    "only after the check, gated with checks.answered(...)"
+                )
     return problems
 
 
@@ -222,7 +509,7 @@ def release(
     for path in sources:
         solution = _read(path)
         student = student_version(solution, source_name=f"{src.name}/{path.name}")
-        leaks = find_leaks(solution, student)
+        leaks = find_leaks(solution, student, source_name=f"{src.name}/{path.name}")
         if leaks:
             raise ReleaseError(f"{path}: the student version would leak: " + "; ".join(leaks))
         text = _dumps(student)

@@ -259,3 +259,115 @@ def test_check_cells_are_read_only_and_nbgrader_locked(path):
         else:
             assert "editable" not in stu.metadata and "deletable" not in stu.metadata
     assert checked >= 1
+
+
+# --- no answer before its check (release.answer_leaks) -------------------------------------
+
+LEAKY_FORMS = {
+    "assign": "answer = 1",
+    "tuple target": "a, (b, answer) = 1, (2, 3)",
+    "starred target": "*rest, answer = [1, 2]",
+    "augmented": "answer += 1",
+    "annotated": "answer: int = 1",
+    "for target": "for answer in range(3):\n    pass",
+    "with target": "with open(__file__) as answer:\n    pass",
+    "walrus": "if (answer := 3):\n    pass",
+    "walrus in a comprehension": "[(answer := i) for i in range(2)]",
+    "def": "def answer():\n    return 1",
+    "class": "class answer:\n    pass",
+    "import": "import answer",
+    "dotted import": "import answer.sub",
+    "import as": "from labkit import checks as answer",
+    "global in a function": "def f():\n    global answer\n    answer = 1",
+    "except as": "try:\n    pass\nexcept Exception as answer:\n    pass",
+    "inside if and try": "if True:\n    try:\n        answer = 1\n    finally:\n        pass",
+    "after a magic line": "%matplotlib inline\nanswer = 1",
+    "shell capture": "answer = !echo 1",
+    "timed cell": "%%time\nanswer = 1",
+}
+
+CLEAN_FORMS = {
+    "local in a function": "def f():\n    answer = 1\n    return answer",
+    "comprehension variable": "[answer for answer in range(3)]",
+    "lambda argument": "g = lambda answer: answer",
+    "attribute and item": "import types\nns = types.SimpleNamespace()\nns.answer = {}\n"
+    "ns.answer['answer'] = 1",
+    "a magic only": "%matplotlib inline",
+    "other cell magic": "%%bash\nanswer=1",
+    "mention, no binding": "print(answer if 'answer' in dir() else None)",
+}
+
+
+def leak_notebook(visible_source, *, before=False, answer_names=None):
+    """setup, [visible], solution (binds `answer`), [visible], check, reveal."""
+    cells = [
+        new_code_cell("x = 1", metadata={}),
+        new_code_cell(
+            "answer = ...\n### BEGIN SOLUTION\nanswer = 2 * x\nhelper = 3\n### END SOLUTION",
+            metadata=nbgrader(solution=True, grade_id="ex1"),
+        ),
+        new_code_cell(
+            "print(answer)\n### BEGIN HIDDEN TESTS\nanswer = 5\n### END HIDDEN TESTS",
+            metadata=nbgrader(grade=True, points=1, grade_id="ex1-check"),
+        ),
+        new_code_cell("answer = 2 * x  # labkit's own, after the check"),
+    ]
+    cells.insert(1 if before else 2, new_code_cell(visible_source))
+    nb = new_notebook(cells=cells)
+    for i, cell in enumerate(nb.cells):
+        cell["id"] = f"c{i}"
+    if answer_names is not None:
+        nb.metadata["labkit"] = {"answer_names": answer_names}
+    return nb
+
+
+@pytest.mark.parametrize("form", LEAKY_FORMS, ids=list(LEAKY_FORMS))
+@pytest.mark.parametrize("before", [False, True], ids=["after-exercise", "before-exercise"])
+def test_a_visible_cell_binding_an_answer_before_its_check_is_a_leak(form, before):
+    nb = leak_notebook(LEAKY_FORMS[form], before=before)
+    problems = release.answer_leaks(nb, source_name="leaky.ipynb")
+    cell = "c1" if before else "c2"
+    assert len(problems) == 1, problems
+    assert all(word in problems[0] for word in ("leaky.ipynb", f"'{cell}'", "'answer'", "'ex1'"))
+    # find_leaks reports it too, whatever the student version holds
+    assert problems[0] in release.find_leaks(nb, release.student_version(nb), source_name="leaky.ipynb")
+
+
+@pytest.mark.parametrize("form", CLEAN_FORMS, ids=list(CLEAN_FORMS))
+def test_a_visible_cell_that_binds_no_answer_passes(form):
+    assert release.answer_leaks(leak_notebook(CLEAN_FORMS[form])) == []
+    assert release.answer_leaks(leak_notebook(CLEAN_FORMS[form], before=True)) == []
+
+
+def test_answer_names_add_derived_names_and_are_checked():
+    nb = leak_notebook("gains = {'Kp': 1}", answer_names={"ex1": ["gains"]})
+    (problem,) = release.answer_leaks(nb, source_name="n.ipynb")
+    assert "'gains'" in problem and "'ex1'" in problem and "'c2'" in problem
+    assert release.answer_leaks(leak_notebook("gains = {}")) == []  # not listed: not an answer
+    # every name the solution cell binds is an answer, helpers included
+    assert release.answer_leaks(leak_notebook("helper = 1"))
+    with pytest.raises(release.ReleaseError, match=r"n\.ipynb.*answer_names.*'ex9'.*ex1"):
+        release.answer_leaks(leak_notebook("y = 1", answer_names={"ex9": ["y"]}),
+                             source_name="n.ipynb")
+    with pytest.raises(release.ReleaseError, match=r"answer_names\['ex1'\] must be a list"):
+        release.answer_leaks(leak_notebook("y = 1", answer_names={"ex1": "gains"}))
+    with pytest.raises(release.ReleaseError, match="answer_names must be a dict"):
+        release.answer_leaks(leak_notebook("y = 1", answer_names=["ex1"]))
+
+
+def test_the_release_refuses_a_notebook_that_computes_an_answer_early(tmp_path):
+    src = tmp_path / "solutions"
+    src.mkdir()
+    nbformat.write(leak_notebook("answer = 2 * x", before=True), str(src / "early.ipynb"))
+    with pytest.raises(release.ReleaseError) as info:
+        release.release(src, tmp_path / "notebooks")
+    assert all(w in str(info.value) for w in ("early.ipynb", "'c1'", "'answer'", "'ex1'"))
+    assert not (tmp_path / "notebooks" / "early.ipynb").exists()
+    nbformat.write(leak_notebook("x = (", before=True), str(src / "early.ipynb"))
+    with pytest.raises(release.ReleaseError, match=r"early\.ipynb: cell 'c1'.*not valid Python"):
+        release.release(src, tmp_path / "notebooks")
+
+
+@pytest.mark.parametrize("path", SOLUTIONS, ids=lambda p: p.name)
+def test_shipped_solutions_compute_no_answer_before_its_check(path):
+    assert release.answer_leaks(read(path), source_name=path.name) == []
