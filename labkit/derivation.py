@@ -37,6 +37,9 @@ __all__ = [
     "identification_solution",
     "free_swing_relations",
     "to_numeric",
+    "RATE_NAMES",
+    "plain_rates",
+    "rate_terms",
 ]
 
 
@@ -433,3 +436,64 @@ def to_numeric(expr, params) -> object:
     if isinstance(value, sp.MatrixBase):
         return np.array(value.tolist(), dtype=float)
     return float(value)
+
+
+#: The plain symbols :func:`plain_rates` puts in place of the joint angles and their time
+#: derivatives, in the order of :func:`rate_terms`' generators after ``tau``.
+RATE_NAMES = ("theta1_ddot", "theta2_ddot", "theta1_dot", "theta2_dot")
+
+
+def plain_rates(expr):
+    """``expr`` with ``theta_i(t)`` and its time derivatives replaced by plain symbols.
+
+    ``theta1(t), theta2(t)`` become the real symbols ``theta1, theta2``, their first and
+    second derivatives ``theta1_dot, theta2_dot`` and ``theta1_ddot, theta2_ddot``. Functions
+    are matched by name, so a student's own ``sp.Function("theta1")(t)`` works too. An
+    expression, a matrix or an equation (then ``lhs - rhs``) is accepted.
+
+    Returns
+    -------
+    sympy.Expr or sympy.Matrix
+    """
+    from sympy.core.function import AppliedUndef
+
+    expr = sp.sympify(expr)
+    if isinstance(expr, sp.Equality):
+        expr = expr.lhs - expr.rhs
+    plain = {}
+    for d in sorted(expr.atoms(sp.Derivative), key=lambda d: -d.derivative_count):
+        base = d.expr
+        if isinstance(base, AppliedUndef) and len(d.variables) == d.derivative_count <= 2:
+            suffix = "_dot" if d.derivative_count == 1 else "_ddot"
+            plain[d] = sp.Symbol(f"{base.func.__name__}{suffix}", real=True)
+    expr = expr.subs(plain)
+    funcs = {f: sp.Symbol(f.func.__name__, real=True) for f in expr.atoms(AppliedUndef)
+             if len(f.args) == 1}
+    return expr.subs(funcs)
+
+
+def rate_terms(expr) -> dict:
+    """An equation of motion term by term: ``{monomial: coefficient}``.
+
+    The monomials are products of the generalized accelerations, velocities and the input
+    ``tau`` (``theta2_ddot``, ``theta1_dot**2``, ``theta2_dot``, ``tau``, or ``1`` for the
+    rest: gravity); each coefficient is a function of the parameters and the angles. For
+    comparing a derived Lagrange equation (handout eq. (2)) with labkit's term by term.
+
+    Parameters
+    ----------
+    expr : sympy expression or equation
+        In ``theta_i(t)`` and their derivatives (see :func:`plain_rates`) or plain symbols.
+
+    Raises
+    ------
+    sympy.PolynomialError
+        ``expr`` is not a polynomial in the rates and ``tau``.
+    """
+    expr = sp.expand(plain_rates(expr))
+    gens = [sp.Symbol(n, real=True) for n in RATE_NAMES] + [symbols().tau]
+    terms: dict = {}
+    for monomial, coeff in sp.Poly(expr, *gens).terms():
+        key = sp.Mul(*[g**k for g, k in zip(gens, monomial, strict=True)])
+        terms[key] = terms.get(key, 0) + coeff
+    return {k: v for k, v in terms.items() if v != 0}

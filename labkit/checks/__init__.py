@@ -26,17 +26,28 @@ shared validators of :mod:`labkit.validate`. Every check is importable from here
 (``from labkit import checks; checks.matched_gain(...)``).
 """
 
-from ._core import AnswerError, CheckResult, answered
+from ._core import AnswerError, CheckResult, answered, verdict
 from .design import matched_gain, voltage_limited_poles
 from .identification import closed_form_identification, friction_model, least_sensitive_m1
-from .prelab import arm_identification, down_linearization, pendulum_damping
+from .prelab import (
+    arm_identification,
+    arm_oscillator_relations,
+    down_linearization,
+    kinetic_energy,
+    lagrange_equation,
+    pendulum_damping,
+)
 from .verification import largest_discrepancy, linear_validity_limit, prediction_linearization
 
 __all__ = [
     "AnswerError",
     "CheckResult",
     "answered",
+    "verdict",
     # notebook 00 (prelab)
+    "kinetic_energy",
+    "lagrange_equation",
+    "arm_oscillator_relations",
     "down_linearization",
     "arm_identification",
     "pendulum_damping",

@@ -24,7 +24,7 @@ from sympy.logic.boolalg import Boolean
 from .. import derivation, validate
 from ..params import PendulumParams
 
-__all__ = ["AnswerError", "CheckResult", "answered"]
+__all__ = ["AnswerError", "CheckResult", "answered", "verdict"]
 
 _UNANSWERED = (None, Ellipsis)
 # Other spellings students use for the same symbol.
@@ -70,6 +70,23 @@ def answered(check, *args, **kwargs) -> bool:
         return bool(check(*args, **kwargs))
     except AnswerError:
         return False
+
+
+def verdict(check, *args, width: int = 72, **kwargs) -> str:
+    """The outcome of ``check(*args, **kwargs)`` as text that never raises: ``[ok] ...``,
+    ``[todo] ...`` or ``[wrong] <what is wrong>``, wrapped to ``width`` characters.
+
+    For a graded check cell with partial credit (its hidden tests must still run when the
+    answer is wrong, so the visible part may not raise); ``labkit grade-summary`` reads the
+    mark."""
+    import textwrap
+
+    try:
+        text = repr(check(*args, **kwargs))
+    except AnswerError as exc:
+        text = f"[wrong] {exc}"
+    return textwrap.fill(text, width=width, subsequent_indent="  ", break_long_words=False,
+                         break_on_hyphens=False)
 
 
 def _unanswered(value) -> bool:

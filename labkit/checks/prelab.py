@@ -1,14 +1,17 @@
-"""Checks of the prelab notebook (00): the derivation's linearization and identification formulas.
+"""Checks of the prelab notebook (00): the derivation, its linearization, the identification.
 
 One job: notebook 00's exercises, answered as SymPy expressions in the handout's symbols and
-compared at seeded random parameter values (:mod:`._core`): the pendulum-down linearization
-(handout eq. (15)-(16) about hanging), the arm identification formulas of handout section 2.1
-(eq. (19), (22)) and the pendulum's damping from its free swing.
+compared at seeded random parameter values (:mod:`._core`): the velocity and kinetic energy of
+m2 (handout eq. (3)-(5)), one Lagrange equation term by term (eq. (2), (7)), the pendulum-down
+linearization (eq. (15)-(16) about hanging), eq. (19) matched to eq. (20), the arm
+identification formulas of handout section 2.1 (eq. (19), (22)) and the pendulum's damping
+from its free swing.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import sympy as sp
 
 from .. import derivation
 from ._core import (
@@ -18,15 +21,308 @@ from ._core import (
     CheckResult,
     _as_matrix,
     _check_scalar,
+    _expression,
     _matches,
     _matrix_errors,
     _samples,
     _summary,
     _unanswered,
+    _value,
     checked,
 )
 
-__all__ = ["down_linearization", "arm_identification", "pendulum_damping"]
+__all__ = [
+    "kinetic_energy",
+    "lagrange_equation",
+    "down_linearization",
+    "arm_oscillator_relations",
+    "arm_identification",
+    "pendulum_damping",
+]
+
+_ANGLES = ("theta1", "theta2")
+_DOTS = ("theta1_dot", "theta2_dot")
+_DDOTS = ("theta1_ddot", "theta2_ddot")
+_TIME_HINTS = {
+    "t": "it contains t itself: write it in theta1(t), theta2(t) and their derivatives",
+}
+
+
+def _plain(value, what: str):
+    """The answer with theta_i(t) and its derivatives as plain symbols (derivation.plain_rates),
+    or an AnswerError for text and other non-SymPy values."""
+    if isinstance(value, str | bytes):
+        _expression(value, what, set(), {})  # raises the shared message for text
+    try:
+        return derivation.plain_rates(value)
+    except (sp.SympifyError, TypeError, ValueError, AttributeError):
+        _expression(value, what, set(), {})  # raises the shared message
+        raise  # pragma: no cover - _expression always raises for these
+
+
+def _differs(got, want, samples) -> bool:
+    return any(not _close_at(got, want, s) for s in samples)
+
+
+def _close_at(got, want, sample, factor=1.0) -> bool:
+    a, b = _value(got, sample), _value(want, sample) * factor
+    return bool(np.isfinite(a) and np.isfinite(b) and abs(a - b) <= 1e-9 * max(1.0, abs(b)))
+
+
+def _lacks(truth, expr) -> str:
+    lacks = {str(x) for x in getattr(truth, "free_symbols", set())} - {
+        str(x) for x in getattr(expr, "free_symbols", set())}
+    return f" (it lacks {', '.join(sorted(lacks))})" if lacks else ""
+
+
+@checked
+def kinetic_energy(v2, T) -> CheckResult:
+    """Check the velocity of m2 and the total kinetic energy (handout eq. (3)-(5)).
+
+    Parameters
+    ----------
+    v2 : 3x1 SymPy Matrix, m/s
+        The time derivative of eq. (3)'s position of m2, in ``theta1(t), theta2(t)`` and their
+        derivatives (as :func:`labkit.derivation.symbols` defines them, or the student's own
+        functions of the same names) and ``l1, l2``.
+    T : SymPy expression, J
+        ``1/2 m1 |v1|^2 + 1/2 m2 |v2|^2`` (eq. (4)), in the same symbols and ``m1, m2``.
+
+    The energy is compared term by term, as a quadratic form in the rates: a wrong or missing
+    term in ``theta1_dot**2``, ``theta2_dot**2`` or ``theta1_dot*theta2_dot`` is named, never
+    its right expression.
+    """
+    name = "velocity and kinetic energy of m2"
+    if _unanswered(v2) or _unanswered(T):
+        return CheckResult(name, "unanswered", "not answered yet: fill in v2 and T")
+    v2m = _as_matrix(v2, (3, 1), "v2")
+    v2m = sp.Matrix([_plain(e, f"v2[{i}]") for i, e in enumerate(v2m)])
+    allowed_v = {"l1", "l2", *_ANGLES, *_DOTS}
+    hints = {**_TIME_HINTS, **{n: f"it contains {n}: a velocity has no accelerations"
+                              for n in _DDOTS}}
+    samples = _samples(allowed_v | {"m1", "m2"})
+    _, r2 = derivation.positions()
+    v_true = derivation.plain_rates(r2.diff(derivation.symbols().t))
+    v2e = [_expression(v2m[i], f"v2[{i}]", allowed_v, hints) for i in range(3)]
+    if not any({str(x) for x in e.free_symbols} & set(_DOTS) for e in v2e):
+        raise AnswerError("v2 has no rates theta1_dot, theta2_dot: differentiate r2 with "
+                          "respect to time t (r2.diff(t): the chain rule brings them in)")
+    wrong = []
+    for i, axis in enumerate("xyz"):
+        e = v2e[i]
+        if _differs(e, v_true[i], samples):
+            if _close_at(e, v_true[i], samples[0], -1.0):
+                wrong.append(f"v2[{i}] ({axis}) has the wrong sign")
+            else:
+                wrong.append(f"v2[{i}] ({axis}) is wrong{_lacks(v_true[i], e)}")
+    if wrong:
+        raise AnswerError("; ".join(wrong) + ". Differentiate each component of r2 with "
+                          "respect to t")
+    T_plain = _plain(T, "T")
+    allowed_T = allowed_v | {"m1", "m2"}
+    T_expr = _expression(T_plain, "T", allowed_T, {**hints, "g": "it contains g: T is the "
+                         "kinetic energy only (the potential energy V comes next)"})
+    T_true = derivation.plain_rates(derivation.kinetic_energy())
+    if not _differs(T_expr, T_true, samples):
+        return CheckResult(name, "correct", "v2 and T are correct")
+    if all(_close_at(T_expr, T_true, s, 2.0) for s in samples):
+        raise AnswerError("T is twice too large: T_i = 1/2 m_i |v_i|^2 (eq. (4))")
+    try:
+        mine = _terms(T_expr, samples)
+    except sp.PolynomialError:
+        raise AnswerError("T must be a quadratic form in theta1_dot and theta2_dot (eq. (4)): "
+                          "sum 1/2 m_i times the squared velocity components") from None
+    truth = _terms(T_true, samples)
+    m1_part = derivation.symbols().m1 * derivation.symbols().l1**2 / 2
+    key11 = sp.Symbol("theta1_dot", real=True) ** 2
+    problems = _term_problems(mine, truth, samples, "T", "kinetic energy")
+    if key11 in mine and not _differs(mine[key11] + m1_part, truth[key11], samples):
+        problems = ["the arm mass m1's kinetic energy is missing (m1 moves on a circle of "
+                    "radius l1: T1 = 1/2 m1 l1^2 theta1_dot^2)"]
+    raise AnswerError(_join(problems))
+
+
+def _terms(expr, samples) -> dict:
+    """:func:`labkit.derivation.rate_terms` without the terms that vanish at every sample
+    (an unsimplified ``sin^2 + cos^2 - 1`` is no term)."""
+    return {
+        k: v for k, v in derivation.rate_terms(expr).items()
+        if not all(abs(_value(sp.sympify(v), s)) <= 1e-12 for s in samples)
+    }
+
+
+def _term_name(monomial, truth_coeff) -> str:
+    """'the term in theta1_dot**2*sin(theta2)*cos(theta2)', 'the gravity term', ..."""
+    if monomial == 1:
+        if truth_coeff is not None and "g" in {str(x) for x in truth_coeff.free_symbols}:
+            return "the gravity term"
+        return "the term without rates"
+    rates = {str(x) for x in monomial.free_symbols}
+    if monomial in {sp.Symbol(n, real=True) for n in _DOTS} and truth_coeff is not None and (
+            {str(x) for x in truth_coeff.free_symbols} & {"b1", "b2"}):
+        return f"the damping term (in {monomial})"
+    trig = ""
+    if truth_coeff is not None:
+        angles = [sp.Symbol(n, real=True) for n in _ANGLES]
+        _, dep = sp.factor(truth_coeff).as_independent(*angles, as_Add=False)
+        if dep != 1:
+            trig = "*" + sp.sstr(dep)
+    return f"the term in {sp.sstr(monomial)}{trig}" if rates else "the term without rates"
+
+
+def _term_problems(mine: dict, truth: dict, samples, what: str, kind: str) -> list[str]:
+    """A description of every term of ``mine`` that differs from ``truth`` (empty if none)."""
+    problems = []
+    for monomial in list(truth) + [m for m in mine if m not in truth]:
+        want, got = truth.get(monomial), mine.get(monomial)
+        label = _term_name(monomial, want)
+        if got is None:
+            problems.append(f"{label} is missing")
+        elif want is None:
+            extra = f"{what} has a term in {sp.sstr(monomial)}, which the {kind} does not have"
+            if monomial == derivation.symbols().tau:
+                extra += " (the motor torque acts at the arm joint only: Q2 = -b2 theta2_dot)"
+            problems.append(extra)
+        elif _differs(got, want, samples):
+            if all(_close_at(got, want, s, -1.0) for s in samples):
+                problems.append(f"{label} has the wrong sign")
+            elif all(_close_at(got, want, s, 2.0) for s in samples) or all(
+                    _close_at(got, want, s, 0.5) for s in samples):
+                problems.append(f"{label} is off by a factor of 2")
+            else:
+                problems.append(f"{label} is wrong{_lacks(want, got)}")
+    return problems
+
+
+def _join(problems: list[str]) -> str:
+    n = len(problems)
+    head = "1 term is wrong: " if n == 1 else f"{n} terms are wrong: "
+    return head + "; ".join(problems[:4]) + (f"; and {n - 4} more" if n > 4 else "")
+
+
+@checked
+def lagrange_equation(equation, coordinate: str = "theta2") -> CheckResult:
+    """Check one of Lagrange's equations, handout eq. (2), term by term.
+
+    Parameters
+    ----------
+    equation : SymPy expression (= 0) or ``sp.Eq``
+        ``d/dt dL/d(q_dot) - dL/dq - Q`` for ``q = coordinate``, with ``L = T - V`` (eq. (1),
+        (5), (6)) and the generalized force of eq. (7), in ``theta1(t), theta2(t)`` and their
+        derivatives, ``tau`` and ``m1, m2, l1, l2, b1, b2, g``. Any nonzero constant multiple
+        is the same equation (its sign included).
+    coordinate : {"theta1", "theta2"}
+
+    The equation is grouped by the generalized accelerations, the velocity products, the
+    damping, the input and the gravity term; a missing, extra, wrong-signed or wrong term is
+    named, never its right expression.
+    """
+    if coordinate not in _ANGLES:
+        raise AnswerError(f"coordinate must be 'theta1' or 'theta2', got {coordinate!r}")
+    name = f"Lagrange's equation for {coordinate}"
+    if _unanswered(equation):
+        return CheckResult(name, "unanswered", f"not answered yet: fill in eq_{coordinate}")
+    what = f"eq_{coordinate}"
+    if isinstance(equation, list | tuple | sp.MatrixBase):
+        raise AnswerError(f"{what} must be one expression (the {coordinate} equation), got a "
+                          f"{type(equation).__name__}")
+    plain = _plain(equation, what)
+    allowed = {*_MODEL_SYMBOLS, "tau", *_ANGLES, *_DOTS, *_DDOTS}
+    expr = _expression(plain, what, allowed, {**_TIME_HINTS, "K_m": "no K_m: the input is the "
+                       "torque tau (eq. (7))"})
+    index = _ANGLES.index(coordinate)
+    truth = derivation.plain_rates(derivation.lagrange_equations()[index])
+    samples = _samples(allowed)
+    if not _differs(expr, truth, samples) or not _differs(expr, -truth, samples):
+        return CheckResult(name, "correct", f"eq_{coordinate} is right, term by term")
+    other = derivation.plain_rates(derivation.lagrange_equations()[1 - index])
+    if _multiple(expr, other, samples):
+        raise AnswerError(f"this is the equation for {_ANGLES[1 - index]}: differentiate with "
+                          f"respect to {coordinate}_dot and {coordinate}, and use its "
+                          "generalized force (eq. (7))")
+    try:
+        mine = _terms(expr, samples)
+    except sp.PolynomialError:
+        raise AnswerError(f"{what} must be a polynomial in the accelerations, velocities and "
+                          "tau (as Lagrange's equations are): did you differentiate with "
+                          "respect to the rates (sp.diff(L, theta2.diff(t)))?") from None
+    ref = _terms(truth, samples)
+    lead = sp.Symbol(_DDOTS[index], real=True)
+    if lead not in mine:
+        raise AnswerError(_join([f"{_term_name(lead, ref[lead])} is missing (take the time "
+                                 f"derivative of dL/d({coordinate}_dot) with .diff(t))"]
+                                + _term_problems({k: v for k, v in mine.items()},
+                                                 {k: v for k, v in ref.items() if k != lead},
+                                                 samples, what, f"{coordinate} equation")))
+    # the same equation times a constant (its sign, or divided by m2 l2): compare with that
+    factors = [_value(mine[lead], s) / _value(ref[lead], s) for s in samples]
+    consistent = all(np.isfinite(f) and f != 0 for f in factors)
+    if consistent and all(
+        _close_at(mine.get(m, sp.S.Zero), ref.get(m, sp.S.Zero), s, f)
+        for m in set(mine) | set(ref)
+        for s, f in zip(samples, factors, strict=True)
+    ):
+        return CheckResult(name, "correct", f"eq_{coordinate} is right (a multiple of it)")
+    if factors and np.isfinite(factors[0]) and factors[0].real < 0:
+        mine = {k: -v for k, v in mine.items()}  # the whole equation's sign is free
+    problems = _term_problems(mine, ref, samples, what, f"{coordinate} equation")
+    raise AnswerError(_join(problems))
+
+
+def _multiple(expr, truth, samples) -> bool:
+    """Whether ``expr`` is ``truth`` times a constant, at each sample (the ratio is taken at
+    sample states whose parameters are the sample's: a state-dependent ratio fails)."""
+    for s in samples:
+        ratios = []
+        for shift in (0.0, 0.37, 1.1):
+            moved = {k: (v + shift if k in (*_ANGLES, *_DOTS, *_DDOTS, "tau") else v)
+                     for k, v in s.items()}
+            want = _value(truth, moved)
+            if not np.isfinite(want) or abs(want) < 1e-12:
+                return False
+            ratios.append(_value(expr, moved) / want)
+        if not all(np.isfinite(r) and abs(r) > 1e-12 for r in ratios) or not all(
+                abs(r - ratios[0]) <= 1e-9 * abs(ratios[0]) for r in ratios):
+            return False
+    return True
+
+
+_OSC_SYMBOLS = {"m1", "l1", "m0", "r0", "b1", "K_m", "K_p"}
+
+
+@checked
+def arm_oscillator_relations(sigma, omega_n_squared) -> CheckResult:
+    """Check eq. (19) (with the added mass of eq. (22)) matched to eq. (20).
+
+    ``J theta1'' + b1 theta1' + Km Kp theta1 = 0`` with ``J = m1 l1^2 + m0 r0^2``, divided by
+    ``J``, is ``x'' + 2 sigma x' + omega_n^2 x = 0`` (errata items 5, 10).
+
+    Parameters
+    ----------
+    sigma : SymPy expression, 1/s
+        The decay rate (the handout's "zeta"), in ``m1, l1, m0, r0, b1``.
+    omega_n_squared : SymPy expression, rad^2/s^2
+        The undamped natural frequency squared, in ``m1, l1, m0, r0, K_m, K_p``.
+    """
+    name = "eq. (19) matched to eq. (20)"
+    if _unanswered(sigma) or _unanswered(omega_n_squared):
+        return CheckResult(name, "unanswered", "not answered yet: fill in sigma_expr and "
+                           "omega_n2_expr")
+    osc = derivation.arm_oscillator()
+    hints = {
+        "zeta": "the handout's zeta is a decay rate (errata item 5): no zeta, write it in the "
+        "parameters",
+        "omega_n": "write it in the parameters, not in omega_n",
+        "sigma": "write it in the parameters, not in sigma",
+        "g": "no g: the arm turns in a horizontal plane",
+    }
+    samples = _samples(_OSC_SYMBOLS)
+    no_mass = (lambda s: {"m0": 0.0}, "it leaves out the added mass m0 at r0 (eq. (22)): "
+               "J = m1 l1^2 + m0 r0^2")
+    _check_scalar(sigma, osc["sigma"], "sigma_expr", _OSC_SYMBOLS, hints, samples, [no_mass])
+    _check_scalar(omega_n_squared, osc["omega_n_squared"], "omega_n2_expr", _OSC_SYMBOLS,
+                  hints, samples, [no_mass])
+    return CheckResult(name, "correct", "sigma and omega_n^2 are correct")
 
 _MODEL_SYMBOLS = {"m1", "m2", "l1", "l2", "b1", "b2", "g"}
 _LINEAR_HINTS = {
