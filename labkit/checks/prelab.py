@@ -122,6 +122,7 @@ def kinetic_energy(v2, T) -> CheckResult:
     allowed_T = allowed_v | {"m1", "m2"}
     T_expr = _expression(T_plain, "T", allowed_T, {**hints, "g": "it contains g: T is the "
                          "kinetic energy only (the potential energy V comes next)"})
+    _no_rates(T_expr, "T", "kinetic energy is 1/2 m |v|^2, with v2 from above")
     T_true = derivation.plain_rates(derivation.kinetic_energy())
     if not _differs(T_expr, T_true, samples):
         return CheckResult(name, "correct", "v2 and T are correct")
@@ -140,6 +141,14 @@ def kinetic_energy(v2, T) -> CheckResult:
         problems = ["the arm mass m1's kinetic energy is missing (m1 moves on a circle of "
                     "radius l1: T1 = 1/2 m1 l1^2 theta1_dot^2)"]
     raise AnswerError(_join(problems))
+
+
+def _no_rates(expr, what: str, how: str) -> None:
+    """An AnswerError for an answer without any rate (a number, NaN, a parameter only)."""
+    if not {str(x) for x in expr.free_symbols} & {*_DOTS, *_DDOTS}:
+        shown = "has no finite value" if expr.has(sp.nan, sp.zoo, sp.oo, -sp.oo) else (
+            "contains no rates theta1_dot, theta2_dot (nor accelerations)")
+        raise AnswerError(f"{what} {shown}: {how}")
 
 
 def _terms(expr, samples) -> dict:
@@ -165,7 +174,8 @@ def _term_name(monomial, truth_coeff) -> str:
     if truth_coeff is not None:
         angles = [sp.Symbol(n, real=True) for n in _ANGLES]
         _, dep = sp.factor(truth_coeff).as_independent(*angles, as_Add=False)
-        if dep != 1:
+        # only the angles' factor (sin(theta2)*cos(theta2)), never the parameters
+        if dep != 1 and dep.free_symbols <= set(angles) and not isinstance(dep, sp.Add):
             trig = "*" + sp.sstr(dep)
     return f"the term in {sp.sstr(monomial)}{trig}" if rates else "the term without rates"
 
@@ -179,7 +189,8 @@ def _term_problems(mine: dict, truth: dict, samples, what: str, kind: str) -> li
         if got is None:
             problems.append(f"{label} is missing")
         elif want is None:
-            extra = f"{what} has a term in {sp.sstr(monomial)}, which the {kind} does not have"
+            term = "without rates" if monomial == 1 else f"in {sp.sstr(monomial)}"
+            extra = f"{what} has a term {term}, which the {kind} does not have"
             if monomial == derivation.symbols().tau:
                 extra += " (the motor torque acts at the arm joint only: Q2 = -b2 theta2_dot)"
             problems.append(extra)
@@ -230,6 +241,7 @@ def lagrange_equation(equation, coordinate: str = "theta2") -> CheckResult:
     allowed = {*_MODEL_SYMBOLS, "tau", *_ANGLES, *_DOTS, *_DDOTS}
     expr = _expression(plain, what, allowed, {**_TIME_HINTS, "K_m": "no K_m: the input is the "
                        "torque tau (eq. (7))"})
+    _no_rates(expr, what, "write d/dt dL/d(q_dot) - dL/dq - Q with sp.diff")
     index = _ANGLES.index(coordinate)
     truth = derivation.plain_rates(derivation.lagrange_equations()[index])
     samples = _samples(allowed)
