@@ -174,3 +174,23 @@ def test_a_term_is_named_by_its_rates_and_angles_never_its_parameters():
           match="contains no rates")
     fails(checks.kinetic_energy, v2, sp.nan, match="no finite value")
     fails(checks.lagrange_equation, sp.Integer(3), match="eq_theta2 contains no rates")
+
+
+def test_lagrange_groups_give_partial_credit_by_group():
+    from labkit.checks import prelab
+
+    _, _, T, V, eq2 = student_derivation()
+    t, th1, th2, m1, m2, l1, l2, b2, g = student_symbols()
+    groups = prelab.LAGRANGE_GROUPS
+    assert prelab.lagrange_groups(eq2) == dict.fromkeys(groups, True)
+    assert prelab.lagrange_groups(-3 * eq2) == dict.fromkeys(groups, True)
+    assert prelab.lagrange_groups(...) == dict.fromkeys(groups, False)
+    assert prelab.lagrange_groups("eq2") == dict.fromkeys(groups, False)
+    centrifugal = -(l2**2) * m2 * th1.diff(t) ** 2 * sp.sin(th2) * sp.cos(th2)
+    assert prelab.lagrange_groups(eq2 - centrifugal) == {
+        "accelerations": True, "velocity products": False, "damping, input and gravity": True}
+    assert prelab.lagrange_groups(eq2 - 2 * b2 * th2.diff(t)) == {
+        "accelerations": True, "velocity products": True, "damping, input and gravity": False}
+    assert prelab.lagrange_groups(eq2 + m2 * l2**2 * th2.diff(t, 2)) == {  # doubled th2''
+        "accelerations": False, "velocity products": False, "damping, input and gravity": False}
+    assert prelab.lagrange_groups(EQ[0], "theta1") == dict.fromkeys(groups, True)

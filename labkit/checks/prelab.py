@@ -34,6 +34,7 @@ from ._core import (
 __all__ = [
     "kinetic_energy",
     "lagrange_equation",
+    "lagrange_groups",
     "down_linearization",
     "arm_oscillator_relations",
     "arm_identification",
@@ -297,6 +298,58 @@ def _multiple(expr, truth, samples) -> bool:
                 abs(r - ratios[0]) <= 1e-9 * abs(ratios[0]) for r in ratios):
             return False
     return True
+
+
+#: The term groups of :func:`lagrange_groups` (partial credit), by the rates they hold.
+LAGRANGE_GROUPS = ("accelerations", "velocity products", "damping, input and gravity")
+
+
+def _group(monomial) -> str:
+    names = {str(x) for x in monomial.free_symbols}
+    if names & set(_DDOTS):
+        return LAGRANGE_GROUPS[0]
+    if sp.Poly(monomial, *[sp.Symbol(n, real=True) for n in _DOTS]).total_degree() == 2:
+        return LAGRANGE_GROUPS[1]
+    return LAGRANGE_GROUPS[2]
+
+
+def lagrange_groups(equation, coordinate: str = "theta2") -> dict[str, bool]:
+    """Which term groups of a Lagrange equation are right (for partial credit; never raises).
+
+    Groups (:data:`LAGRANGE_GROUPS`): the accelerations, the velocity products (Coriolis and
+    centrifugal), and the rest (damping, input, gravity). Both equations are compared term by
+    term as in :func:`lagrange_equation`, the student's first scaled by the constant that
+    matches its acceleration term of ``coordinate`` (any multiple is the same equation).
+
+    Returns
+    -------
+    dict
+        ``{group: True/False}``; all False for an unanswered or unreadable answer.
+    """
+    none = dict.fromkeys(LAGRANGE_GROUPS, False)
+    if coordinate not in _ANGLES or _unanswered(equation):
+        return none
+    try:
+        allowed = {*_MODEL_SYMBOLS, "tau", *_ANGLES, *_DOTS, *_DDOTS}
+        expr = _expression(_plain(equation, "equation"), "equation", allowed, {})
+        samples = _samples(allowed)
+        mine = _terms(expr, samples)
+        index = _ANGLES.index(coordinate)
+        ref = _terms(derivation.plain_rates(derivation.lagrange_equations()[index]), samples)
+    except (AnswerError, sp.PolynomialError, TypeError, ValueError):
+        return none
+    lead = sp.Symbol(_DDOTS[index], real=True)
+    factors = [1.0] * len(samples)
+    if lead in mine:
+        factors = [_value(mine[lead], s) / _value(ref[lead], s) for s in samples]
+        if not all(np.isfinite(f) and f != 0 for f in factors):
+            factors = [1.0] * len(samples)
+    right = dict.fromkeys(LAGRANGE_GROUPS, True)
+    for monomial in set(mine) | set(ref):
+        got, want = mine.get(monomial, sp.S.Zero), ref.get(monomial, sp.S.Zero)
+        if not all(_close_at(got, want, s, f) for s, f in zip(samples, factors, strict=True)):
+            right[_group(monomial)] = False
+    return right
 
 
 _OSC_SYMBOLS = {"m1", "l1", "m0", "r0", "b1", "K_m", "K_p"}
