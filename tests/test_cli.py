@@ -159,12 +159,12 @@ def test_bad_files_are_one_line(tmp_path):
 def test_grade_summary_of_stored_outputs_table_and_csv(tmp_path):
     proc = labkit("grade-summary", "--no-execute", str(SOLVED))
     assert proc.returncode == 0, proc.stderr
-    assert "ex2-check" in proc.stdout and "3 ok, 1 written" in proc.stdout
+    assert "ex2-check" in proc.stdout and "6 ok, 1 written" in proc.stdout
     out = tmp_path / "summary.csv"
     proc = labkit("grade-summary", "--no-execute", "--csv", str(out), str(SOLVED))
     assert proc.returncode == 0, proc.stderr
     rows = list(csv.DictReader(io.StringIO(out.read_text())))
-    assert [r["status"] for r in rows] == ["ok", "ok", "written", "ok"]
+    assert [r["status"] for r in rows] == ["ok"] * 5 + ["written", "ok"]
     again = labkit("grade-summary", "--no-execute", "--csv", str(out), str(SOLVED))
     one_line_error(again, "exists already")
     assert list(csv.DictReader(io.StringIO(out.read_text()))) == rows  # not overwritten

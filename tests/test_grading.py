@@ -153,7 +153,10 @@ def test_the_stored_solution_outputs_are_all_ok():
     results = grading.grade_summary([ROOT / "solutions" / "00_prelab_derivation.ipynb"],
                                     execute=False)
     assert {r.exercise: r.status for r in results} == {
+        "exA-check": "ok",
+        "exB-check": "ok",
         "ex1-check": "ok",
+        "ex2a-check": "ok",
         "ex2-check": "ok",
         "ex3-two-kp": "written",
         "ex4-check": "ok",
@@ -216,7 +219,10 @@ def test_one_wrong_answer_does_not_hide_the_rest(tmp_path):
     assert seen == [path]
     by_id = {r.exercise: r for r in results}
     assert {k: r.status for k, r in by_id.items()} == {
+        "exA-check": "todo",
+        "exB-check": "todo",
         "ex1-check": "ok",
+        "ex2a-check": "todo",
         "ex2-check": "wrong",
         "ex3-two-kp": "written",
         "ex4-check": "todo",

@@ -1,8 +1,9 @@
 """The whole nbgrader cycle in a scratch course, with the course config that ships.
 
-``generate_assignment`` of all four solution notebooks gives the cells of notebooks/; then one
+``generate_assignment`` of all the solution notebooks gives the cells of notebooks/; then one
 notebook (the prelab, 00: the quickest to execute and independent of any rig) goes through
-``autograde`` for a correct, a partly wrong and a blank submission with the expected scores,
+``autograde`` for a correct, a partly wrong and a blank submission with the expected scores
+(partial credit where a check has several parts),
 ``generate_feedback`` and ``export``. Autograding all four notebooks for three students would
 take about five minutes on this 2-core machine.
 """
@@ -107,17 +108,24 @@ def test_autograde_feedback_and_export(course):
         if cell.get("metadata", {}).get("nbgrader", {}).get("solution")
     }
     assert set(answers) == {
+        "exA-kinetic-energy",
+        "exB-lagrange-theta2",
         "ex1-down-linearization",
+        "ex2a-oscillator",
         "ex2-identification",
         "ex3-two-kp",
         "ex4-b2",
     }
     submissions = {
         "correct": _submission(released, answers),
-        # Exercise 1 right, Exercise 2 wrong (b1 doubled), Exercise 4 left as released
+        # A and 1 right; B without its centrifugal term and 2b with b1 doubled (partial
+        # credit); 2a and 4 left as released
         "partly": _submission(
             released,
             {
+                "exA-kinetic-energy": answers["exA-kinetic-energy"],
+                "exB-lagrange-theta2": answers["exB-lagrange-theta2"]
+                + "\neq_theta2 += l2**2 * m2 * th1d**2 * sp.sin(theta2) * sp.cos(theta2)",
                 "ex1-down-linearization": answers["ex1-down-linearization"],
                 "ex2-identification": answers["ex2-identification"] + "\nb1_expr = 2 * b1_expr",
                 "ex3-two-kp": "A second Kp gives no new information.",
@@ -134,10 +142,11 @@ def test_autograde_feedback_and_export(course):
 
     from nbgrader.api import Gradebook
 
+    checks_ = ("exA-check", "exB-check", "ex1-check", "ex2a-check", "ex2-check", "ex4-check")
     expected = {  # autograded points of each check cell (ex3 is graded by hand)
-        "correct": {"ex1-check": 3, "ex2-check": 3, "ex4-check": 1},
-        "partly": {"ex1-check": 3, "ex2-check": 0, "ex4-check": 0},
-        "blank": {"ex1-check": 0, "ex2-check": 0, "ex4-check": 0},
+        "correct": dict(zip(checks_, (2, 3, 3, 2, 3, 1), strict=True)),
+        "partly": dict(zip(checks_, (2, 2, 3, 0, 2, 0), strict=True)),
+        "blank": dict.fromkeys(checks_, 0),
     }
     with Gradebook(f"sqlite:///{course / 'gradebook.db'}") as gradebook:
         for student, points in expected.items():
@@ -152,13 +161,14 @@ def test_autograde_feedback_and_export(course):
         page = course / "feedback" / student / ASSIGNMENT / f"{NOTEBOOK}.html"
         assert page.is_file(), student
     partly = (course / "feedback" / "partly" / ASSIGNMENT / f"{NOTEBOOK}.html").read_text()
-    assert "AnswerError" in partly  # the student sees why Exercise 2 lost its points
+    # the student sees why Exercises B and 2b lost points (the term, the expression)
+    assert "[wrong] 1 term is wrong: the term in" in partly and "[wrong] b1_expr" in partly
 
     _nbgrader(course, "export")
     with open(course / "grades.csv", newline="") as handle:
         rows = {row["student_id"]: row for row in csv.DictReader(handle)}
     assert {s: float(rows[s]["raw_score"]) for s in expected} == {
-        "correct": 7.0,
-        "partly": 3.0,
+        "correct": 14.0,
+        "partly": 9.0,
         "blank": 0.0,
     }
