@@ -466,10 +466,10 @@ def plain_rates(expr):
         if isinstance(base, AppliedUndef) and len(d.variables) == d.derivative_count <= 2:
             suffix = "_dot" if d.derivative_count == 1 else "_ddot"
             plain[d] = sp.Symbol(f"{base.func.__name__}{suffix}", real=True)
-    expr = expr.subs(plain)
+    expr = expr.xreplace(plain)  # exact nodes: xreplace, much faster than subs
     funcs = {f: sp.Symbol(f.func.__name__, real=True) for f in expr.atoms(AppliedUndef)
              if len(f.args) == 1}
-    return expr.subs(funcs)
+    return expr.xreplace(funcs)
 
 
 def rate_terms(expr) -> dict:

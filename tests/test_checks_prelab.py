@@ -2,6 +2,8 @@
 energy of m2, a Lagrange equation term by term, eq. (19) matched to eq. (20); checks.verdict;
 derivation.plain_rates and rate_terms."""
 
+from functools import cache
+
 import pytest
 import sympy as sp
 
@@ -21,6 +23,7 @@ def student_symbols():
     return t, th1, th2, m1, m2, l1, l2, b2, g
 
 
+@cache
 def student_derivation():
     t, th1, th2, m1, m2, l1, l2, b2, g = student_symbols()
     r2 = sp.Matrix([l1 * sp.cos(th1) - l2 * sp.sin(th1) * sp.sin(th2),
@@ -55,9 +58,9 @@ def test_a_students_own_derivation_passes_in_any_equivalent_form():
     r2, v2, T, V, eq2 = student_derivation()
     t = student_symbols()[0]
     assert checks.kinetic_energy(v2, T)
-    assert checks.kinetic_energy(list(v2), sp.simplify(T))  # a list, a simplified T
+    assert checks.kinetic_energy(list(v2), sp.expand(T))  # a list, an expanded T
     assert checks.lagrange_equation(eq2)
-    assert checks.lagrange_equation(sp.simplify(eq2))
+    assert checks.lagrange_equation(sp.trigsimp(sp.expand(eq2)))
     assert checks.lagrange_equation(-eq2 / 7)  # any constant multiple is the same equation
     th2 = student_symbols()[2]
     assert checks.lagrange_equation(sp.Eq(eq2 - student_symbols()[7] * th2.diff(t),

@@ -15,6 +15,7 @@ import sympy as sp
 
 from .. import derivation
 from ._core import (
+    _ALIASES,
     _RATES,
     _STATE,
     AnswerError,
@@ -65,8 +66,20 @@ def _differs(got, want, samples) -> bool:
     return any(not _close_at(got, want, s) for s in samples)
 
 
+def _num(expr, sample: dict[str, float]) -> complex:
+    """``expr`` at ``sample`` (symbols matched by name), NaN where it has no finite value: the
+    shared ``_value``, with ``xreplace`` (these expressions are large; ``subs`` is slow)."""
+    expr = sp.sympify(expr)
+    try:
+        sub = {s: sp.Float(sample[_ALIASES.get(str(s), str(s))]) for s in expr.free_symbols}
+        z = complex(sp.sympify(expr.xreplace(sub)).evalf())
+    except (KeyError, TypeError, ValueError, OverflowError, ZeroDivisionError):
+        return _value(expr, sample)
+    return z if np.isfinite(z) else complex(np.nan, np.nan)
+
+
 def _close_at(got, want, sample, factor=1.0) -> bool:
-    a, b = _value(got, sample), _value(want, sample) * factor
+    a, b = _num(got, sample), _num(want, sample) * factor
     return bool(np.isfinite(a) and np.isfinite(b) and abs(a - b) <= 1e-9 * max(1.0, abs(b)))
 
 
@@ -157,7 +170,7 @@ def _terms(expr, samples) -> dict:
     (an unsimplified ``sin^2 + cos^2 - 1`` is no term)."""
     return {
         k: v for k, v in derivation.rate_terms(expr).items()
-        if not all(abs(_value(sp.sympify(v), s)) <= 1e-12 for s in samples)
+        if not all(abs(_num(v, s)) <= 1e-12 for s in samples)
     }
 
 
@@ -268,7 +281,7 @@ def lagrange_equation(equation, coordinate: str = "theta2") -> CheckResult:
                                                  {k: v for k, v in ref.items() if k != lead},
                                                  samples, what, f"{coordinate} equation")))
     # the same equation times a constant (its sign, or divided by m2 l2): compare with that
-    factors = [_value(mine[lead], s) / _value(ref[lead], s) for s in samples]
+    factors = [_num(mine[lead], s) / _num(ref[lead], s) for s in samples]
     consistent = all(np.isfinite(f) and f != 0 for f in factors)
     if consistent and all(
         _close_at(mine.get(m, sp.S.Zero), ref.get(m, sp.S.Zero), s, f)
@@ -290,10 +303,10 @@ def _multiple(expr, truth, samples) -> bool:
         for shift in (0.0, 0.37, 1.1):
             moved = {k: (v + shift if k in (*_ANGLES, *_DOTS, *_DDOTS, "tau") else v)
                      for k, v in s.items()}
-            want = _value(truth, moved)
+            want = _num(truth, moved)
             if not np.isfinite(want) or abs(want) < 1e-12:
                 return False
-            ratios.append(_value(expr, moved) / want)
+            ratios.append(_num(expr, moved) / want)
         if not all(np.isfinite(r) and abs(r) > 1e-12 for r in ratios) or not all(
                 abs(r - ratios[0]) <= 1e-9 * abs(ratios[0]) for r in ratios):
             return False
@@ -341,7 +354,7 @@ def lagrange_groups(equation, coordinate: str = "theta2") -> dict[str, bool]:
     lead = sp.Symbol(_DDOTS[index], real=True)
     factors = [1.0] * len(samples)
     if lead in mine:
-        factors = [_value(mine[lead], s) / _value(ref[lead], s) for s in samples]
+        factors = [_num(mine[lead], s) / _num(ref[lead], s) for s in samples]
         if not all(np.isfinite(f) and f != 0 for f in factors):
             factors = [1.0] * len(samples)
     right = dict.fromkeys(LAGRANGE_GROUPS, True)
