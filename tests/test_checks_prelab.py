@@ -170,8 +170,9 @@ def test_a_term_is_named_by_its_rates_and_angles_never_its_parameters():
     _, v2, T, _, _ = student_derivation()
     t, th1 = student_symbols()[:2]
     no_arm_rate = T.subs(th1.diff(t), 0)
-    msg = fails(checks.kinetic_energy, v2, sp.expand(T) - sp.expand(T).coeff(th1.diff(t), 2)
-                * th1.diff(t) ** 2, match=r"^1 term is wrong: the term in theta1_dot\*\*2 is missing$")
+    without = sp.expand(T) - sp.expand(T).coeff(th1.diff(t), 2) * th1.diff(t) ** 2
+    msg = fails(checks.kinetic_energy, v2, without,
+                match=r"^1 term is wrong: the term in theta1_dot\*\*2 is missing$")
     assert "l1" not in msg and "sin(" not in msg
     fails(checks.kinetic_energy, v2, no_arm_rate.subs(student_symbols()[2].diff(t), 0) + 1,
           match="contains no rates")

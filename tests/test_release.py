@@ -330,7 +330,8 @@ def test_a_visible_cell_binding_an_answer_before_its_check_is_a_leak(form, befor
     assert len(problems) == 1, problems
     assert all(word in problems[0] for word in ("leaky.ipynb", f"'{cell}'", "'answer'", "'ex1'"))
     # find_leaks reports it too, whatever the student version holds
-    assert problems[0] in release.find_leaks(nb, release.student_version(nb), source_name="leaky.ipynb")
+    student = release.student_version(nb)
+    assert problems[0] in release.find_leaks(nb, student, source_name="leaky.ipynb")
 
 
 @pytest.mark.parametrize("form", CLEAN_FORMS, ids=list(CLEAN_FORMS))
