@@ -10,6 +10,9 @@ Each check takes the student's answer and returns a :class:`CheckResult`:
   is wrong without giving the answer away: which entry, the value it should have at random
   test values of the parameters, a sign slip, dropped damping, a rounded coefficient, the
   wrong equilibrium. In a notebook only the message is shown, not a traceback;
+- :func:`verdict` gives the same outcome as one line of text that never raises (``[ok]``,
+  ``[todo]`` or ``[wrong] <message>``, wrapped to 72 characters), for a graded check cell whose
+  hidden tests give partial credit and so must run after a wrong answer;
 - an input of the wrong kind (text, a dict, NaN, complex numbers, the wrong shape or length,
   for the answer or for the notebook's data passed in) is also an :class:`AnswerError` whose
   message names the argument and says what would be right: never a raw exception. A text
