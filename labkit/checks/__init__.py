@@ -10,6 +10,9 @@ Each check takes the student's answer and returns a :class:`CheckResult`:
   is wrong without giving the answer away: which entry, the value it should have at random
   test values of the parameters, a sign slip, dropped damping, a rounded coefficient, the
   wrong equilibrium. In a notebook only the message is shown, not a traceback;
+- :func:`verdict` gives the same outcome as one line of text that never raises (``[ok]``,
+  ``[todo]`` or ``[wrong] <message>``, wrapped to 72 characters), for a graded check cell whose
+  hidden tests give partial credit and so must run after a wrong answer;
 - an input of the wrong kind (text, a dict, NaN, complex numbers, the wrong shape or length,
   for the answer or for the notebook's data passed in) is also an :class:`AnswerError` whose
   message names the argument and says what would be right: never a raw exception. A text
@@ -26,17 +29,28 @@ shared validators of :mod:`labkit.validate`. Every check is importable from here
 (``from labkit import checks; checks.matched_gain(...)``).
 """
 
-from ._core import AnswerError, CheckResult, answered
+from ._core import AnswerError, CheckResult, answered, verdict
 from .design import matched_gain, observer_poles, voltage_limited_poles
 from .identification import closed_form_identification, friction_model, least_sensitive_m1
-from .prelab import arm_identification, down_linearization, pendulum_damping
+from .prelab import (
+    arm_identification,
+    arm_oscillator_relations,
+    down_linearization,
+    kinetic_energy,
+    lagrange_equation,
+    pendulum_damping,
+)
 from .verification import largest_discrepancy, linear_validity_limit, prediction_linearization
 
 __all__ = [
     "AnswerError",
     "CheckResult",
     "answered",
+    "verdict",
     # notebook 00 (prelab)
+    "kinetic_energy",
+    "lagrange_equation",
+    "arm_oscillator_relations",
     "down_linearization",
     "arm_identification",
     "pendulum_damping",
