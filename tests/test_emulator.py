@@ -25,6 +25,7 @@ from labkit.rig import protocol as P
 from labkit.rig.emulator import DEFAULT_LIMITS, Emulator, Firmware
 
 RATE = 1000
+V = P.PROTOCOL_VERSION
 STEP = 2 * math.pi / 2048
 REST = (0.0, 0.0, 0.0, 0.0)
 
@@ -86,7 +87,8 @@ def dev():
 def test_hello_reply_describes_the_device_and_any_version_is_answered():
     d = Device(counts_per_rev=1000, max_voltage=12.0, velocity_cutoff=40.0, device_id=77)
     (reply,) = d.send(P.Hello(9, protocol_version=7))  # a future host still gets an answer
-    assert reply == P.HelloReply(9, 1, 77, RATE, 1000, 1000, 12.0, 40.0, protocol_version=1)
+    assert reply == P.HelloReply(9, 1, 77, RATE, 1000, 1000, 12.0, 40.0,
+                                 protocol_version=P.PROTOCOL_VERSION)
 
 
 def test_every_command_is_answered_with_its_seq_and_type(dev):
@@ -106,35 +108,35 @@ def _raw_frame(version, type_code, payload):
 
 
 def test_naks_follow_the_protocol_table(dev):
-    (r,) = dev.send(_raw_frame(1, 0x55, b"\x07\x00"))
+    (r,) = dev.send(_raw_frame(V, 0x55, b"\x07\x00"))
     assert nak(r, P.NakReason.UNKNOWN_TYPE, 0x55) and r.seq == 7 and r.command == 0x55
-    (r,) = dev.send(_raw_frame(1, P.MsgType.SAMPLE, bytes(28)))  # not a command
+    (r,) = dev.send(_raw_frame(V, P.MsgType.SAMPLE, bytes(28)))  # not a command
     assert nak(r, P.NakReason.UNKNOWN_TYPE, P.MsgType.SAMPLE)
-    (r,) = dev.send(_raw_frame(1, P.MsgType.SET_VOLTAGE, b"\x08\x00\x01"))
+    (r,) = dev.send(_raw_frame(V, P.MsgType.SET_VOLTAGE, b"\x08\x00\x01"))
     assert nak(r, P.NakReason.BAD_LENGTH, 3) and r.seq == 8
-    (r,) = dev.send(_raw_frame(1, P.MsgType.SET_CONTROLLER, b"\x09\x00\x02"))
+    (r,) = dev.send(_raw_frame(V, P.MsgType.SET_CONTROLLER, b"\x09\x00\x02"))
     assert nak(r, P.NakReason.BAD_VALUE, 1)  # field 1: enabled
-    (r,) = dev.send(_raw_frame(2, P.MsgType.PING, b"\x0a\x00"))
-    assert nak(r, P.NakReason.VERSION, 1)
+    (r,) = dev.send(_raw_frame(V - 1, P.MsgType.PING, b"\x0a\x00"))  # a version-1 host
+    assert nak(r, P.NakReason.VERSION, V)
     good = P.encode(P.Ping(11))
     assert dev.send(good[:3] + bytes([good[3] ^ 0x10]) + good[4:]) == []  # bad CRC: silence
     # values labkit's encoder refuses, as a foreign host could send them
     gains = struct.pack("<HffffB", 12, math.inf, 0, 0, 0, 0)
-    (r,) = dev.send(_raw_frame(1, P.MsgType.SET_GAINS, gains))
+    (r,) = dev.send(_raw_frame(V, P.MsgType.SET_GAINS, gains))
     assert nak(r, P.NakReason.BAD_VALUE, 1)
     gains = struct.pack("<HffffB", 13, 0, 0, 0, math.nan, 0)
-    (r,) = dev.send(_raw_frame(1, P.MsgType.SET_GAINS, gains))
+    (r,) = dev.send(_raw_frame(V, P.MsgType.SET_GAINS, gains))
     assert nak(r, P.NakReason.BAD_VALUE, 4)
     assert nak(dev.command(P.SetLimits, 11.0, 2, 20, 30, 0.2), P.NakReason.BAD_VALUE, 1)
     limits = struct.pack("<HHfffH", 14, 5000, 2.0, math.inf, 30.0, 200)
-    (r,) = dev.send(_raw_frame(1, P.MsgType.SET_LIMITS, limits))
+    (r,) = dev.send(_raw_frame(V, P.MsgType.SET_LIMITS, limits))
     assert nak(r, P.NakReason.BAD_VALUE, 3)
     limits = struct.pack("<HHfffH", 15, 5000, -1.0, 20.0, 30.0, 200)
-    (r,) = dev.send(_raw_frame(1, P.MsgType.SET_LIMITS, limits))
+    (r,) = dev.send(_raw_frame(V, P.MsgType.SET_LIMITS, limits))
     assert nak(r, P.NakReason.BAD_VALUE, 2)
     assert nak(dev.command(P.SetLimits, 5.0, 2, 20, 30, 0.005), P.NakReason.BAD_VALUE, 5)
     assert dev.fw.clamp == 5.0  # SET_LIMITS: all or nothing
-    (r,) = dev.send(_raw_frame(1, P.MsgType.START_STREAM, struct.pack("<HH", 16, 0)))
+    (r,) = dev.send(_raw_frame(V, P.MsgType.START_STREAM, struct.pack("<HH", 16, 0)))
     assert nak(r, P.NakReason.BAD_VALUE, 1) and not dev.fw.streaming
     assert acked(dev.command(P.SetController, True), P.SetController)
     assert nak(dev.command(P.ZeroEncoders), P.NakReason.BAD_STATE, 0)

@@ -24,14 +24,16 @@ The hand (emulator input)
 On the real rig a student moves the arm by hand. The emulator reads one command per line
 on its standard input (type them in its terminal, or write them from a test):
 
-``hold THETA1 [THETA2]``
+``hold THETA1 [THETA2 [THETA3]]``
     The hand holds the arm at ``THETA1`` and the pendulum at ``THETA2`` (rad; theta2 from
-    hanging, default 0), still. It lets go at the next START_STREAM (the start of the next
+    hanging, default 0; ``THETA3``, the second link relative to the first, with ``--links
+    2``), still. It lets go at the next START_STREAM (the start of the next
     capture), like a student releasing the arm when the recording starts.
 ``release``
     Let go now.
-``kick W1 [W2]``
-    Flick the arm (and the pendulum): add ``W1`` (``W2``) rad/s to their velocities now.
+``kick W1 [W2 [W3]]``
+    Flick the arm (and the pendulum's links): add ``W1`` (``W2``, ``W3``) rad/s to their
+    velocities now.
 ``estop on|off``
     Press or release the emergency stop (fault ESTOP).
 ``status``
@@ -42,12 +44,26 @@ on its standard input (type them in its terminal, or write them from a test):
 Options mirror the simulated rig's (:data:`labkit.rig.sim.SIM_OPTIONS`: ``--student``,
 ``--seed``, ``--rate``, ``--counts-per-rev``, ``--noise``, ``--velocity-filter``,
 ``--delay``, ``--u-max`` (the rig's ``max_voltage``), ``--pendulum``, ``--m0``, ``--r0``,
-``--arm-held``), plus ``--start THETA1[,THETA2]`` (held there until the first capture) and
+``--arm-held``, ``--links``), plus ``--start THETA1[,THETA2[,THETA3]]`` (held there until
+the first capture) and
 fault injection on the wire: ``--corrupt-rate P`` flips one bit in a fraction ``P`` of the
 frames, ``--drop-rate P`` drops one byte from a fraction ``P`` of the frames (both
 directions; a dropped delimiter merges two frames, so both are lost), seeded by
 ``--fault-seed``. ``--disable-safety`` turns the device's clamp and trips off (a broken
 firmware, to test that the host's own checks catch it); the watchdog stays on.
+``--protocol-version 1`` makes it a firmware of protocol version 1 for tests of the host's
+version check (it answers HELLO and refuses everything else).
+
+The double pendulum (``--links 2``)
+-----------------------------------
+``python -m labkit.rig.emulator --links 2 --student jdoe`` is the double rig of
+``open_rig("sim://?links=2&student=jdoe")`` on a pseudo-terminal: the same hidden truth and
+true plant (:mod:`labkit.systems.double_rig`), the firmware's loop over three angles, the
+six-state law of SET_DOUBLE_GAINS on the device, DOUBLE_SAMPLE frames, and the same clamp,
+trips (the pendulum speed limit on both links) and watchdog. It says ``links = 2`` in
+CAPABILITIES, and ``open_rig("serial://<its path>")`` captures double recordings. The
+single rig's set-up options (``--pendulum``, ``--m0``, ``--r0``, ``--arm-held``) are refused
+with it.
 """
 
 from __future__ import annotations
@@ -133,6 +149,16 @@ class Firmware:
         checks); the watchdog stays on.
     log : callable, optional
         ``log(text)`` for events (session start, watchdog, trips, resets).
+    links : {1, 2}
+        Links of the pendulum: 1, the handout's rig (SET_GAINS, SAMPLE), or 2, the double
+        pendulum of handout section 4 (SET_DOUBLE_GAINS, DOUBLE_SAMPLE; a third encoder,
+        ``theta3`` the second link relative to the first, with the same counts per
+        revolution; the pendulum speed trip watches both links' rates). Said in
+        CAPABILITIES.
+    protocol_version : int
+        The version this firmware speaks (default :data:`labkit.rig.protocol.
+        PROTOCOL_VERSION`). An older one is a firmware of that version for tests of the
+        host's version check: it answers HELLO with it and NAKs every other frame (VERSION).
     """
 
     def __init__(self, *, rate: int, counts_per_rev: int = spec.COUNTS_PER_REV,
@@ -140,7 +166,15 @@ class Firmware:
                  velocity_cutoff: float = spec.VELOCITY_CUTOFF, delay: int = spec.LOOP_DELAY,
                  noise: float = spec.ENCODER_NOISE,
                  seed: int | Sequence[int] = 0, pendulum: bool = True, device_id: int = 1,
-                 safety: bool = True, log: Callable[[str], None] | None = None) -> None:
+                 safety: bool = True, log: Callable[[str], None] | None = None,
+                 links: int = 1, protocol_version: int = P.PROTOCOL_VERSION) -> None:
+        if links not in (1, 2) or isinstance(links, bool):
+            raise ValueError(f"links must be 1 (the handout's rig) or 2 (the double pendulum), "
+                             f"got {links!r}")
+        if (isinstance(protocol_version, bool) or not isinstance(protocol_version, int)
+                or not 1 <= protocol_version <= P.PROTOCOL_VERSION):
+            raise ValueError(f"protocol_version must be a whole number from 1 to "
+                             f"{P.PROTOCOL_VERSION}, got {protocol_version!r}")
         if isinstance(rate, bool) or int(rate) != rate or not 1 <= rate <= 65535:
             raise ValueError(f"rate must be a whole number of Hz from 1 to 65535 (it is sent "
                              f"as HELLO_REPLY.loop_rate, u16), got {rate!r}")
@@ -156,9 +190,12 @@ class Firmware:
         self.pendulum = bool(pendulum)
         self.device_id = int(device_id)
         self.safety = bool(safety)
+        self.links = int(links)
+        self.protocol_version = protocol_version
+        self._n = self.links + 1  # angles: the arm and each link
         self._log = log if log is not None else (lambda text: None)
         self._rng = np.random.default_rng(seed)
-        self._noise_block = np.empty((0, 2))
+        self._noise_block = np.empty((0, self._n))
         self._noise_i = 0
         self._step = _TWO_PI / self.counts_per_rev
         # Tustin discretization of wc s / (s + wc): the simulated rig's loop, labkit.rig.sim
@@ -168,11 +205,11 @@ class Firmware:
         # state kept across sessions: latched faults, encoder zero, filters
         self.faults = 0
         self.estop = False
-        self._zero = [0, 0]
-        self._raw = [0, 0]
+        self._zero = [0] * self._n
+        self._raw = [0] * self._n
         self._settle = True  # next tick initializes the velocity filters (no spike)
         # the rig computer's loop state (labkit.rig.computer): angles, rates, delay line
-        self._loop = computer.settled((0.0, 0.0), 0.0, self.delay)
+        self._loop = computer.settled((0.0,) * self._n, 0.0, self.delay)
         self.applied = 0.0
         self.now_us = 0
         self.last_rx_us = 0
@@ -193,11 +230,20 @@ class Firmware:
         self._stream_tick = 0
         self.controller = False
         self.u_ff = 0.0
-        self.gains = (0.0, 0.0, 0.0, 0.0)
-        self.reference = "down"
+        self.gains = (0.0,) * (2 * self._n)
+        self.reference = "down" if self.links == 1 else "down-down"
+        self._refs = self._references(self.reference)
         self.clamp = min(P.DEFAULT_VOLTAGE_CLAMP, self.max_voltage)
         self.limits = dict(DEFAULT_LIMITS)
         self.watchdog_timeout = P.DEFAULT_WATCHDOG_TIMEOUT
+
+    def _references(self, reference: str) -> tuple[float | None, ...]:
+        """The per-angle references of the law (labkit.rig.computer.pd_law)."""
+        if self.links == 1:
+            return computer.references(reference)
+        from ..systems import double_rig  # the double rig's law, one definition
+
+        return double_rig.references(reference)
 
     def _output_enabled(self) -> bool:
         return self.controller or self.u_ff != 0.0
@@ -213,17 +259,22 @@ class Firmware:
         self._settle = True
 
     @property
-    def angles(self) -> tuple[float, float]:
-        """Last measured theta1, theta2 (rad, from the encoder zero)."""
-        return (self._step * (self._raw[0] - self._zero[0]),
-                self._step * (self._raw[1] - self._zero[1]))
+    def angles(self) -> tuple[float, ...]:
+        """Last measured theta1, theta2 (and theta3 with two links), rad, from the encoder
+        zero."""
+        return tuple(self._step * (raw - zero) for raw, zero in zip(self._raw, self._zero,
+                                                                     strict=True))
 
     def status(self) -> dict[str, Any]:
         """What the firmware knows now (for the emulator's ``status`` command)."""
-        th1, th2 = self.angles
+        angles = self.angles
+        measured = {}
+        for i, angle in enumerate(angles):
+            measured[f"theta{i + 1}"] = angle
+        for i, rate in enumerate(self._loop.rates):
+            measured[f"theta{i + 1}_dot"] = rate
         return {
-            "t_us": self.now_us, "theta1": th1, "theta2": th2,
-            "theta1_dot": self._loop.rates[0], "theta2_dot": self._loop.rates[1],
+            "t_us": self.now_us, "links": self.links, **measured,
             "voltage": self.applied, "controller": self.controller,
             "u_ff": self.u_ff, "gains": list(self.gains), "reference": self.reference,
             "clamp": self.clamp, **self.limits, "watchdog_timeout": self.watchdog_timeout,
@@ -292,9 +343,9 @@ class Firmware:
         if type_code == P.MsgType.HELLO and len(payload) == _PAYLOAD_SIZE[P.MsgType.HELLO]:
             self._fed()
             return self._hello(seq)  # any version: HELLO and HELLO_REPLY are frozen
-        if version != P.PROTOCOL_VERSION:
+        if version != self.protocol_version or version != P.PROTOCOL_VERSION:
             self.counters["rx_dropped"] += 1
-            return self._nak(seq, type_code, P.NakReason.VERSION, P.PROTOCOL_VERSION)
+            return self._nak(seq, type_code, P.NakReason.VERSION, self.protocol_version)
         self._fed()
         if type_code not in _HOST_COMMANDS:
             return self._nak(seq, type_code, P.NakReason.UNKNOWN_TYPE, type_code)
@@ -306,7 +357,8 @@ class Firmware:
         except P.MalformedFrameError:  # an enumerated byte out of range: name its field
             raw = struct.unpack("<" + "".join(f.code for f in cls.FIELDS), payload)
             index = next(i for i, (f, r) in enumerate(zip(cls.FIELDS, raw, strict=True))
-                         if f.kind in ("bool", "ref") and r > 1)
+                         if f.kind in ("bool", "ref", "ref2")
+                         and r > (3 if f.kind == "ref2" else 1))
             return self._nak(seq, type_code, P.NakReason.BAD_VALUE, index)
         self.counters["rx_frames"] += 1
         return self._command(msg)
@@ -330,7 +382,7 @@ class Firmware:
                   f"{_cause_text(self.faults)})")
         return P.HelloReply(seq, FIRMWARE_VERSION, self.device_id, self.rate,
                             self.counts_per_rev, self.counts_per_rev, self.max_voltage,
-                            self.velocity_cutoff)
+                            self.velocity_cutoff, protocol_version=self.protocol_version)
 
     def _command(self, msg: P.Message) -> P.Message:
         t = msg.TYPE
@@ -340,13 +392,24 @@ class Firmware:
             if isinstance(msg, P.StopStream):
                 self.streaming = False
             return ack
-        if isinstance(msg, P.SetGains):
-            gains = (msg.kp1, msg.kp2, msg.kd1, msg.kd2)
+        if isinstance(msg, P.GetCapabilities):
+            return P.Capabilities(msg.seq, self.links,
+                                  self.counts_per_rev if self.links == 2 else 0)
+        if isinstance(msg, P.SetGains | P.SetDoubleGains):
+            if (self.links == 2) != isinstance(msg, P.SetDoubleGains):
+                return self._nak(msg.seq, t, P.NakReason.LINKS, self.links)
+            if isinstance(msg, P.SetGains):
+                gains = (msg.kp1, msg.kp2, msg.kd1, msg.kd2)
+                reference = msg.theta2_reference
+            else:
+                gains = (msg.kp1, msg.kp2, msg.kp3, msg.kd1, msg.kd2, msg.kd3)
+                reference = msg.reference
             for i, g in enumerate(gains):
                 if not math.isfinite(g):
                     return self._nak(msg.seq, t, P.NakReason.BAD_VALUE, i + 1)
             self.gains = gains
-            self.reference = msg.theta2_reference
+            self.reference = reference
+            self._refs = self._references(reference)
             return ack
         if isinstance(msg, P.SetController):
             if msg.enabled and latched:
@@ -389,8 +452,9 @@ class Firmware:
         if isinstance(msg, P.ZeroEncoders):
             if self.controller:
                 return self._nak(msg.seq, t, P.NakReason.BAD_STATE, 0)
-            for i, flag in enumerate((msg.arm, msg.pendulum)):
-                if flag:
+            # the pendulum flag zeroes every link's encoder (the links hang at rest)
+            for i in range(self._n):
+                if msg.arm if i == 0 else msg.pendulum:
                     shift = self._raw[i] - self._zero[i]
                     self._zero[i] = self._raw[i]
                     angles = list(self._loop.angles)
@@ -409,14 +473,14 @@ class Firmware:
         return self._nak(msg.seq, t, P.NakReason.UNKNOWN_TYPE, int(t))  # pragma: no cover
 
     def _causes_present(self) -> int:
-        th1, _ = self.angles
+        th1 = self.angles[0]
         causes = 0
         if abs(th1) > self.limits["arm_angle_limit"]:
             causes |= P.Fault.ARM_ANGLE
-        v1, v2 = self._loop.rates
+        v1, *links = self._loop.rates
         if abs(v1) > self.limits["arm_speed_limit"]:
             causes |= P.Fault.ARM_SPEED
-        if abs(v2) > self.limits["pendulum_speed_limit"]:
+        if any(abs(v) > self.limits["pendulum_speed_limit"] for v in links):
             causes |= P.Fault.PENDULUM_SPEED
         if self.estop:
             causes |= P.Fault.ESTOP
@@ -425,7 +489,7 @@ class Firmware:
     # ------------------------------------------------------------------------- tick
     def _jitter(self) -> np.ndarray:
         if self._noise_i >= len(self._noise_block):
-            self._noise_block = self._rng.normal(0.0, self.noise, (1024, 2))
+            self._noise_block = self._rng.normal(0.0, self.noise, (1024, self._n))
             self._noise_i = 0
         row = self._noise_block[self._noise_i]
         self._noise_i += 1
@@ -439,7 +503,8 @@ class Firmware:
         ----------
         x : sequence of float
             True state ``[theta1, theta2, theta1_dot, theta2_dot]`` (rad, rad/s; theta2 = 0
-            hanging, handout eq. (3)).
+            hanging, handout eq. (3)); with two links ``[theta1, theta2, theta3, theta1_dot,
+            theta2_dot, theta3_dot]`` (:data:`labkit.systems.double.STATE_NAMES`).
         now_us : int
             Device time of this tick, us (wrapped to 32 bits in the sample).
         overrun : bool
@@ -456,17 +521,17 @@ class Firmware:
         # 1. encoders (jitter, quantization); 2. filtered velocities (labkit.rig.computer)
         noise = self._jitter()
         step = self._step
-        self._raw[0] = computer.encoder_counts(x[0], step, noise[0] * step)
-        self._raw[1] = (computer.encoder_counts(x[1], step, noise[1] * step) if self.pendulum
-                        else 0)
-        y1 = step * (self._raw[0] - self._zero[0])
-        y2 = step * (self._raw[1] - self._zero[1])
+        raw = self._raw
+        for i in range(self._n):
+            raw[i] = (computer.encoder_counts(x[i], step, noise[i] * step)
+                      if i == 0 or self.pendulum else 0)
+        y = self.angles
         if self._settle:
-            self._loop = computer.settled((y1, y2), 0.0, 0)._replace(
-                pending=self._loop.pending)
+            self._loop = computer.settled(y, 0.0, 0)._replace(pending=self._loop.pending)
             self._settle = False
-        self._loop = computer.filter_rates(self._coef, self._loop, (y1, y2))
-        v1, v2 = self._loop.rates
+        self._loop = computer.filter_rates(self._coef, self._loop, y)
+        y1 = y[0]
+        v1, v2 = self._loop.rates[:2]
         # 2. watchdog and trips
         if not self._wd_expired and now_us - self.last_rx_us > self.watchdog_timeout * 1e6:
             self._wd_expired = True
@@ -494,7 +559,7 @@ class Firmware:
         flags = 0
         if self.controller:
             u_req = computer.pd_law(self.gains, self._loop.angles, self._loop.rates,
-                                    computer.references(self.reference))
+                                    self._refs)
         else:
             u_req = self.u_ff
         clamp = self.clamp if self.safety else self.max_voltage
@@ -517,10 +582,10 @@ class Firmware:
         frame = None
         if self.streaming:
             if self._stream_tick % self.decimation == 0:
-                frame = P.encode(P.Sample(
-                    self.stream_seq, now_us & 0xFFFFFFFF, self._raw[0] - self._zero[0],
-                    self._raw[1] - self._zero[1], v1, v2, applied, P.Fault(self.faults | flags),
-                ))
+                counts = [r - z for r, z in zip(raw, self._zero, strict=True)]
+                cls = P.Sample if self.links == 1 else P.DoubleSample
+                frame = P.encode(cls(self.stream_seq, now_us & 0xFFFFFFFF, *counts,
+                                     *self._loop.rates, applied, P.Fault(self.faults | flags)))
                 self.stream_seq = (self.stream_seq + 1) & 0xFFFFFFFF
                 self.counters["samples"] += 1
             self._stream_tick += 1
@@ -544,7 +609,8 @@ class Emulator:
     options : dict
         Simulated-rig options (see :data:`labkit.rig.sim.SIM_OPTIONS`; ``rate`` in Hz).
     start : tuple of float, optional
-        Held at ``(theta1, theta2)`` (rad) until the first START_STREAM.
+        Held at ``(theta1, theta2)`` (with two links ``(theta1, theta2, theta3)``), rad,
+        until the first START_STREAM; missing angles are 0.
     corrupt_rate, drop_rate : float
         Fractions of frames (each direction) with one bit flipped / one byte dropped.
     fault_seed : int
@@ -553,6 +619,14 @@ class Emulator:
         False: no clamp and no trips in the firmware (the watchdog stays).
     out, err : file
         Where the device path and ``status`` lines go, and the log.
+    protocol_version : int
+        The protocol version of the firmware (an older one only for tests of the host's
+        version check, :class:`Firmware`).
+
+    With ``options["links"] = 2`` it is the double rig of ``open_rig("sim://?links=2")``:
+    the same student's hidden truth and true plant (:func:`labkit.systems.double_rig.
+    true_plant`), integrated by :func:`labkit.simulate.simulate_plant` with the firmware's
+    loop (:mod:`labkit.rig.computer` over three angles) as its controller.
     """
 
     #: Physics chunk, s: the plant is integrated by simulate_plant over this many seconds
@@ -563,28 +637,37 @@ class Emulator:
     #: Bytes waiting to be written beyond which SAMPLE frames are dropped (whole).
     TX_LIMIT = 8192
 
-    def __init__(self, options: dict[str, Any], *, start: tuple[float, float] | None = None,
+    def __init__(self, options: dict[str, Any], *, start: Sequence[float] | None = None,
                  corrupt_rate: float = 0.0, drop_rate: float = 0.0, fault_seed: int = 0,
-                 safety: bool = True, out: Any = None, err: Any = None) -> None:
+                 safety: bool = True, out: Any = None, err: Any = None,
+                 protocol_version: int = P.PROTOCOL_VERSION) -> None:
+        if "reference" in options:
+            raise ValueError("option reference is the host's choice (sent in SET_DOUBLE_GAINS), "
+                             "not the emulator's")
         self.opts = opts = parse_options(options)
-        if opts["links"] != 1:
-            raise ValueError(
-                "the firmware emulator is the single pendulum's rig (protocol v2, four gains); "
-                "the double rig (links=2) is open_rig('sim://?links=2')")
+        self.links = opts["links"]
         self.out = out if out is not None else sys.stdout
         self.err = err if err is not None else sys.stderr
         rate = opts["rate"]
-        truth = rig_truth(opts["student"])
+        if self.links == 2:
+            from ..systems import double_rig  # the simulated double rig's physics, one copy
+
+            truth = double_rig.rig_truth(opts["student"])
+            self.plant = double_rig.true_plant(truth)
+        else:
+            truth = rig_truth(opts["student"])
+            r0 = opts["r0"] if opts["r0"] is not None else truth.l1
+            self.plant = true_plant(truth, pendulum=opts["pendulum"], m0=opts["m0"], r0=r0,
+                                    arm_held=opts["arm_held"])
         self.truth = truth
-        r0 = opts["r0"] if opts["r0"] is not None else truth.l1
-        self.plant = true_plant(truth, pendulum=opts["pendulum"], m0=opts["m0"], r0=r0,
-                                arm_held=opts["arm_held"])
+        self._n = self.links + 1  # angles
         key = list(opts["student"].encode("utf-8")) if opts["student"] else []
         self.fw = Firmware(
             rate=rate, counts_per_rev=opts["counts_per_rev"], max_voltage=opts["u_max"],
             velocity_cutoff=opts["velocity_filter"], delay=opts["delay"],
             noise=opts["noise"], seed=[opts["seed"], *key], pendulum=opts["pendulum"],
-            device_id=8230, safety=safety, log=self.log,
+            device_id=8230, safety=safety, log=self.log, links=self.links,
+            protocol_version=protocol_version,
         )
         self.fw.on_stream_start = self._stream_started
         self.rate = int(rate)
@@ -597,10 +680,10 @@ class Emulator:
         self._frng = np.random.default_rng(fault_seed)
         self.wire = {"tx_frames": 0, "tx_corrupted": 0, "tx_dropped_bytes": 0,
                      "tx_dropped_full": 0, "rx_corrupted": 0, "rx_dropped_bytes": 0}
-        self.x = np.zeros(4)
+        self.x = np.zeros(2 * self._n)
         self.held: np.ndarray | None = None
         if start is not None:
-            self.held = np.array([start[0], start[1] if opts["pendulum"] else 0.0, 0.0, 0.0])
+            self.held = self._state(start)
         self._requests: queue.Queue[str] = queue.Queue()
         self._restart: Callable[[np.ndarray], None] | None = None
         self._k = 0
@@ -623,7 +706,7 @@ class Emulator:
         seconds), so that the device answers from the moment its path is printed."""
         from ..simulate import simulate_plant
 
-        simulate_plant(self.plant, np.zeros(4), 2.0 / self.rate, lambda t, x: 0.0,
+        simulate_plant(self.plant, np.zeros(2 * self._n), 2.0 / self.rate, lambda t, x: 0.0,
                        rate=self.rate, substeps=self.substeps)
 
     def open_pty(self) -> str:
@@ -645,6 +728,18 @@ class Emulator:
                     pass
         self.master = self.slave = -1
 
+    def _state(self, angles: Sequence[float]) -> np.ndarray:
+        """The rig held still at ``angles`` (theta1 first; missing ones 0; theta2 0 with the
+        pendulum removed)."""
+        if not 1 <= len(angles) <= self._n:
+            raise ValueError(f"{len(angles)} angles for a rig of {self._n} (theta1 to "
+                             f"theta{self._n}), rad")
+        x = np.zeros(2 * self._n)
+        x[:len(angles)] = angles
+        if not self.opts["pendulum"]:
+            x[1] = 0.0
+        return x
+
     def _stream_started(self) -> None:
         if self.held is not None:  # the hand lets go when the capture starts
             self._request_release()
@@ -655,7 +750,7 @@ class Emulator:
         def release(x: np.ndarray) -> None:
             self.held = None
             if held is not None:
-                self.x = np.array([held[0], held[1], 0.0, 0.0])
+                self.x = self._state(held[:self._n])
         self._restart = release
 
     def _inject(self, frame: bytes, direction: str) -> bytes:
@@ -721,28 +816,29 @@ class Emulator:
             self._reply({"error": f"{cmd}: arguments must be numbers (rad or rad/s), got "
                                   f"{' '.join(args)!r}"})
             return
-        if cmd == "hold" and 1 <= len(values) <= 2 and all(map(math.isfinite, values)):
-            th2 = values[1] if len(values) == 2 and self.opts["pendulum"] else 0.0
-            target = np.array([values[0], th2, 0.0, 0.0])
+        n = self._n
+        if cmd == "hold" and 1 <= len(values) <= n and all(map(math.isfinite, values)):
+            target = self._state(values)
 
             def hold(x: np.ndarray) -> None:
                 self.held = target
                 self.fw.settle()
             self._restart = hold
-            self._reply({"ok": "hold", "theta1": values[0], "theta2": th2})
+            self._reply({"ok": "hold", **{f"theta{i + 1}": float(target[i])
+                                          for i in range(n)}})
         elif cmd == "release" and not args:
             self._request_release()
             self._reply({"ok": "release"})
-        elif cmd == "kick" and 1 <= len(values) <= 2 and all(map(math.isfinite, values)):
-            w = values + [0.0] * (2 - len(values))
+        elif cmd == "kick" and 1 <= len(values) <= n and all(map(math.isfinite, values)):
+            w = values + [0.0] * (n - len(values))
+            if not self.opts["pendulum"]:
+                w[1] = 0.0
 
             def kick(x: np.ndarray) -> None:
                 self.x = x.copy()
-                self.x[2] += w[0]
-                if self.opts["pendulum"]:
-                    self.x[3] += w[1]
+                self.x[n:] += w
             self._restart = kick
-            self._reply({"ok": "kick", "theta1_dot": w[0], "theta2_dot": w[1]})
+            self._reply({"ok": "kick", **{f"theta{i + 1}_dot": w[i] for i in range(n)}})
         elif cmd == "estop" and args in (["on"], ["off"]):
             self.fw.estop = args[0] == "on"
             self._reply({"ok": "estop", "estop": self.fw.estop})
@@ -754,8 +850,10 @@ class Emulator:
             self._reply({"ok": "quit"})
             self.stopping = True
         else:
+            more = " [THETA3]" if n == 3 else ""
             self._reply({"error": f"unknown command {line.strip()!r}; commands: hold THETA1 "
-                                  "[THETA2], release, kick W1 [W2], estop on|off, status, quit"})
+                                  f"[THETA2{more}], release, kick W1 [W2{' [W3]' if more else ''}"
+                                  "], estop on|off, status, quit"})
 
     def _reply(self, obj: dict[str, Any]) -> None:
         print(json.dumps(obj), file=self.out, flush=True)
@@ -814,7 +912,7 @@ class Emulator:
         from ..simulate import simulate_plant
 
         self._t0 = time.monotonic()
-        names = ("theta1", "theta2", "theta1_dot", "theta2_dot")
+        names = self.plant.state_names
         while not self.stopping:
             if self._restart is not None:
                 change, self._restart = self._restart, None
@@ -833,20 +931,21 @@ class Emulator:
                 self._replay = True
 
 
-def _start_pair(text: str) -> tuple[float, float]:
+def _start_angles(text: str) -> tuple[float, ...]:
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
         values = []
-    if not 1 <= len(values) <= 2 or not all(map(math.isfinite, values)):
+    if not 1 <= len(values) <= 3 or not all(map(math.isfinite, values)):
         raise argparse.ArgumentTypeError(
-            f"--start must be THETA1 or THETA1,THETA2 in rad, got {text!r}")
-    return values[0], (values[1] if len(values) == 2 else 0.0)
+            f"--start must be THETA1 or THETA1,THETA2 (THETA1,THETA2,THETA3 with --links 2) "
+            f"in rad, got {text!r}")
+    return tuple(values)
 
 
-# simulated-rig options that are no emulator command-line options: the PD law's reference is
-# the host's choice (sent in SET_GAINS); the double rig (links, reference) is not emulated
-_NOT_CLI = ("theta2_reference", "links", "reference")
+# simulated-rig options that are no emulator command-line options: the law's reference is
+# the host's choice (sent in SET_GAINS or SET_DOUBLE_GAINS)
+_NOT_CLI = ("theta2_reference", "reference")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -854,8 +953,8 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m labkit.rig.emulator",
         description="Emulated rig firmware on a pseudo-terminal (labkit/rig/PROTOCOL.md). "
         "Prints the device path as its first line, then serves until stopped. Commands on "
-        "standard input: hold THETA1 [THETA2], release, kick W1 [W2], estop on|off, status, "
-        "quit.",
+        "standard input: hold THETA1 [THETA2 [THETA3]], release, kick W1 [W2 [W3]], estop "
+        "on|off, status, quit.",
     )
     for name, (_, default, text) in SIM_OPTIONS.items():
         if name in _NOT_CLI:
@@ -864,8 +963,8 @@ def _parser() -> argparse.ArgumentParser:
             default, text = 1000, "control loop rate, Hz (a whole number)"
         ap.add_argument("--" + name.replace("_", "-"), dest=name, default=None,
                         help=f"{text} (default {default})")
-    ap.add_argument("--start", type=_start_pair, default=None,
-                    help="THETA1[,THETA2]: held there (rad) until the first capture")
+    ap.add_argument("--start", type=_start_angles, default=None,
+                    help="THETA1[,THETA2[,THETA3]]: held there (rad) until the first capture")
     ap.add_argument("--corrupt-rate", type=float, default=0.0,
                     help="fraction of frames (both directions) with one bit flipped")
     ap.add_argument("--drop-rate", type=float, default=0.0,
@@ -873,6 +972,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--fault-seed", type=int, default=0, help="seed of the wire faults")
     ap.add_argument("--disable-safety", action="store_true",
                     help="no clamp and no trips (a broken firmware, to test the host's checks)")
+    ap.add_argument("--protocol-version", type=int, default=P.PROTOCOL_VERSION,
+                    help="protocol version of the firmware: an older one answers HELLO only "
+                    f"(tests of a host's version check; default {P.PROTOCOL_VERSION})")
     return ap
 
 
@@ -892,7 +994,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         emu = Emulator(options, start=args.start, corrupt_rate=args.corrupt_rate,
                        drop_rate=args.drop_rate, fault_seed=args.fault_seed,
-                       safety=not args.disable_safety)
+                       safety=not args.disable_safety, protocol_version=args.protocol_version)
         if emu.rate != emu.opts["rate"]:
             raise ValueError(f"option rate must be a whole number of Hz, got {args.rate!r}")
     except ValueError as exc:
@@ -902,7 +1004,9 @@ def main(argv: list[str] | None = None) -> int:
     path = emu.open_pty()
     print(path, flush=True)
     threading.Thread(target=emu._stdin_reader, args=(sys.stdin,), daemon=True).start()
-    emu.log(f"serving on {path} at {emu.rate} Hz ({emu.opts['student'] or 'nominal'} rig)")
+    kind = "double rig" if emu.links == 2 else "rig"
+    emu.log(f"serving on {path} at {emu.rate} Hz ({emu.opts['student'] or 'nominal'} {kind}, "
+            f"protocol version {emu.fw.protocol_version})")
     try:
         emu.run()
     except (KeyboardInterrupt, SystemExit):

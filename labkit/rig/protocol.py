@@ -68,6 +68,14 @@ __all__ = [
     "MalformedFrameError",
     "Message",
     "MsgType",
+    "DOUBLE_REFERENCES",
+    "DOUBLE_SAMPLE_DTYPE",
+    "Capabilities",
+    "DoubleSample",
+    "GetCapabilities",
+    "SetDoubleGains",
+    "REPLY_TYPES",
+    "version_mismatch",
     "Nak",
     "NakReason",
     "Ping",
@@ -94,8 +102,11 @@ __all__ = [
     "samples_to_array",
 ]
 
-#: Protocol version carried in byte 0 of every frame body.
-PROTOCOL_VERSION = 1
+#: Protocol version carried in byte 0 of every frame body. Version 2 added the double
+#: pendulum (PROTOCOL.md section 13): the six-gain SET_DOUBLE_GAINS, GET_CAPABILITIES and its
+#: reply CAPABILITIES (how many links the device has), DOUBLE_SAMPLE and NAK reason LINKS;
+#: every message of version 1 keeps its layout.
+PROTOCOL_VERSION = 2
 
 #: Voltage clamp a device applies after power-up and after every :class:`Hello`, in V (+-)
 #: (the rig's specification, :data:`labkit.rig.spec.SERIAL_VOLTAGE_CLAMP`).
@@ -302,10 +313,14 @@ class MsgType(enum.IntEnum):
     STOP_STREAM = 0x08
     ZERO_ENCODERS = 0x09
     RESET_FAULT = 0x0A
+    SET_DOUBLE_GAINS = 0x0B
+    GET_CAPABILITIES = 0x0C
     HELLO_REPLY = 0x81
     ACK = 0x82
     NAK = 0x83
     SAMPLE = 0x84
+    CAPABILITIES = 0x85
+    DOUBLE_SAMPLE = 0x86
 
 
 class NakReason(enum.IntEnum):
@@ -317,6 +332,7 @@ class NakReason(enum.IntEnum):
     FAULT_ACTIVE = 4  #: refused while a latched fault is set; detail = the fault flags
     BAD_STATE = 5  #: not allowed now (e.g. zeroing encoders with the controller on)
     VERSION = 6  #: frame version differs from the device's; detail = device version
+    LINKS = 7  #: the command is for a rig with another number of links; detail = the device's
 
 
 class Fault(enum.IntFlag):
@@ -358,7 +374,8 @@ class _Field:
         self.name = name
         self.lo_open = lo_open  # f32 only: lower bound exclusive (x > lo) or inclusive
         self.code = code
-        self.kind = kind  # "int", "fixed", "f32", "bool", "ref", "enum_type", "enum_reason"
+        # "int", "fixed", "f32", "bool", "ref", "ref2", "enum_type", "enum_reason", "faults"
+        self.kind = kind
         self.unit = unit
         self.scale = scale
         if kind in ("int", "fixed"):
@@ -429,6 +446,11 @@ def _to_wire(cls_name: str, f: _Field, value: Any) -> Any:
         if value not in _REFS:
             raise ProtocolError(f"{where} must be 'down' or 'up', got {value!r}")
         return _REFS[value]
+    if kind == "ref2":
+        if not isinstance(value, str) or value not in DOUBLE_REFERENCES:
+            raise ProtocolError(f"{where} must be one of {', '.join(DOUBLE_REFERENCES)} (the "
+                                f"double pendulum's equilibria), got {value!r}")
+        return DOUBLE_REFERENCES[value]
     if kind == "enum_type":
         # any type byte: a NAK UNKNOWN_TYPE echoes a type byte the device does not know
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (
@@ -453,6 +475,12 @@ def _to_wire(cls_name: str, f: _Field, value: Any) -> Any:
 _REFS = {"down": 0, "up": 1}
 _KNOWN_TYPES = frozenset(int(t) for t in MsgType)
 _REF_NAMES = {0: "down", 1: "up"}
+#: The double pendulum's equilibria (first word the first link, second word the second) as
+#: the reference byte of :class:`SetDoubleGains`: bit 0 set measures ``theta2`` from pi
+#: (else 0), bit 1 set measures ``theta3`` (the second link relative to the first) from pi;
+#: the same references as :func:`labkit.systems.double_rig.references` (a test checks it).
+DOUBLE_REFERENCES: dict[str, int] = {"down-down": 0, "up-up": 1, "down-up": 2, "up-down": 3}
+_DOUBLE_REF_NAMES = {v: k for k, v in DOUBLE_REFERENCES.items()}
 
 
 def _from_wire(f: _Field, raw: Any) -> Any:
@@ -469,6 +497,10 @@ def _from_wire(f: _Field, raw: Any) -> Any:
         if raw not in _REF_NAMES:
             raise MalformedFrameError(f"field {f.name}: reference byte {raw} is not 0 or 1")
         return _REF_NAMES[raw]
+    if kind == "ref2":
+        if raw not in _DOUBLE_REF_NAMES:
+            raise MalformedFrameError(f"field {f.name}: reference byte {raw} is not 0 to 3")
+        return _DOUBLE_REF_NAMES[raw]
     if kind == "enum_type":  # a type byte this module does not know stays an int
         return MsgType(raw) if raw in _KNOWN_TYPES else raw
     if kind == "enum_reason":
@@ -855,6 +887,133 @@ class Sample(Message):
     faults: Fault = Fault(0)
 
 
+# version 2: the double pendulum (PROTOCOL.md section 13)
+
+
+@_message(
+    MsgType.SET_DOUBLE_GAINS,
+    _seq16(),
+    _Field("kp1", "f", "f32", "V/rad"),
+    _Field("kp2", "f", "f32", "V/rad"),
+    _Field("kp3", "f", "f32", "V/rad"),
+    _Field("kd1", "f", "f32", "V s/rad"),
+    _Field("kd2", "f", "f32", "V s/rad"),
+    _Field("kd3", "f", "f32", "V s/rad"),
+    _Field("reference", "B", "ref2"),
+)
+class SetDoubleGains(Message):
+    """Host -> device: gains of a two-link rig's six-state law (handout eq. (17) extended).
+
+    ``u = -(kp1 theta1 + kp2 phi2 + kp3 phi3 + kd1 theta1_dot + kd2 theta2_dot + kd3
+    theta3_dot)`` in V, with ``phi2, phi3`` the angles ``theta2`` and ``theta3`` (the second
+    link relative to the first) from the equilibrium ``reference``, wrapped to (-pi, pi]
+    (:func:`labkit.systems.double_rig.state_feedback_law`). A single-link device refuses it
+    (NAK ``LINKS``).
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16).
+    kp1, kp2, kp3 : float
+        Gains on theta1, phi2, phi3 in V/rad (f32).
+    kd1, kd2, kd3 : float
+        Gains on the filtered rates in V s/rad (f32).
+    reference : str
+        The equilibrium, one of :data:`DOUBLE_REFERENCES` (u8 0-3).
+    """
+
+    seq: int
+    kp1: float
+    kp2: float
+    kp3: float
+    kd1: float
+    kd2: float
+    kd3: float
+    reference: str = "up-up"
+
+
+@_message(MsgType.GET_CAPABILITIES, _seq16())
+class GetCapabilities(Message):
+    """Host -> device: what is this rig? The device answers :class:`Capabilities`.
+
+    Attributes
+    ----------
+    seq : int
+        Command id (u16), echoed in the reply.
+    """
+
+    seq: int
+
+
+@_message(
+    MsgType.CAPABILITIES,
+    _seq16(),
+    _Field("links", "B", "int", lo=1, hi=2),
+    _Field("link2_counts_per_rev", "I", "int", "counts"),
+)
+class Capabilities(Message):
+    """Device -> host: answer to :class:`GetCapabilities` (HELLO_REPLY keeps its layout).
+
+    Attributes
+    ----------
+    seq : int
+        The ``seq`` of the :class:`GetCapabilities` answered (u16).
+    links : int
+        Links of the pendulum: 1 (the handout's rig: SET_GAINS, SAMPLE) or 2 (the double
+        pendulum: SET_DOUBLE_GAINS, DOUBLE_SAMPLE) (u8).
+    link2_counts_per_rev : int
+        Counts per revolution of the second link's encoder (u32; 0 on a single-link rig).
+    """
+
+    seq: int
+    links: int
+    link2_counts_per_rev: int
+
+
+@_message(
+    MsgType.DOUBLE_SAMPLE,
+    _Field("seq", "I", "int"),
+    _Field("t_us", "I", "int", "us"),
+    _Field("arm_counts", "i", "int", "counts"),
+    _Field("pendulum_counts", "i", "int", "counts"),
+    _Field("link2_counts", "i", "int", "counts"),
+    _Field("arm_velocity", "f", "f32", "rad/s"),
+    _Field("pendulum_velocity", "f", "f32", "rad/s"),
+    _Field("link2_velocity", "f", "f32", "rad/s"),
+    _Field("voltage", "h", "fixed", "V", scale=1000),
+    _Field("faults", "H", "faults"),
+)
+class DoubleSample(Message):
+    """Device -> host: one control-loop sample of a two-link rig (a :class:`Sample` with the
+    second link's encoder and velocity; ``theta3`` is the second link relative to the first).
+
+    Attributes
+    ----------
+    seq, t_us : int
+        As in :class:`Sample`.
+    arm_counts, pendulum_counts, link2_counts : int
+        Encoder positions of the arm (theta1), the first link (theta2) and the second link
+        (theta3) in counts since the last zeroing (i32).
+    arm_velocity, pendulum_velocity, link2_velocity : float
+        Filtered velocity estimates in rad/s (f32).
+    voltage : float
+        Voltage applied in this loop, V (i16 mV).
+    faults : Fault
+        Fault and status flags (u16).
+    """
+
+    seq: int
+    t_us: int
+    arm_counts: int
+    pendulum_counts: int
+    link2_counts: int
+    arm_velocity: float
+    pendulum_velocity: float
+    link2_velocity: float
+    voltage: float
+    faults: Fault = Fault(0)
+
+
 #: Message class of every type byte.
 MESSAGE_TYPES: dict[MsgType, type[Message]] = {MsgType(k): v for k, v in _REGISTRY.items()}
 
@@ -863,38 +1022,59 @@ MAX_BODY_LEN = max(cls._STRUCT.size for cls in _REGISTRY.values()) + 2
 #: Longest valid wire frame without its 0x00 delimiter (COBS adds 1 byte), in bytes.
 MAX_WIRE_LEN = MAX_BODY_LEN + 1
 
-_SAMPLE_STRUCT = Sample._STRUCT
-_SAMPLE_HEAD = bytes([PROTOCOL_VERSION, MsgType.SAMPLE])
-_SAMPLE_BODY_LEN = _SAMPLE_STRUCT.size + 2
+#: The request types whose reply is a message of its own (not ACK or NAK).
+REPLY_TYPES: dict[MsgType, MsgType] = {MsgType.HELLO: MsgType.HELLO_REPLY,
+                                       MsgType.GET_CAPABILITIES: MsgType.CAPABILITIES}
+
+
+def _sample_dtypes(cls: type[Message]) -> tuple[np.dtype, np.dtype]:
+    """The array dtype (voltage in V as float64) and the packed wire dtype of a sample type."""
+    numpy_code = {"I": "<u4", "i": "<i4", "f": "<f4", "h": "<i2", "H": "<u2"}
+    wire = np.dtype([(f.name + ("_mv" if f.kind == "fixed" else ""), numpy_code[f.code])
+                     for f in cls.FIELDS])
+    out = np.dtype([(f.name, "<f8" if f.kind == "fixed" else numpy_code[f.code])
+                    for f in cls.FIELDS])
+    assert wire.itemsize == cls._PAYLOAD_SIZE
+    return out, wire
+
 
 #: NumPy dtype of the sample array of :meth:`FrameDecoder.feed_arrays` (SI units as in
 #: :class:`Sample`; ``voltage`` already in V).
-SAMPLE_DTYPE = np.dtype(
-    [
-        ("seq", "<u4"),
-        ("t_us", "<u4"),
-        ("arm_counts", "<i4"),
-        ("pendulum_counts", "<i4"),
-        ("arm_velocity", "<f4"),
-        ("pendulum_velocity", "<f4"),
-        ("voltage", "<f8"),
-        ("faults", "<u2"),
-    ]
-)
-# the packed wire layout of a sample body after the 2 header bytes (CRC follows)
-_SAMPLE_WIRE_DTYPE = np.dtype(
-    [
-        ("seq", "<u4"),
-        ("t_us", "<u4"),
-        ("arm_counts", "<i4"),
-        ("pendulum_counts", "<i4"),
-        ("arm_velocity", "<f4"),
-        ("pendulum_velocity", "<f4"),
-        ("voltage_mv", "<i2"),
-        ("faults", "<u2"),
-    ]
-)
-assert _SAMPLE_WIRE_DTYPE.itemsize == _SAMPLE_STRUCT.size - 2
+SAMPLE_DTYPE, _SAMPLE_WIRE_DTYPE = _sample_dtypes(Sample)
+#: The same for a two-link rig's :class:`DoubleSample` (``FrameDecoder(samples=DoubleSample)``).
+DOUBLE_SAMPLE_DTYPE, _DOUBLE_SAMPLE_WIRE_DTYPE = _sample_dtypes(DoubleSample)
+_SAMPLE_TYPES = {Sample: (SAMPLE_DTYPE, _SAMPLE_WIRE_DTYPE),
+                 DoubleSample: (DOUBLE_SAMPLE_DTYPE, _DOUBLE_SAMPLE_WIRE_DTYPE)}
+
+
+def version_mismatch(device_version: int, where: str) -> str | None:
+    """The one-line error of a device whose protocol version is not this host's, or None.
+
+    Parameters
+    ----------
+    device_version : int
+        The ``version`` byte of the device's HELLO_REPLY.
+    where : str
+        The rig, e.g. ``"the rig on /dev/ttyACM0"``.
+
+    Returns
+    -------
+    str or None
+        Names both versions and what to update: the firmware when it is older than this
+        host, labkit when the device is newer.
+    """
+    if device_version == PROTOCOL_VERSION:
+        return None
+    if device_version < PROTOCOL_VERSION:
+        todo = (f"update the rig's firmware to protocol version {PROTOCOL_VERSION} "
+                "(labkit/rig/PROTOCOL.md; the emulator: python -m labkit.rig.emulator of this "
+                f"labkit), or use a labkit release that speaks version {device_version}")
+    else:
+        todo = (f"update labkit to a release that speaks protocol version {device_version} "
+                "(pip install --upgrade labkit), or load firmware of protocol version "
+                f"{PROTOCOL_VERSION} onto the rig")
+    return (f"{where} speaks protocol version {device_version}; this labkit speaks version "
+            f"{PROTOCOL_VERSION}: {todo}")
 
 
 # --------------------------------------------------------------------------------------
@@ -1002,6 +1182,10 @@ def decode_body(body: bytes) -> Message:
     if cls is Sample:  # hot path: 1 kHz
         v = values
         return Sample(v[2], v[3], v[4], v[5], v[6], v[7], v[8] / 1000, Fault(v[9]))
+    if cls is DoubleSample:
+        v = values
+        return DoubleSample(v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10] / 1000,
+                            Fault(v[11]))
     kwargs = {f.name: _from_wire(f, raw) for f, raw in zip(cls.FIELDS, values[2:], strict=True)}
     if cls.FROZEN_LAYOUT:
         kwargs["protocol_version"] = version
@@ -1048,6 +1232,10 @@ class FrameDecoder:
     max_frame : int, optional
         Longest accepted frame (COBS bytes, without delimiter); default
         :data:`MAX_WIRE_LEN`, the longest valid frame.
+    samples : {Sample, DoubleSample}, optional
+        The sample type :meth:`feed_arrays` batches (a single-link rig's :class:`Sample`,
+        default, or a two-link rig's :class:`DoubleSample`); the attribute ``samples`` may
+        be changed later (a host learns the links from CAPABILITIES).
 
     Attributes
     ----------
@@ -1063,10 +1251,12 @@ class FrameDecoder:
         Pieces longer than ``max_frame`` dropped.
     """
 
-    def __init__(self, max_frame: int = MAX_WIRE_LEN) -> None:
+    def __init__(self, max_frame: int = MAX_WIRE_LEN, *,
+                 samples: type[Message] | None = None) -> None:
         if isinstance(max_frame, bool) or not isinstance(max_frame, int) or max_frame < 1:
             raise ValueError(f"FrameDecoder: max_frame must be an integer >= 1, got {max_frame!r}")
         self.max_frame = max_frame
+        self.samples = Sample if samples is None else samples
         self.frames = 0
         self.bad_crc = 0
         self.malformed = 0
@@ -1155,13 +1345,28 @@ class FrameDecoder:
                     out.append(msg)
         return out
 
+    @property
+    def samples(self) -> type[Message]:
+        """The sample type :meth:`feed_arrays` batches (:class:`Sample` or
+        :class:`DoubleSample`)."""
+        return self._samples
+
+    @samples.setter
+    def samples(self, cls: type[Message]) -> None:
+        if cls not in _SAMPLE_TYPES:
+            raise ValueError(f"FrameDecoder: samples must be Sample or DoubleSample, got "
+                             f"{cls!r}")
+        self._samples = cls
+        self._sample_head = bytes([PROTOCOL_VERSION, cls.TYPE])
+        self._sample_body_len = cls._STRUCT.size + 2
+
     def feed_arrays(self, data: bytes) -> tuple[np.ndarray, list[Message]]:
         """Like :meth:`feed`, with the sample frames returned as one array (batched path).
 
-        Sample frames are recognised by their fixed encoded length, COBS-decoded and
-        CRC-checked row by row in C-speed primitives and converted with one
-        :func:`numpy.frombuffer`; every other frame goes through :meth:`feed`'s path.
-        Counters are updated exactly as by :meth:`feed`.
+        Sample frames (of the type :attr:`samples`) are recognised by their fixed encoded
+        length, COBS-decoded and CRC-checked row by row in C-speed primitives and converted
+        with one :func:`numpy.frombuffer`; every other frame goes through :meth:`feed`'s
+        path. Counters are updated exactly as by :meth:`feed`.
 
         Parameters
         ----------
@@ -1171,15 +1376,18 @@ class FrameDecoder:
         Returns
         -------
         samples : numpy.ndarray
-            Structured array of dtype :data:`SAMPLE_DTYPE`, in arrival order.
+            Structured array of dtype :data:`SAMPLE_DTYPE` (or :data:`DOUBLE_SAMPLE_DTYPE`
+            for ``samples=DoubleSample``), in arrival order.
         others : list of Message
             All other messages, in arrival order (their order relative to the samples is
             not kept; use ``Sample.seq``/``t_us`` to line them up).
         """
         bodies = []
         others = []
-        enc_len = _SAMPLE_BODY_LEN + 1
-        head = _SAMPLE_HEAD
+        cls = self._samples
+        body_len = self._sample_body_len
+        enc_len = body_len + 1
+        head = self._sample_head
         for piece in self._pieces(data):
             if not piece:
                 continue
@@ -1189,7 +1397,7 @@ class FrameDecoder:
                 except MalformedFrameError:
                     self.malformed += 1
                     continue
-                if len(body) == _SAMPLE_BODY_LEN and body[:2] == head:
+                if len(body) == body_len and body[:2] == head:
                     if crc16(body[:-2]) != body[-2] | (body[-1] << 8):
                         self.bad_crc += 1
                         continue
@@ -1199,17 +1407,18 @@ class FrameDecoder:
             msg = self._decode_piece(piece)
             if msg is None:
                 continue
-            if isinstance(msg, Sample):  # cannot happen (samples have one length); kept safe
+            if type(msg) is cls:  # cannot happen (samples have one length); kept safe
                 bodies.append(encode_body(msg)[2:-2])
             else:
                 others.append(msg)
-        return _bodies_to_array(bodies), others
+        return _bodies_to_array(bodies, cls), others
 
 
-def _bodies_to_array(payloads: list[bytes]) -> np.ndarray:
-    wire = np.frombuffer(b"".join(payloads), dtype=_SAMPLE_WIRE_DTYPE)
-    out = np.empty(len(wire), dtype=SAMPLE_DTYPE)
-    for name in SAMPLE_DTYPE.names:
+def _bodies_to_array(payloads: list[bytes], cls: type[Message] = Sample) -> np.ndarray:
+    out_dtype, wire_dtype = _SAMPLE_TYPES[cls]
+    wire = np.frombuffer(b"".join(payloads), dtype=wire_dtype)
+    out = np.empty(len(wire), dtype=out_dtype)
+    for name in out_dtype.names:
         if name != "voltage":
             out[name] = wire[name]
     out["voltage"] = wire["voltage_mv"] / 1000.0
@@ -1217,20 +1426,26 @@ def _bodies_to_array(payloads: list[bytes]) -> np.ndarray:
 
 
 def samples_to_array(samples: list[Sample]) -> np.ndarray:
-    """Stack :class:`Sample` messages into one structured array of :data:`SAMPLE_DTYPE`.
+    """Stack sample messages into one structured array of :data:`SAMPLE_DTYPE` (or of
+    :data:`DOUBLE_SAMPLE_DTYPE` for :class:`DoubleSample` messages).
 
     Parameters
     ----------
-    samples : list of Sample
-        Decoded samples (e.g. from :meth:`FrameDecoder.feed`).
+    samples : list of Sample or list of DoubleSample
+        Decoded samples of one type (e.g. from :meth:`FrameDecoder.feed`).
 
     Returns
     -------
     numpy.ndarray
-        One row per sample, fields as in :class:`Sample` (``voltage`` in V).
+        One row per sample, fields as in the message class (``voltage`` in V).
     """
-    out = np.empty(len(samples), dtype=SAMPLE_DTYPE)
-    for name in SAMPLE_DTYPE.names:
+    kinds = {type(s) for s in samples}
+    if len(kinds) > 1 or not kinds <= set(_SAMPLE_TYPES):
+        raise ValueError("samples_to_array: a list of Sample or of DoubleSample messages (one "
+                         f"type), got {sorted(k.__name__ for k in kinds)}")
+    dtype = _SAMPLE_TYPES[kinds.pop() if kinds else Sample][0]
+    out = np.empty(len(samples), dtype=dtype)
+    for name in dtype.names:
         out[name] = [getattr(s, name) for s in samples]
     return out
 
@@ -1272,6 +1487,8 @@ def _raw_text(f: _Field, raw: Any) -> str:
         return f"{raw:#06x}" + (f" {'|'.join(names)}" if names else "")
     if f.kind == "ref":
         return f"{raw} ({_REF_NAMES.get(raw, '?')})"
+    if f.kind == "ref2":
+        return f"{raw} ({_DOUBLE_REF_NAMES.get(raw, '?')})"
     if f.kind == "bool":
         return f"{raw} ({bool(raw)})"
     return f"{raw} {f.unit}".rstrip()

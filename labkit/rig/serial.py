@@ -67,14 +67,22 @@ import time
 import weakref
 from collections.abc import Callable
 from datetime import datetime, timezone
-from numbers import Real
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import serial  # pyserial
 
-from ..data import Recording, RecordingError, RecordingWriter, load_recording, make_meta
+from .. import validate
+from ..data import (
+    DOUBLE_GAIN_NAMES,
+    META_UNITS,
+    Recording,
+    RecordingError,
+    RecordingWriter,
+    load_recording,
+    make_meta,
+)
 from . import Rig, RigError, spec
 from . import approval as approval_mod
 from . import limits as limits_mod
@@ -251,6 +259,22 @@ def _optional(convert: Callable[[Any, str], Any]) -> Callable[[Any, str], Any]:
     return optional
 
 
+def _links(value: Any, name: str) -> int:
+    if isinstance(value, str) and value.strip() in ("1", "2"):
+        return int(value)
+    if not isinstance(value, bool) and value in (1, 2):
+        return int(value)
+    raise ValueError(f"option {name} must be 1 (the handout's rig) or 2 (the double pendulum "
+                     f"of handout section 4), got {value!r}")
+
+
+def _double_reference(value: Any, name: str) -> str:
+    if isinstance(value, str) and value.strip() in P.DOUBLE_REFERENCES:
+        return value.strip()
+    raise ValueError(f"option {name} must be one of {', '.join(P.DOUBLE_REFERENCES)} (the "
+                     f"equilibrium of the double rig's six-state law), got {value!r}")
+
+
 _WD_LOW, _WD_HIGH = P.WATCHDOG_RANGE
 
 #: Options of the serial rig: name -> (converter, default, description). Every default goes
@@ -287,7 +311,16 @@ SERIAL_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
     "r0": (to_optional_length, None, "radius of the added mass, m (default: l1 if given)"),
     "theta2_reference": SETUP_OPTIONS["theta2_reference"],
     "arm_held": SETUP_OPTIONS["arm_held"],
+    "links": (_optional(_links), None,
+              "links of the pendulum the rig must have: 1 (the handout's) or 2 (the double "
+              "pendulum); default: what the rig says (its CAPABILITIES)"),
+    "reference": (_optional(_double_reference), None,
+                  "two links only: equilibrium of the six-state law, down-down, up-up, "
+                  "up-down or down-up (default up-up)"),
 }
+#: Set-up options of the single rig, refused on a two-link rig (both links attached, no added
+#: mass, no held arm; its law's equilibrium is ``reference``), as by ``sim://?links=2``.
+_SINGLE_ONLY = ("pendulum", "m0", "r0", "theta2_reference", "arm_held")
 
 
 def _parse_options(options: dict[str, Any]) -> dict[str, Any]:
@@ -404,6 +437,9 @@ class _SampleBuffer:
 
     def __init__(self, capacity: int) -> None:
         self.capacity = int(capacity)
+        #: the dtype of the samples (a two-link rig's: :data:`labkit.rig.protocol.
+        #: DOUBLE_SAMPLE_DTYPE`)
+        self.dtype = P.SAMPLE_DTYPE
         self._chunks: collections.deque[np.ndarray] = collections.deque()
         self._count = 0
         self.dropped = 0
@@ -431,7 +467,7 @@ class _SampleBuffer:
             self._chunks.clear()
             self._count = 0
         if not chunks:
-            return np.empty(0, dtype=P.SAMPLE_DTYPE)
+            return np.empty(0, dtype=self.dtype)
         return chunks[0] if len(chunks) == 1 else np.concatenate(chunks)
 
     def clear(self) -> None:
@@ -496,6 +532,9 @@ def _zero_all_at_exit() -> None:
 
 
 atexit.register(_zero_all_at_exit)
+
+
+_OWN_REPLIES = frozenset(P.REPLY_TYPES.values())
 
 
 class _Waiter:
@@ -606,8 +645,8 @@ class _Link:
         waiter = self._waiters.get(seq)
         if waiter is None:
             return
-        if isinstance(msg, P.HelloReply):
-            ok = waiter.expect == P.MsgType.HELLO
+        if msg.TYPE in _OWN_REPLIES:  # HELLO_REPLY, CAPABILITIES
+            ok = P.REPLY_TYPES.get(waiter.expect) == msg.TYPE
         else:
             ok = isinstance(msg, P.Ack | P.Nak) and msg.command == waiter.expect
         if ok:
@@ -952,12 +991,6 @@ def _fault_advice(flags: int, rig: SerialRig | None = None) -> str:
     return "; ".join(advice) if advice else "check the rig"
 
 
-def _real(value: Any, what: str, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
-        raise ValueError(f"{what} must be a finite number in {unit}, got {value!r}")
-    return float(value)
-
-
 def _zero_on_error(method: Callable[..., Any]) -> Callable[..., Any]:
     """Any exception out of ``method`` leaves the motor at 0 V with the controller off."""
     @functools.wraps(method)
@@ -982,6 +1015,8 @@ class SerialRig(Rig):
 
     def __init__(self, port: str, **options: Any) -> None:
         self._opts = _parse_options(options)
+        self._given = {k for k, v in options.items() if v is not None}
+        self._links: int | None = None  # the rig's, from its CAPABILITIES
         self._lab = limits_mod.lab_config()
         self._requested = {name: self._opts[name] for name in limits_mod.LIMIT_NAMES}
         if self._opts["student"] is not None:
@@ -996,13 +1031,29 @@ class SerialRig(Rig):
         info = self._connect()
         o = self._opts
         try:
-            # the added mass's radius: as given, else the arm tip if l1 is known, else
-            # unknown (left out of the metadata; the analysis then takes the arm tip)
-            r0 = o["r0"] if o["r0"] is not None else o["l1"]
-            self._r0_known = r0 is not None
-            super().__init__(rate=info.loop_rate / o["decimation"], pendulum=o["pendulum"],
-                             m0=o["m0"], r0=r0, theta2_reference=o["theta2_reference"],
-                             arm_held=o["arm_held"])
+            rate = info.loop_rate / o["decimation"]
+            if self._links == 2:
+                single = sorted(self._given & set(_SINGLE_ONLY))
+                if single:
+                    raise ValueError(
+                        f"option(s) {', '.join(single)} are the single rig's; the double rig "
+                        f"on {port} (2 links) has both links attached, no added mass and no "
+                        "held arm (its law's equilibrium is the option reference)")
+                self._r0_known = False
+                super().__init__(rate=rate)
+                self._gains = dict.fromkeys(DOUBLE_GAIN_NAMES, 0.0)
+                self._reference = o["reference"] if o["reference"] is not None else "up-up"
+            else:
+                if o["reference"] is not None:
+                    raise ValueError(
+                        f"option reference is the double rig's (2 links); the rig on {port} "
+                        "has 1 link, its PD law takes theta2_reference ('down' or 'up')")
+                # the added mass's radius: as given, else the arm tip if l1 is known, else
+                # unknown (left out of the metadata; the analysis then takes the arm tip)
+                r0 = o["r0"] if o["r0"] is not None else o["l1"]
+                self._r0_known = r0 is not None
+                super().__init__(rate=rate, pendulum=o["pendulum"], m0=o["m0"], r0=r0,
+                                 theta2_reference=o["theta2_reference"], arm_held=o["arm_held"])
             self._start_session()
         except BaseException:
             self._drop_link()
@@ -1015,11 +1066,10 @@ class SerialRig(Rig):
         link = _Link(self._port, baudrate=o["baudrate"], buffer_samples=buffer)
         try:
             info = link.handshake()
-            if info.protocol_version != P.PROTOCOL_VERSION:
-                raise RigError(
-                    f"the rig on {self._port} speaks protocol version {info.protocol_version}; "
-                    f"this labkit speaks version {P.PROTOCOL_VERSION}: update labkit or the "
-                    "firmware")
+            mismatch = P.version_mismatch(info.protocol_version, f"the rig on {self._port}")
+            if mismatch is not None:
+                raise RigError(mismatch)
+            links, link2_counts = self._check_links(link)
             # the lab's limits (lab file, else safe defaults) and the rig's own maximum;
             # the student's options may only tighten them
             o.update(limits_mod.resolve_limits(self._requested, self._lab,
@@ -1033,7 +1083,39 @@ class SerialRig(Rig):
         self._finalizer = weakref.finalize(self, link.shutdown)  # GC and interpreter exit
         self._arm_step = 2 * math.pi / info.arm_counts_per_rev
         self._pend_step = 2 * math.pi / info.pendulum_counts_per_rev
+        self._links = links
+        self._link2_counts = link2_counts
+        self._link2_step = 2 * math.pi / link2_counts if links == 2 else math.nan
         return info
+
+    def _check_links(self, link: _Link) -> tuple[int, int]:
+        """The rig's links (CAPABILITIES), refused when they are not the ones asked for
+        (the option ``links``, or those of the rig this object was opened on); the sample
+        type of the link set to match."""
+        reply = link.request(lambda s: P.GetCapabilities(s))
+        if not isinstance(reply, P.Capabilities) or reply.links not in (1, 2) or (
+                reply.links == 2 and reply.link2_counts_per_rev < 1):
+            raise RigError(f"the rig on {self._port} did not say what it is (GET_CAPABILITIES "
+                           f"answered {reply!r}); its firmware does not follow "
+                           "labkit/rig/PROTOCOL.md section 13")
+        links = reply.links
+        wanted = self._links if self._links is not None else self._opts["links"]
+        if wanted is not None and wanted != links:
+            if links == 1:
+                raise RigError(
+                    f"the rig on {self._port} has 1 link (the handout's pendulum, as its "
+                    f"CAPABILITIES say); {'this rig object' if self._links else 'links=2'} "
+                    "asks for the double pendulum: open it without links=2, or connect the "
+                    "double rig")
+            raise RigError(
+                f"the rig on {self._port} is the double pendulum (2 links, as its CAPABILITIES "
+                f"say); {'this rig object' if self._links else 'links=1'} asks for the "
+                "handout's single pendulum: open it without links=1 (its recordings have "
+                "theta3 columns), or connect the single rig")
+        sample = P.DoubleSample if links == 2 else P.Sample
+        link.decoder.samples = sample
+        link.buffer.dtype = P.DOUBLE_SAMPLE_DTYPE if links == 2 else P.SAMPLE_DTYPE
+        return links, reply.link2_counts_per_rev
 
     def _drop_link(self) -> None:
         if self._finalizer is not None:
@@ -1094,9 +1176,24 @@ class SerialRig(Rig):
         return self._voltage_source
 
     @property
+    def links(self) -> int:
+        """Links of the pendulum: 1 (the handout's rig) or 2 (the double pendulum), as the rig
+        says in its CAPABILITIES."""
+        return self._links
+
+    @property
+    def reference(self) -> str:
+        """The two-link rig's law equilibrium (one of :data:`labkit.rig.protocol.
+        DOUBLE_REFERENCES`); the single rig's ``theta2_reference``."""
+        return self._reference if self._links == 2 else self._config["theta2_reference"]
+
+    @property
     def config(self) -> dict[str, Any]:
         """As :attr:`labkit.rig.Rig.config`; ``r0`` is None while unknown (no ``r0`` and
-        no ``l1`` option given)."""
+        no ``l1`` option given). A two-link rig: ``pendulum`` (True), ``links`` (2),
+        ``reference``, as ``sim://?links=2``."""
+        if self._links == 2:
+            return {"pendulum": True, "links": 2, "reference": self._reference}
         cfg = dict(self._config)
         if not self._r0_known:
             cfg["r0"] = None
@@ -1111,6 +1208,11 @@ class SerialRig(Rig):
 
     def _send_gains(self) -> None:
         g = self._gains
+        if self._links == 2:
+            ref2 = self._reference
+            six = [g[k] for k in DOUBLE_GAIN_NAMES]
+            self._send(lambda s: P.SetDoubleGains(s, *six, ref2), "SET_DOUBLE_GAINS")
+            return
         ref = self._config["theta2_reference"]
         self._send(lambda s: P.SetGains(s, g["Kp1"], g["Kp2"], g["Kd1"], g["Kd2"], ref),
                    "SET_GAINS")
@@ -1156,11 +1258,13 @@ class SerialRig(Rig):
     def info(self) -> dict[str, Any]:
         """The rig's HELLO_REPLY: ``device_id``, ``firmware_version``, ``loop_rate`` (Hz),
         ``arm_counts_per_rev``, ``pendulum_counts_per_rev``, ``max_voltage`` (V),
-        ``velocity_cutoff`` (rad/s), ``protocol_version``."""
+        ``velocity_cutoff`` (rad/s), ``protocol_version``; and its CAPABILITIES: ``links``,
+        ``link2_counts_per_rev``."""
         i = self._info
-        return {k: getattr(i, k) for k in (
+        return {**{k: getattr(i, k) for k in (
             "device_id", "firmware_version", "loop_rate", "arm_counts_per_rev",
-            "pendulum_counts_per_rev", "max_voltage", "velocity_cutoff", "protocol_version")}
+            "pendulum_counts_per_rev", "max_voltage", "velocity_cutoff", "protocol_version")},
+            "links": self._links, "link2_counts_per_rev": self._link2_counts}
 
     @property
     def limits(self) -> dict[str, float]:
@@ -1211,24 +1315,45 @@ class SerialRig(Rig):
 
     def _source(self) -> str:
         i = self._info
-        return (f"labkit serial rig {self._port} (device {i.device_id}, firmware "
-                f"{i.firmware_version}, loop {i.loop_rate} Hz, {i.arm_counts_per_rev}/"
-                f"{i.pendulum_counts_per_rev} counts/rev, clamp +-{self._opts['voltage_clamp']:g}"
-                " V)")
+        counts = f"{i.arm_counts_per_rev}/{i.pendulum_counts_per_rev}"
+        kind = "serial rig"
+        if self._links == 2:
+            counts += f"/{self._link2_counts}"
+            kind = "serial double rig"
+        return (f"labkit {kind} {self._port} (device {i.device_id}, firmware "
+                f"{i.firmware_version}, loop {i.loop_rate} Hz, {counts} counts/rev, clamp "
+                f"+-{self._opts['voltage_clamp']:g} V)")
 
     # ------------------------------------------------------------------- commands
     @_zero_on_error
-    def set_gains(self, *, Kp1: float = 0.0, Kp2: float = 0.0, Kd1: float = 0.0,
-                  Kd2: float = 0.0) -> None:
-        """Set the four gains of the PD law, handout eq. (17), on the rig (V/rad, V s/rad);
-        see :meth:`labkit.rig.Rig.set_gains`."""
+    def set_gains(self, *, Kp1: float = 0.0, Kp2: float = 0.0, Kp3: float = 0.0,
+                  Kd1: float = 0.0, Kd2: float = 0.0, Kd3: float = 0.0) -> None:
+        """Set the gains of the rig's law (V/rad, V s/rad); gains not given are 0.
+
+        The single rig: the four gains of the PD law, handout eq. (17) (see
+        :meth:`labkit.rig.Rig.set_gains`); ``Kp3`` and ``Kd3`` are refused there. A two-link
+        rig: the six gains of its state-feedback law ``u = -(Kp1 th1 + Kp2 phi2 + Kp3 phi3 +
+        Kd1 th1' + Kd2 th2' + Kd3 th3')`` (``phi2, phi3`` from :attr:`reference`), as
+        ``sim://?links=2``.
+        """
         self._live()
         before = self._gains
-        super().set_gains(Kp1=Kp1, Kp2=Kp2, Kd1=Kd1, Kd2=Kd2)
+        if self._links == 2:
+            new = {}
+            for key, value in zip(DOUBLE_GAIN_NAMES, (Kp1, Kp2, Kp3, Kd1, Kd2, Kd3),
+                                  strict=True):
+                new[key] = validate.real(value, f"gain {key}", unit=META_UNITS[key])
+            self._gains = new
+        else:
+            extra = [k for k, v in (("Kp3", Kp3), ("Kd3", Kd3)) if v is not None and v != 0]
+            if extra:
+                raise RigError(f"{' and '.join(extra)} are the double rig's gains; the rig on "
+                               f"{self._port} has 1 link (its law is handout eq. (17): Kp1, "
+                               "Kp2, Kd1, Kd2)")
+            super().set_gains(Kp1=Kp1, Kp2=Kp2, Kd1=Kd1, Kd2=Kd2)
         try:
             if self._on:  # new gains on a running loop need their own approval
-                self._approval = self._approved(self._gains, self._config["theta2_reference"],
-                                                None)
+                self._approval = self._approved(self._gains, self.reference, None)
             self._send_gains()
         except BaseException:
             self._gains = before
@@ -1258,7 +1383,7 @@ class SerialRig(Rig):
         """
         self._live()
         self._check_no_voltage()
-        approval = self._approved(self._gains, self._config["theta2_reference"], override)
+        approval = self._approved(self._gains, self.reference, override)
         self._send(lambda s: P.SetController(s, True), "controller on")
         super().controller_on()
         self._approval = approval
@@ -1271,6 +1396,8 @@ class SerialRig(Rig):
                 "override needs a reason in words, e.g. controller_on(override='TA jsmith: "
                 "first test of the new pendulum, hand on the stop'); it is written into the "
                 f"recordings' metadata, got {override!r}")
+        if self._links == 2:
+            return self._double_approved(gains, reference, override)
         if not approval_mod.needs_approval(gains, reference):
             return None
         if not self._lab.approval_required:
@@ -1297,6 +1424,26 @@ class SerialRig(Rig):
             f"{approval_mod.approve_command(self._student, gains, rate, clamp)}; show the "
             "result to your TA. A TA may override with "
             "rig.controller_on(override='who and why')")
+
+    def _double_approved(self, gains: dict[str, float], reference: str,
+                         override: str | None) -> dict[str, str] | None:
+        """The two-link rig: its balancing laws have no approval records (labkit.rig.approve
+        judges the single pendulum's designs), so they run where the lab requires approval
+        only with a TA's override."""
+        balancing = reference != "down-down" or any(
+            gains[k] != 0.0 for k in ("Kp2", "Kp3", "Kd2", "Kd3"))
+        if not balancing:
+            return None
+        if not self._lab.approval_required:
+            return {"approval": f"not required ({self._lab.source})"}
+        if override is not None:
+            return {"approval_override": f"{override.strip()} (by {_user()}, "
+                    f"{datetime.now(timezone.utc).isoformat(timespec='seconds')})"}  # noqa: UP017
+        raise approval_mod.ApprovalError(
+            f"the double rig's gains have no approval records (labkit.rig.approve judges the "
+            f"single pendulum's designs), and this lab requires approval ({self._lab.source}): "
+            "show your design to your TA; a TA runs it with rig.controller_on(override='who "
+            "and why')")
 
     @_zero_on_error
     def controller_off(self) -> None:
@@ -1325,7 +1472,7 @@ class SerialRig(Rig):
         if callable(u):
             raise RigError("set_voltage(u(t)): a function of time is not supported on the "
                            "serial rig; give a constant voltage in V")
-        u = _real(u, "voltage u", "V")
+        u = validate.real(u, "voltage u", unit="V")
         clamp = self._opts["voltage_clamp"]
         u = min(max(u, -clamp), clamp)  # the host enforces the clamp too
         super().set_voltage(u)
@@ -1334,7 +1481,18 @@ class SerialRig(Rig):
     @_zero_on_error
     def configure(self, **changes: Any) -> None:
         """As :meth:`labkit.rig.Rig.configure`; a new ``theta2_reference`` is sent to the
-        rig with the gains. The other items describe the hardware (metadata only)."""
+        rig with the gains. The other items describe the hardware (metadata only).
+
+        A two-link rig takes ``reference`` only (one of :data:`labkit.rig.protocol.
+        DOUBLE_REFERENCES`), sent with the gains; the single rig's settings are refused
+        unless they say what the double rig is (pendulum attached, no mass, no held arm).
+        """
+        if self._links == 2:
+            self._configure_double(**changes)
+            return
+        if "reference" in changes:
+            raise RigError(f"reference is the double rig's setting; the rig on {self._port} "
+                           "has 1 link: configure(theta2_reference='down' or 'up')")
         before = self._config["theta2_reference"]
         ref = changes.get("theta2_reference")
         if self._on and ref is not None and ref != before:  # a new law needs its approval
@@ -1344,6 +1502,41 @@ class SerialRig(Rig):
             self._r0_known = True
         if self._link is not None and self._config["theta2_reference"] != before:
             self._send_gains()
+
+    def _configure_double(self, *, reference: str | None = None, **changes: Any) -> None:
+        self._check_open()
+        fixed = {"pendulum": True, "m0": 0.0, "r0": 0.0, "theta2_reference": "down",
+                 "arm_held": False}
+        unknown = sorted(set(changes) - set(fixed))
+        if unknown:
+            raise TypeError(f"configure() got unknown setting(s) {', '.join(unknown)}; the "
+                            "double rig takes reference")
+        bad = sorted(k for k, v in changes.items() if v is not None and v != fixed[k])
+        if bad:
+            raise ValueError(
+                f"{', '.join(bad)} cannot change on the double rig (2 links): both links are "
+                "attached, there is no added mass and no held arm; its law's equilibrium is "
+                "configure(reference=...)")
+        if reference is None:
+            return
+        reference = _double_reference(reference, "reference")
+        if reference == self._reference:
+            return
+        if self._on:  # a new law needs its approval
+            self._approval = self._approved(self._gains, reference, None)
+        before, self._reference = self._reference, reference
+        try:
+            self._send_gains()
+        except BaseException:
+            self._reference = before
+            raise
+
+    def _experiment(self) -> str:
+        if self._links != 2:
+            return super()._experiment()
+        if self._on:
+            return "closed_loop" if self._reference == "up-up" else "free_response"
+        return "open_loop" if self._voltage_source != 0.0 else "free_response"
 
     @_zero_on_error
     def zero_encoders(self, *, arm: bool = True, pendulum: bool = True) -> None:
@@ -1426,7 +1619,6 @@ class SerialRig(Rig):
     def _capture_meta(self, kind: str, start: Any, notes: str, trial: int) -> dict[str, Any]:
         cfg = self._config
         o = self._opts
-        i = self._info
         extra: dict[str, Any] = {}
         if o["l1"] is not None:
             extra["l1"] = o["l1"]
@@ -1436,17 +1628,30 @@ class SerialRig(Rig):
             extra["start"] = f"{start!r} (rad, rad/s; set by hand)"
         if self._on and self._approval is not None:
             extra.update(self._approval)
+        if self._links == 2:
+            return make_meta(
+                kind, rate=self._rate, pendulum=True, links=2, source=self._source(),
+                controller=self._on, **self._gains, reference=self._reference, rig=self.name,
+                trial=trial, student=self._student, notes=notes, device=self._device_text(),
+                limits=self._limits_text(), **extra)
         return make_meta(
             kind, rate=self._rate, pendulum=cfg["pendulum"], source=self._source(),
             controller=self._on, **self._gains, theta2_reference=cfg["theta2_reference"],
             m0=cfg["m0"], rig=self.name, trial=trial, student=self._student,
             notes=notes + (" (arm held still)" if cfg["arm_held"] else ""),
-            device=f"id {i.device_id}, firmware {i.firmware_version}, loop {i.loop_rate} Hz",
-            limits=(f"clamp {o['voltage_clamp']:g} V, arm {o['arm_angle_limit']:g} rad, "
-                    f"{o['arm_speed_limit']:g} rad/s, pendulum {o['pendulum_speed_limit']:g} "
-                    f"rad/s, watchdog {o['watchdog_timeout']:g} s ({self._lab.source})"),
-            **extra,
+            device=self._device_text(), limits=self._limits_text(), **extra,
         )
+
+    def _device_text(self) -> str:
+        i = self._info
+        links = ", 2 links" if self._links == 2 else ""
+        return f"id {i.device_id}, firmware {i.firmware_version}, loop {i.loop_rate} Hz{links}"
+
+    def _limits_text(self) -> str:
+        o = self._opts
+        return (f"clamp {o['voltage_clamp']:g} V, arm {o['arm_angle_limit']:g} rad, "
+                f"{o['arm_speed_limit']:g} rad/s, pendulum {o['pendulum_speed_limit']:g} "
+                f"rad/s, watchdog {o['watchdog_timeout']:g} s ({self._lab.source})")
 
     def _before_capture(self, path: Path | None) -> None:
         self._live()
@@ -1643,6 +1848,14 @@ class SerialRig(Rig):
         theta2 = batch["pendulum_counts"] * self._pend_step
         w1 = batch["arm_velocity"].astype(np.float64)
         w2 = batch["pendulum_velocity"].astype(np.float64)
+        double = self._links == 2
+        if double:  # the second link: theta3 relative to the first
+            theta3 = batch["link2_counts"] * self._link2_step
+            w3 = batch["link2_velocity"].astype(np.float64)
+            # the pendulum speed limit watches both links: the faster one stands for them
+            w_links = np.where(np.abs(w3) > np.abs(w2), w3, w2)
+        else:
+            w_links = w2
         u = batch["voltage"].astype(np.float64)
         faults = batch["faults"].astype(np.int64)
         t = state.times(batch)
@@ -1650,7 +1863,7 @@ class SerialRig(Rig):
         trip = None
         if check:
             latched = (faults & int(P.LATCHING_FAULTS)) != 0
-            host = _host_violations(theta1, w1, w2, u, faults, limits, self._arm_step)
+            host = _host_violations(theta1, w1, w_links, u, faults, limits, self._arm_step)
             bad = latched | (host != "")
             if bad.any():
                 trip_at = int(np.argmax(bad))
@@ -1661,16 +1874,18 @@ class SerialRig(Rig):
                     if trip_at == 0 and writer.rows == 0:
                         # latched before this capture's first sample: refused, no file
                         state.trip_time = float(t[0])
-                        state.trip_values = (float(theta1[0]), float(w1[0]), float(w2[0]),
-                                             float(u[0]))
+                        state.trip_values = (float(theta1[0]), float(w1[0]),
+                                             float(w_links[0]), float(u[0]))
                         return f"refused:{flags}"
                 else:
                     trip = f"host:{host[trip_at]}"
                 state.trip_time = float(t[trip_at])
                 state.trip_values = (float(theta1[trip_at]), float(w1[trip_at]),
-                                     float(w2[trip_at]), float(u[trip_at]))
+                                     float(w_links[trip_at]), float(u[trip_at]))
         n = len(batch) if trip_at is None else trip_at + 1
-        if pendulum:
+        if double:
+            rows = np.column_stack([t, theta1, theta2, theta3, w1, w2, w3, u])[:n]
+        elif pendulum:
             rows = np.column_stack([t, theta1, theta2, w1, w2, u])[:n]
         else:
             rows = np.column_stack([t, theta1, w1, u])[:n]
@@ -1695,7 +1910,8 @@ class SerialRig(Rig):
         self.stop()
         th1, w1, w2, u = state.trip_values
         at = f"t = {state.trip_time:.3f} s"
-        state_text = (f"theta1 = {th1:.3f} rad, theta1_dot = {w1:.2f} rad/s, theta2_dot = "
+        rate_name = "theta2_dot" if self._links != 2 else "the faster link's rate"
+        state_text = (f"theta1 = {th1:.3f} rad, theta1_dot = {w1:.2f} rad/s, {rate_name} = "
                       f"{w2:.2f} rad/s, u = {u:.3f} V")
         if source == "rig":
             flags = int(what)
@@ -1734,7 +1950,8 @@ class SerialRig(Rig):
 
 
 def _host_violations(theta1, w1, w2, u, faults, limits, step) -> np.ndarray:
-    """Per sample: what exceeds a limit without the rig having tripped for it ("" if fine)."""
+    """Per sample: what exceeds a limit without the rig having tripped for it ("" if fine).
+    ``w2``: the pendulum's rate (a two-link rig: the faster link's)."""
     out = np.full(len(theta1), "", dtype=object)
     checks = (
         (np.abs(theta1) > limits["arm_angle_limit"] + step, P.Fault.ARM_ANGLE,
