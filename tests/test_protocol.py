@@ -46,6 +46,8 @@ def _field_strategy(f):
         return st.booleans()
     if f.kind == "ref":
         return st.sampled_from(["down", "up"])
+    if f.kind == "ref2":
+        return st.sampled_from(list(P.DOUBLE_REFERENCES))
     if f.kind == "enum_type":
         return st.sampled_from(list(P.MsgType))
     if f.kind == "enum_reason":
@@ -211,8 +213,8 @@ def test_every_type_byte_has_one_class_and_commands_start_with_seq():
         assert cls.TYPE == t
         if t < 0x80:  # host to device: payload starts with seq:u16 (PROTOCOL.md section 3)
             assert (cls.FIELDS[0].name, cls.FIELDS[0].code) == ("seq", "H")
-    assert P.MAX_BODY_LEN == 32
-    assert P.MAX_WIRE_LEN == 33
+    assert P.MAX_BODY_LEN == 40  # DOUBLE_SAMPLE (version 1: 32, SAMPLE)
+    assert P.MAX_WIRE_LEN == 41
 
 
 def test_values_are_quantized_to_the_wire():
@@ -305,20 +307,24 @@ def test_decode_errors_and_counters():
     good = P.encode(sample(5))
     body = P.encode_body(sample(5))
     bad_crc = P.cobs_encode(body[:-1] + bytes([body[-1] ^ 0x01])) + b"\x00"
-    v2 = _frame(bytes([2]) + body[1:-2])
-    unknown = _frame(bytes([1, 0x7E, 0, 0]))
-    short = _frame(bytes([1, P.MsgType.PING, 0]))
-    bad_bool = _frame(bytes([1, P.MsgType.SET_CONTROLLER, 1, 0, 2]))
-    bad_ref = _frame(struct.pack("<BBHffffB", 1, P.MsgType.SET_GAINS, 1, 0, 0, 0, 0, 7))
-    bad_enum = _frame(bytes([1, P.MsgType.NAK, 1, 0, 0x7E, 0x63, 0, 0, 0, 0]))
+    V = P.PROTOCOL_VERSION
+    v1 = _frame(bytes([1]) + body[1:-2])  # a sample of a version-1 device
+    unknown = _frame(bytes([V, 0x7E, 0, 0]))
+    short = _frame(bytes([V, P.MsgType.PING, 0]))
+    bad_bool = _frame(bytes([V, P.MsgType.SET_CONTROLLER, 1, 0, 2]))
+    bad_ref = _frame(struct.pack("<BBHffffB", V, P.MsgType.SET_GAINS, 1, 0, 0, 0, 0, 7))
+    bad_ref2 = _frame(struct.pack("<BBHffffffB", V, P.MsgType.SET_DOUBLE_GAINS, 1, *[0] * 6,
+                                  4))
+    bad_enum = _frame(bytes([V, P.MsgType.NAK, 1, 0, 0x7E, 0x63, 0, 0, 0, 0]))
     tiny = P.cobs_encode(b"\x01\x02") + b"\x00"
     cases = [
         (bad_crc, P.CrcError, "CRC mismatch", "bad_crc"),
-        (v2, P.VersionError, "version 2", "bad_version"),
+        (v1, P.VersionError, "version 1; this host speaks version 2", "bad_version"),
         (unknown, P.MalformedFrameError, "unknown message type 0x7e", "malformed"),
         (short, P.MalformedFrameError, "Ping payload is 1 bytes, expected 2", "malformed"),
         (bad_bool, P.MalformedFrameError, "enabled", "malformed"),
         (bad_ref, P.MalformedFrameError, "theta2_reference", "malformed"),
+        (bad_ref2, P.MalformedFrameError, "reference byte 4 is not 0 to 3", "malformed"),
         (bad_enum, P.MalformedFrameError, "unknown NAK reason 99", "malformed"),
         (tiny, P.MalformedFrameError, "shorter than 4", "malformed"),
         (b"\x05\x01\x00", P.MalformedFrameError, "COBS", "malformed"),
@@ -334,15 +340,16 @@ def test_decode_errors_and_counters():
 
 
 def test_frozen_hello_decodes_at_any_version():
-    for version in (0, 2, 255):
+    for version in (0, 1, 3, 255):
         wire = P.encode(P.Hello(seq=9, protocol_version=version))
         assert P.decode(wire) == P.Hello(seq=9, protocol_version=version)
         reply = P.HelloReply(9, 1, 2, 500, 2048, 4096, 10.0, 50.0, protocol_version=version)
         assert P.decode(P.encode(reply)).protocol_version == version
-    # other types do not: a version-2 Ping is refused
+    # other types do not: a Ping of version 1 (or 3) is refused
     body = P.encode_body(P.Ping(seq=1))
-    with pytest.raises(P.VersionError):
-        P.decode(_frame(bytes([2]) + body[1:-2]))
+    for version in (1, 3):
+        with pytest.raises(P.VersionError):
+            P.decode(_frame(bytes([version]) + body[1:-2]))
 
 
 @SETTINGS
@@ -593,6 +600,8 @@ def test_doc_numbers_match_code():
     assert f"The longest body is {P.MAX_BODY_LEN} bytes" in doc
     assert f"valid wire frame is {P.MAX_WIRE_LEN} bytes" in doc
     assert f"a sample frame is {len(P.encode(sample(1)))} bytes on the wire" in doc
+    double = P.DoubleSample(1, 2, 3, 4, 5, 0.5, 0.25, 1.0, 0.5)
+    assert f"DOUBLE_SAMPLE frame is {len(P.encode(double))} bytes" in doc
     assert f"# labkit rig protocol, version {P.PROTOCOL_VERSION}" in doc
     assert f"watchdog {round(P.DEFAULT_WATCHDOG_TIMEOUT * 1000)} ms" in doc
     assert f"voltage clamp {P.DEFAULT_VOLTAGE_CLAMP:g} V" in doc
