@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 import pytest
-from test_rig_serial import Emulator, host, wait_for
+from _emu import host, wait_for
 
 from labkit import datasets, design, model
 from labkit.data import list_recordings
@@ -27,23 +27,6 @@ from labkit.rig import protocol as P
 from labkit.rig import serial as S
 
 WD = int(P.Fault.WATCHDOG)
-
-
-@pytest.fixture
-def procs():
-    started = []
-    yield started
-    for p in started:
-        p.kill()
-
-
-@pytest.fixture
-def emulator(procs):
-    def start(*args):
-        emu = Emulator(*args)
-        procs.append(emu)
-        return emu
-    return start
 
 
 def _lab(tmp_path, monkeypatch, text):

@@ -9,14 +9,11 @@ because the watchdog latches only when it has to switch an enabled output off.
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import queue
 import signal
 import subprocess
 import sys
-import textwrap
 import threading
 import time
 from datetime import datetime
@@ -24,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _emu import Emulator, host, use_lab_file, wait_for
 
 from labkit.data import load_recording
 from labkit.rig import RigError
@@ -41,81 +39,9 @@ def open_rig(url, **options):
     return _open_rig(url, **options)
 
 
-class Proc:
-    """A subprocess whose stdout lines arrive in a queue (read with timeouts)."""
-
-    def __init__(self, argv, **kwargs):
-        self.proc = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True, **kwargs)
-        self.lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._pump, daemon=True).start()
-
-    def _pump(self):
-        for line in self.proc.stdout:
-            self.lines.put(line)
-
-    def line(self, timeout=30):
-        return self.lines.get(timeout=timeout).strip()
-
-    def kill(self):
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.proc.wait(10)
-        for f in (self.proc.stdin, self.proc.stdout, self.proc.stderr):
-            f.close()
-
-
-class Emulator(Proc):
-    def __init__(self, *args):
-        super().__init__([sys.executable, "-m", "labkit.rig.emulator", *args])
-        self.path = self.line()
-        self.url = f"serial://{self.path}"
-
-    def ask(self, text):
-        self.proc.stdin.write(text + "\n")
-        self.proc.stdin.flush()
-        return json.loads(self.line(timeout=10))
-
-    def status(self):
-        return self.ask("status")
-
-
-#: The lab file of these tests: the clamp up to the emulator's 10 V and a watchdog up to 1 s
-#: (students may only tighten), approval off (tests/test_rig_approval.py tests it).
-LAB_TOML = """
-[limits]
-voltage_clamp = 10.0
-watchdog_timeout = 1.0
-
-[approval]
-required = false
-"""
-
-
 @pytest.fixture(autouse=True)
 def lab_file(tmp_path_factory, monkeypatch):
-    path = tmp_path_factory.getbasetemp() / "lab.toml"
-    if not path.exists():
-        path.write_text(LAB_TOML)
-    monkeypatch.setenv("LABKIT_LAB_CONFIG", str(path))
-    return path
-
-
-@pytest.fixture
-def procs():
-    started = []
-    yield started
-    for p in started:
-        p.kill()
-
-
-@pytest.fixture
-def emulator(procs):
-    def start(*args):
-        emu = Emulator(*args)
-        procs.append(emu)
-        return emu
-    return start
+    return use_lab_file(tmp_path_factory, monkeypatch)
 
 
 @pytest.fixture(scope="module")
@@ -135,22 +61,6 @@ def shared(shared_device):
         with _open_rig(shared_device.url, watchdog_timeout=1.0) as rig:
             rig.reset_fault()
         shared_device.ask("release")
-
-
-def host(procs, code, *args):
-    """Run a host script (a second kernel) in a subprocess; its stdout lines are queued."""
-    p = Proc([sys.executable, "-c", textwrap.dedent(code), *args])
-    procs.append(p)
-    return p
-
-
-def wait_for(predicate, timeout=10.0, what="condition"):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 # ---------------------------------------------------------------------- happy path
