@@ -64,10 +64,18 @@ class Proc:
 class Emulator(Proc):
     """``python -m labkit.rig.emulator *args``: ``path`` and ``url`` of its device."""
 
-    def __init__(self, *args):
+    def __init__(self, *args, wait=True):
         super().__init__([sys.executable, "-m", "labkit.rig.emulator", *args])
-        self.path = self.line()
-        self.url = f"serial://{self.path}"
+        self.path = self.url = None
+        if wait:
+            self.ready()
+
+    def ready(self, timeout=60):
+        """Wait for the device path (the emulator's first line); ``self``."""
+        if self.path is None:
+            self.path = self.line(timeout=timeout)
+            self.url = f"serial://{self.path}"
+        return self
 
     def ask(self, text):
         self.proc.stdin.write(text + "\n")
