@@ -475,9 +475,16 @@ def test_wire_faults_hit_what_the_host_sends_too(corrupt, drop):
         assert [r.seq for r in replies] == list(range(1, 11))
 
 
-def test_the_emulator_says_it_is_not_the_double_rig():
+def test_the_emulator_is_the_double_rig_with_links_2_and_refuses_single_rig_options():
     from labkit.rig.emulator import Emulator, _parser
 
-    with pytest.raises(ValueError, match=r"the double rig \(links=2\) is open_rig"):
-        Emulator({"links": 2})
-    assert "--links" not in _parser().format_help()
+    emu = Emulator({"links": 2, "student": "jdoe"})
+    assert emu.fw.links == 2 and emu.plant.state_names == (
+        "theta1", "theta2", "theta3", "theta1_dot", "theta2_dot", "theta3_dot")
+    with pytest.raises(ValueError, match=r"option\(s\) m0 are the single rig's"):
+        Emulator({"links": 2, "m0": 0.1})
+    with pytest.raises(ValueError, match="reference is the host's choice"):
+        Emulator({"links": 2, "reference": "up-up"})
+    with pytest.raises(ValueError, match="3 angles for a rig of 2"):
+        Emulator({}, start=(0.1, 0.2, 0.3))
+    assert "--links" in _parser().format_help()

@@ -291,7 +291,8 @@ def test_lqr_balances_the_emulated_double_rig_and_it_is_the_simulated_one(tmp_pa
 # ------------------------------------------------- issue 12: the key's gains, emulated rigs
 
 #: Three ids the issue names (tests/test_key.py): the solution pipeline for each (labkit.key,
-#: about 5 s of CPU each) and a 5 s capture on each one's emulated rig, the three side by side.
+#: a few seconds of CPU each) and the key's 5 s capture on each one's emulated rig (500 Hz, the
+#: simulated rig's rate), each capture running while the next id's pipeline computes.
 KEY_IDS = ("jdoe", "asmith", "bchen")
 
 
@@ -301,19 +302,19 @@ def test_the_keys_gains_balance_each_students_emulated_rig(tmp_path):
     emus = [Emulator("--student", sid, "--rate", str(RATE), "--start",
                      f"0,{math.pi + key.TILT!r}", wait=False) for sid in KEY_IDS]
     try:
-        rows = [key.solve_student(sid) for sid in KEY_IDS]  # the emulators start meanwhile
-        for emu in emus:
-            emu.ready()
-        for row in rows:
-            assert row["error"] is None and row["balances_rig"], row  # sim://, as the key says
-
         def balance(emu, row):
-            url = f"{emu.url}?watchdog_timeout=1.0&recordings={tmp_path / row['student']}"
+            url = f"{emu.ready().url}?watchdog_timeout=1.0&recordings={tmp_path / row['student']}"
             gains = {k: row[k] for k in ("Kp1", "Kp2", "Kd1", "Kd2")}
             return key._balanced_on_rig(url, gains, row["u_max"])  # the key's own judgement
 
+        rows, runs = [], []
         with ThreadPoolExecutor(len(emus)) as pool:
-            results = list(pool.map(balance, emus, rows))
+            for emu, sid in zip(emus, KEY_IDS, strict=True):
+                rows.append(key.solve_student(sid))  # while the rigs before it balance
+                runs.append(pool.submit(balance, emu, rows[-1]))
+            results = [run.result() for run in runs]
+        for row in rows:
+            assert row["error"] is None and row["balances_rig"], row  # sim://, as the key says
     finally:
         for emu in emus:
             emu.kill()
