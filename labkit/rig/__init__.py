@@ -19,6 +19,8 @@ does any exception inside a rig method). URLs:
   :data:`labkit.rig.serial.SERIAL_OPTIONS`. Any firmware that speaks
   ``labkit/rig/PROTOCOL.md`` will do (``docs/hardware.md``); without hardware, run the
   firmware emulator ``python -m labkit.rig.emulator`` and open the device path it prints.
+  A rig with the double pendulum (its firmware says two links; the emulator's ``--links
+  2``) opens the same way and takes six gains (``Kp1..Kp3, Kd1..Kd3``) and ``reference``.
 
 Units everywhere: rad, rad/s, s, V; gains ``Kp`` in V/rad and ``Kd`` in V s/rad (handout
 eq. (17): ``u = -(Kp1 th1 + Kp2 th2 + Kd1 th1d + Kd2 th2d)``, torque ``tau = Km u``).
@@ -516,7 +518,10 @@ def open_rig(url: str = "sim://", **options: Any) -> Rig:
         ``u_max``, ``pendulum``, ``m0``, ``r0``, ``theta2_reference``, ``arm_held``); for
         ``serial://`` see :data:`labkit.rig.serial.SERIAL_OPTIONS` (``voltage_clamp``, the
         trip limits, ``watchdog_timeout`` - the lab's by default, and only ever lowered
-        (:mod:`labkit.rig.limits`) - ``decimation``, ``recordings``, ``student``, ...).
+        (:mod:`labkit.rig.limits`) - ``decimation``, ``recordings``, ``student``, ...;
+        ``links`` 1 or 2 insists on the single or the double pendulum, default the rig's own
+        (a serial rig with two links records ``theta3`` columns and ``links: 2``, as
+        ``sim://?links=2``; its six-state law's equilibrium is the option ``reference``)).
         Every option has a working default.
 
     Returns
