@@ -27,6 +27,12 @@ naming the field when a value does not fit. :func:`decode` parses one frame;
 :class:`FrameDecoder` parses a byte stream fed in arbitrary chunks and counts what it drops.
 :meth:`FrameDecoder.feed_arrays` is the batched path for the 1 kHz sample stream (samples as
 one NumPy structured array).
+
+Version 2 (:data:`PROTOCOL_VERSION`) added the double pendulum without changing a layout of
+version 1: :class:`SetDoubleGains` (the six-state law), :class:`GetCapabilities` and its reply
+:class:`Capabilities` (how many links the device has: HELLO_REPLY is frozen),
+:class:`DoubleSample` and the NAK reason ``LINKS``; :func:`version_mismatch` is the one-line
+error of a device of another version.
 """
 
 from __future__ import annotations
