@@ -107,7 +107,7 @@ def test_capabilities_say_the_links_and_the_wrong_law_is_refused():
 
 def test_the_six_state_law_runs_on_the_device_with_its_delay_and_wrap():
     d = Device(links=2)
-    gains = (1.5, -20.0, 30.0, 0.25, -1.5, 2.0)
+    gains = (1.5, -2.0, 1.0, 0.25, -1.5, 2.0)  # |u| < the 10 V clamp for every reference
     d.command(P.SetDoubleGains, *gains, "up-up")
     d.command(P.SetLimits, 10.0, 2.0, 30.0, 40.0, 0.2)
     d.command(P.SetController, True)
@@ -125,6 +125,13 @@ def test_the_six_state_law_runs_on_the_device_with_its_delay_and_wrap():
     assert (s.arm_counts, s.pendulum_counts, s.link2_counts) == tuple(
         round(v / STEP) for v in x[:3])
     assert s.voltage == pytest.approx(want, abs=5e-4)
+    for name, (up2, up3) in (("down-down", (0, 0)), ("up-down", (1, 1)), ("down-up", (0, 1))):
+        d.command(P.SetDoubleGains, *gains, name)  # at once, also with the controller on
+        d.tick(x, 2)
+        phi2 = math.remainder(y[1] - math.pi * up2, 2 * math.pi)
+        phi3 = math.remainder(y[2] - math.pi * up3, 2 * math.pi)
+        assert d.samples[-1].voltage == pytest.approx(
+            -(g[0] * y[0] + g[1] * phi2 + g[2] * phi3), abs=5e-4), name
 
 
 def test_the_double_rigs_interlocks_clamp_trip_watchdog_and_zeroing():

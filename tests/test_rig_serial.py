@@ -331,10 +331,15 @@ def test_zero_volts_on_close_exception_sigint_and_exit(shared, procs, how):
             child.proc.send_signal(signal.SIGINT)
             assert child.line(timeout=10) == "interrupted"
         child.proc.wait(20)
-    # the host is gone: wait for the watchdog to expire (200 ms of the emulator's clock)
-    wait_for(lambda: shared.status()["watchdog_expiries"] > before["watchdog_expiries"],
-             what="the watchdog to expire")
+    # the host is gone: wait for the watchdog to expire after its last frame (a busy machine
+    # may have let it expire once before, while the host was still connecting)
+    def expired_after_the_host(st):
+        return st["watchdog_expired_us"] is not None and (
+            st["watchdog_expired_us"] > st["last_rx_us"])
+
+    wait_for(lambda: expired_after_the_host(shared.status()), what="the watchdog to expire")
     st = shared.status()
+    assert st["watchdog_expiries"] > before["watchdog_expiries"]
     assert st["u_ff"] == 0.0 and not st["controller"]
     if how == "crash":
         assert st["faults"] == WD  # what happens without the host's clean-up
