@@ -236,9 +236,31 @@ def test_the_wrong_number_of_links_is_refused_both_ways(tmp_path):
                 rig.configure(pendulum=False)
 
 
+def test_the_double_rigs_balancing_laws_need_a_tas_override_where_approval_is_required(
+        tmp_path, monkeypatch):
+    lab = tmp_path / "lab.toml"
+    lab.write_text("[limits]\nwatchdog_timeout = 1.0\n\n[approval]\nrequired = true\n"
+                   f"records = \"{tmp_path / 'approvals'}\"\n")
+    monkeypatch.setenv("LABKIT_LAB_CONFIG", str(lab))
+    with running({"rate": 500, "links": 2}) as path, open_rig(
+            f"serial://{path}", recordings=tmp_path, reference="down-down") as rig:
+        rig.set_gains(Kp1=1.0, Kd1=0.05)  # the arm alone about hanging: no balancing law
+        rig.controller_on()
+        rig.controller_off()
+        rig.set_gains(Kp1=1.0, Kp3=2.0)
+        with pytest.raises(S.approval_mod.ApprovalError, match=r"override='who and why'"):
+            rig.controller_on()
+        assert not rig.controller_enabled
+        rig.configure(reference="up-up")
+        rig.controller_on(override="TA jsmith: first test of the double rig")
+        rec = rig.capture(0.02)
+    assert "TA jsmith" in rec.meta["approval_override"] and rec.meta["Kp3"] == 2.0
+
+
 # ----------------------------------------------------------- the double rig over the wire
 
 
+@pytest.mark.slow
 def test_lqr_balances_the_emulated_double_rig_and_it_is_the_simulated_one(tmp_path):
     """Issue 13: the default LQR of the student's double rig (labkit.systems.double_design),
     released from a 2.5 deg tilt of both links, at the rig's 500 Hz and the serial rig's
@@ -303,6 +325,7 @@ def test_lqr_balances_the_emulated_double_rig_and_it_is_the_simulated_one(tmp_pa
 KEY_IDS = ("jdoe", "asmith", "bchen")
 
 
+@pytest.mark.slow
 def test_the_keys_gains_balance_each_students_emulated_rig(tmp_path):
     from labkit import key
 
