@@ -28,7 +28,14 @@ shared validators of :mod:`labkit.validate`. Every check is importable from here
 
 from ._core import AnswerError, CheckResult, answered
 from .design import matched_gain, voltage_limited_poles
-from .identification import closed_form_identification, friction_model, least_sensitive_m1
+from .identification import (
+    closed_form_identification,
+    decay_by_hand,
+    friction_model,
+    identification_plan,
+    least_sensitive_m1,
+    propagated_m1,
+)
 from .prelab import arm_identification, down_linearization, pendulum_damping
 from .verification import largest_discrepancy, linear_validity_limit, prediction_linearization
 
@@ -41,6 +48,9 @@ __all__ = [
     "arm_identification",
     "pendulum_damping",
     # notebook 01 (system identification)
+    "identification_plan",
+    "decay_by_hand",
+    "propagated_m1",
     "closed_form_identification",
     "least_sensitive_m1",
     "friction_model",

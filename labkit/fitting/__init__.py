@@ -48,8 +48,10 @@ from .arm import (
     two_mass_closed_form,
 )
 from .friction import (
+    B2Estimate,
     FrictionFit,
     FrictionSelection,
+    b2_systematic,
     coulomb_viscous_response,
     fit_friction_models,
 )
@@ -84,6 +86,8 @@ __all__ = [
     "log_decrement",
     "fit_friction_models",
     "coulomb_viscous_response",
+    "b2_systematic",
+    "B2Estimate",
     "identify_arm_from_values",
     "identify_arm",
     "pendulum_damping",

@@ -360,3 +360,93 @@ def fit_friction_models(
             best = cand
     fits["combined"] = package("combined", *best, 6)
     return _select(fits, "whole time record, linear oscillator")
+
+
+# ================================================== b2 with the friction law's systematic error
+
+#: The laws of a :class:`FrictionSelection` that fit a viscous term (``coulomb`` fixes it at 0
+#: and so gives no value of ``b2``): their spread is the systematic error of ``b2``.
+VISCOUS_LAWS = ("viscous", "combined")
+
+
+@dataclass(frozen=True)
+class B2Estimate:
+    """``b2`` of the best-supported friction law, quoted as value +- stat +- syst.
+
+    Attributes
+    ----------
+    value, stat : float
+        Viscous damping of the best-supported law and its statistical standard error,
+        N m s/rad.
+    syst : float
+        Half the spread of ``b2`` between the laws with a viscous term
+        (:data:`VISCOUS_LAWS`), N m s/rad: which law holds moves ``b2`` by this much.
+    by_law : dict of str to UFloat
+        ``2 J sigma`` of every law compared (``coulomb``: exactly 0, its viscous term fixed).
+    best : str
+        The best-supported law (:attr:`FrictionSelection.best`).
+    """
+
+    value: float
+    stat: float
+    syst: float
+    by_law: dict
+    best: str
+
+    @property
+    def total(self) -> UFloat:
+        """``value`` with ``stat`` and ``syst`` added in quadrature, N m s/rad."""
+        from uncertainties import ufloat
+
+        return ufloat(self.value, math.hypot(self.stat, self.syst))
+
+    def __format__(self, spec: str) -> str:
+        """``(1.128 +- 0.006 stat +- 0.318 syst)e-05``: a shared power of ten; ``spec`` is
+        the number of decimals (default 3)."""
+        digits = int(spec) if spec else 3
+        exp = math.floor(math.log10(abs(self.value))) if self.value else 0
+        k = 10.0**-exp
+        return (f"({self.value * k:.{digits}f} +- {self.stat * k:.{digits}f} stat +- "
+                f"{self.syst * k:.{digits}f} syst)e{exp:+03d}")
+
+
+def b2_systematic(selection: FrictionSelection, inertia: float) -> B2Estimate:
+    """``b2 = 2 J sigma`` of the best friction law with its statistical and systematic error.
+
+    The handout's model has viscous damping only (eq. (7), (11)); a joint with dry friction
+    gives a different viscous ``b2`` under each law (issue 14: the viscous-only fit of the
+    simulated rig's swing gives 56 % more than the combined one, far beyond the statistical
+    error). The systematic error is half the spread of ``b2`` between the laws that fit a
+    viscous term (:data:`VISCOUS_LAWS`), the definition of ``PendulumDamping.b2_systematic``.
+
+    Parameters
+    ----------
+    selection : FrictionSelection
+        The friction laws compared on one record (e.g. ``PendulumDamping.friction``).
+    inertia : float
+        The pendulum's inertia about its pivot, ``m2 l2^2``, kg m^2 (> 0).
+
+    Returns
+    -------
+    B2Estimate
+
+    Raises
+    ------
+    FitError
+        ``selection`` is no FrictionSelection with the viscous laws, or ``inertia`` is not a
+        number > 0.
+    """
+    fits = getattr(selection, "fits", None)
+    best = getattr(selection, "best", None)
+    if not isinstance(fits, dict) or best not in fits or any(k not in fits for k in VISCOUS_LAWS):
+        raise FitError(f"selection must be a FrictionSelection with the laws "
+                       f"{', '.join(VISCOUS_LAWS)} (fit_friction_models, or the .friction of "
+                       f"pendulum_damping), got {type(selection).__name__}")
+    inertia = _number("inertia", inertia, "an inertia m2 l2^2 > 0 in kg m^2")
+    if inertia <= 0:
+        raise FitError(f"inertia must be > 0 kg m^2 (m2 l2^2), got {inertia!r}")
+    by_law = {k: 2.0 * inertia * f.sigma for k, f in fits.items()}
+    spread = [by_law[k].n for k in VISCOUS_LAWS]
+    b = by_law[best]
+    return B2Estimate(value=float(b.n), stat=float(b.s),
+                      syst=0.5 * (max(spread) - min(spread)), by_law=by_law, best=best)
