@@ -416,8 +416,9 @@ def decay_reference(t_peaks, peaks) -> dict[str, float]:
 
 
 def _measured(result, what: str) -> tuple:
-    """The student's ``(omega_d, omega_d_err, sigma, sigma_err)``, or None when unanswered."""
-    if _unanswered(result):
+    """The student's ``(omega_d, omega_d_err, sigma, sigma_err)`` (placeholders kept), or None
+    when the whole result is a placeholder."""
+    if result is None or result is Ellipsis:
         return None
     usage = ("a tuple (omega_d, omega_d_err, sigma, sigma_err) of four numbers, as "
              "decay_by_hand returns it")
