@@ -74,7 +74,7 @@ def test_decay_by_hand_unanswered_and_parts():
                                parts=("omega_d",))
 
 
-@pytest.mark.parametrize("change, words", [
+@pytest.mark.parametrize(("change", "words"), [
     (lambda r: (2 * r[0], r[1], r[2], r[3]), "half a period apart, not a full one"),
     (lambda r: (r[0] / (2 * math.pi), r[1], r[2], r[3]), "frequency in Hz"),
     (lambda r: (2 * math.pi / r[0], r[1], r[2], r[3]), "is the period T"),
@@ -189,7 +189,7 @@ def _percent(text: str, key: str) -> float:
     return float(part.split("%")[0])
 
 
-@pytest.mark.parametrize("kp1, m0, words", [
+@pytest.mark.parametrize(("kp1", "m0", "words"), [
     ([2.0, 4.0], [0.0], "same added mass"),
     ([2.0, 4.0], [0.05, 0.05], "same added mass"),
     ([4.0], [0.0, 0.05], "at least two"),

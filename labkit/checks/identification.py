@@ -105,7 +105,8 @@ def closed_form_identification(
     """
     name = "closed-form m1, Km, b1 from runs a and b"
     if _unanswered(m1) or _unanswered(Km) or _unanswered(b1):
-        return CheckResult(name, "unanswered", "not answered yet: fill in m1_cf, Km_cf, b1_cf")
+        return _ok(name, status="unanswered",
+                   message="not answered yet: fill in m1_cf, Km_cf, b1_cf")
     sol = derivation.identification_solution()
     sym = sol["symbols"]
     s = derivation.symbols()
@@ -190,7 +191,7 @@ def closed_form_identification(
             f"{what} does not follow from omega_a, omega_b, sigma_a/sigma_b, Kp, m0, r0 and l1 "
             "by eq. (19) and (22) (use the data of the cell above unchanged); check the formula "
             "(prelab exercise 2)")
-    return CheckResult(name, "correct", "m1_cf, Km_cf and b1_cf follow from the closed form")
+    return _ok(name, "m1_cf, Km_cf and b1_cf follow from the closed form")
 
 
 @checked
@@ -220,7 +221,7 @@ def least_sensitive_m1(m1_best, *, from_frequencies, from_decay_rates) -> CheckR
     """
     name = "the least sensitive estimate of m1"
     if _unanswered(m1_best):
-        return CheckResult(name, "unanswered", "not answered yet: set m1_best")
+        return _ok(name, status="unanswered", message="not answered yet: set m1_best")
     cands = {"frequencies": _estimate(from_frequencies, "from_frequencies"),
              "decay rates": _estimate(from_decay_rates, "from_decay_rates")}
     got = _nominal(m1_best, "m1_best", "set it to one of the two estimates")
@@ -228,8 +229,7 @@ def least_sensitive_m1(m1_best, *, from_frequencies, from_decay_rates) -> CheckR
     best = min(rel, key=rel.get)
     other = "decay rates" if best == "frequencies" else "frequencies"
     if _rclose(got, cands[best].nominal_value):
-        return CheckResult(name, "correct",
-                           f"m1 from the {best}: relative uncertainty {rel[best]:.2%} against "
+        return _ok(name, f"m1 from the {best}: relative uncertainty {rel[best]:.2%} against "
                            f"{rel[other]:.2%}")
     if _rclose(got, cands[other].nominal_value):
         raise AnswerError(
@@ -307,7 +307,7 @@ def friction_model(answer, selection) -> CheckResult:
     """
     name = "friction model of the pendulum joint"
     if _unanswered(answer):
-        return CheckResult(name, "unanswered", "not answered yet: set friction_choice")
+        return _ok(name, status="unanswered", message="not answered yet: set friction_choice")
     best, delta = _selection(selection)
     options = tuple(dict.fromkeys([*_FRICTION_MODELS, *delta]))
     answer = validate.choice(answer, "friction_choice", options)
@@ -315,7 +315,7 @@ def friction_model(answer, selection) -> CheckResult:
         raise AnswerError(f"this analysis did not compare the {answer!r} model (it compared "
                           f"{', '.join(map(repr, delta))}): choose among those")
     if answer == best:
-        return CheckResult(name, "correct", f"the data support the {answer} model")
+        return _ok(name, f"the data support the {answer} model")
     d = float(delta[answer])
     raise AnswerError(
         f"the data do not support {answer!r} as the best model: its AIC is {d:.0f} above the "
