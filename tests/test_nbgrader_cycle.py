@@ -204,7 +204,8 @@ def test_autograde_notebook_01_partial_credit(course):
         folder.mkdir(parents=True)
         (folder / f"{NOTEBOOK_01}.ipynb").write_text(json.dumps(nb, indent=1))
 
-    _nbgrader(course, "autograde", ASSIGNMENT, "--student=nb01-*")
+    for student in submissions:  # one at a time: the grading hook takes --student as the id
+        _nbgrader(course, "autograde", ASSIGNMENT, f"--student={student}")
 
     from nbgrader.api import Gradebook
 
