@@ -31,7 +31,14 @@ shared validators of :mod:`labkit.validate`. Every check is importable from here
 
 from ._core import AnswerError, CheckResult, answered, verdict
 from .design import matched_gain, observer_poles, voltage_limited_poles
-from .identification import closed_form_identification, friction_model, least_sensitive_m1
+from .identification import (
+    closed_form_identification,
+    decay_by_hand,
+    friction_model,
+    identification_plan,
+    least_sensitive_m1,
+    propagated_m1,
+)
 from .prelab import (
     arm_identification,
     arm_oscillator_relations,
@@ -55,6 +62,9 @@ __all__ = [
     "arm_identification",
     "pendulum_damping",
     # notebook 01 (system identification)
+    "identification_plan",
+    "decay_by_hand",
+    "propagated_m1",
     "closed_form_identification",
     "least_sensitive_m1",
     "friction_model",
