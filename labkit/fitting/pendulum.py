@@ -35,7 +35,14 @@ from ._common import (
     _quantum,
     _show,
 )
-from .friction import FrictionFit, FrictionSelection, _aicc, _select, fit_friction_models
+from .friction import (
+    FrictionFit,
+    FrictionSelection,
+    _aicc,
+    _select,
+    b2_systematic,
+    fit_friction_models,
+)
 from .oscillation import _extrema, _fft_peak, _uniform, fit_damped_oscillation
 
 # ======================================================================= pendulum free swing
@@ -533,13 +540,10 @@ def pendulum_damping(
             f"not a swing of this pendulum, or l2 is wrong (in m?); pass l2=None when it is "
             f"unknown (b2 then uses g / omega0^2)"
         )
-    b2s = [2.0 * result.inertia * f.sigma.n for f in result.friction.fits.values()
-           if f.model in VISCOUS_MODELS]
-    return dataclasses_replace(result, b2_systematic=0.5 * (max(b2s) - min(b2s)))
+    return dataclasses_replace(
+        result, b2_systematic=b2_systematic(result.friction, result.inertia).syst)
 
 
-#: friction laws with a viscous term, whose b2 values span b2_systematic
-VISCOUS_MODELS = ("viscous", "combined")
 #: largest factor between the frequency's equivalent length and the given point-mass length
 L2_RATIO_MAX = 2.0
 
