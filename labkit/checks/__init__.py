@@ -27,7 +27,14 @@ shared validators of :mod:`labkit.validate`. Every check is importable from here
 """
 
 from ._core import AnswerError, CheckResult, answered
-from .design import matched_gain, voltage_limited_poles
+from .design import (
+    controllability_matrix,
+    matched_gain,
+    own_designs,
+    rig_gain_conversion,
+    rod_redesign,
+    voltage_limited_poles,
+)
 from .identification import closed_form_identification, friction_model, least_sensitive_m1
 from .prelab import arm_identification, down_linearization, pendulum_damping
 from .verification import largest_discrepancy, linear_validity_limit, prediction_linearization
@@ -49,8 +56,12 @@ __all__ = [
     "linear_validity_limit",
     "largest_discrepancy",
     # notebook 03 (controller design)
+    "controllability_matrix",
     "matched_gain",
+    "rig_gain_conversion",
     "voltage_limited_poles",
+    "own_designs",
+    "rod_redesign",
     # notebook 04 (double pendulum)
     "second_mass_position",
     "unstable_poles",
