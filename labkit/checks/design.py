@@ -462,6 +462,12 @@ def _cond_mistake(cond: float, want: float, C: np.ndarray, A: np.ndarray) -> str
     def near(value: float, target: float, factor: float = _COND_FACTOR) -> bool:
         return target > 0 and math.isfinite(target) and target / factor <= value <= target * factor
 
+    if cond == math.inf:
+        singular_A = not np.linalg.matrix_rank(A) == A.shape[0]
+        return ("ctrb_cond = inf says C_ctrb is singular, but it has full rank: give the "
+                "condition number of C_ctrb itself (np.linalg.cond(C_ctrb))"
+                + ("; A is singular (theta1 does not appear in it): is yours A's?"
+                   if singular_A else ""))
     if not math.isfinite(cond) or cond <= 0:
         return (f"ctrb_cond = {cond!r}: a condition number is a finite number >= 1 for a "
                 "matrix of full rank (sigma_max / sigma_min of its singular values)")
