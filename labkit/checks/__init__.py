@@ -30,7 +30,15 @@ shared validators of :mod:`labkit.validate`. Every check is importable from here
 """
 
 from ._core import AnswerError, CheckResult, answered, verdict
-from .design import matched_gain, observer_poles, voltage_limited_poles
+from .design import (
+    controllability_matrix,
+    matched_gain,
+    observer_poles,
+    own_designs,
+    rig_gain_conversion,
+    rod_redesign,
+    voltage_limited_poles,
+)
 from .identification import (
     closed_form_identification,
     decay_by_hand,
@@ -73,9 +81,13 @@ __all__ = [
     "linear_validity_limit",
     "largest_discrepancy",
     # notebook 03 (controller design)
+    "controllability_matrix",
     "matched_gain",
+    "rig_gain_conversion",
     "voltage_limited_poles",
     "observer_poles",
+    "own_designs",
+    "rod_redesign",
     # notebook 04 (double pendulum)
     "second_mass_position",
     "unstable_poles",
