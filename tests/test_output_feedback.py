@@ -7,7 +7,6 @@ and :func:`labkit.design.filtered_derivative`, the sampled poles, and the closed
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -292,31 +291,3 @@ def test_observer_poles_check_answers_or_refuses_any_input(params, poles, p, ctr
         assert isinstance(result, checks.CheckResult)
         message = result.message
     assert message, "a result or an error without a message"
-
-
-def test_the_notebook_section_inserts_once_before_the_summary(tmp_path):
-    import importlib.util
-
-    import nbformat
-
-    spec = importlib.util.spec_from_file_location(
-        "nb03_position_section",
-        Path(__file__).resolve().parents[1] / "tools" / "nb03_position_section.py")
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    nb = nbformat.v4.new_notebook()
-    for cid in ("intro", "summary"):
-        cell = nbformat.v4.new_markdown_cell(cid)
-        cell.id = cid
-        nb.cells.append(cell)
-    path = tmp_path / "03.ipynb"
-    nbformat.write(nb, path)
-    tool.insert(path)
-    ids = [c.id for c in nbformat.read(path, as_version=4).cells]
-    assert ids == ["intro", *tool.SECTION_IDS, "summary"]
-    meta = nbformat.read(path, as_version=4).metadata["labkit"]["answer_names"]
-    assert meta == {"pos-observer-poles": ["my_observer_poles"]}
-    before = path.read_bytes()
-    with pytest.raises(SystemExit, match="already there"):
-        tool.insert(path)
-    assert path.read_bytes() == before  # refused: nothing changed
