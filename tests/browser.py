@@ -8,6 +8,10 @@ everything that can go wrong: error outputs in cells and Output widgets, uncaugh
 console errors, messages in JupyterLab's log console, and iopub ``error`` messages on the
 kernel websocket (some ipympl callback errors appear only there).
 
+`served` and `launched` are the context managers the test modules' fixtures use: one server
+and one browser context per test module, reused by every notebook the module opens (a page
+of its own per notebook, the browser's cache shared, so JupyterLab's scripts load once).
+
 Playwright's own browser download does not work here; ``executable_path`` points it at
 Debian's ``/usr/bin/chromium``.
 """
@@ -15,6 +19,7 @@ Debian's ``/usr/bin/chromium``.
 from __future__ import annotations
 
 import base64
+import contextlib
 import io
 import json
 import os
@@ -24,12 +29,16 @@ import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.parse
 import urllib.request
 from pathlib import Path
 
+REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+# the lab's CSS overrides (JupyterLab's custom.css), installed by `make` and binder/postBuild
+CUSTOM_CSS = REPO / "binder" / "custom"
 CHROMIUM_ARGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -105,6 +114,111 @@ SNAPSHOT_JS = r"""
 """
 
 
+# while Run All goes on: only the prompts and the kernel status (no canvas is encoded)
+PROGRESS_JS = r"""
+() => {
+  const root = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
+  if (!root) return null;
+  const ind = root.querySelector('.jp-Notebook-ExecutionIndicator');
+  return { prompts: [...root.querySelectorAll('.jp-CodeCell .jp-InputPrompt')]
+                      .map(p => p.textContent.trim()),
+           status: ind ? ind.dataset.status : null };
+}
+"""
+
+
+# printed words split across two lines of an output (JupyterLab's CSS breaks anywhere):
+# for each word, the characters whose line (top of their box) differs from the one before
+SPLIT_WORDS_JS = r"""
+() => {
+  const root = document.querySelector('.jp-NotebookPanel:not(.lm-mod-hidden)');
+  if (!root) return null;
+  const cells = [...root.querySelectorAll('.jp-Notebook-cell')];
+  const found = [];
+  const range = document.createRange();
+  for (const pre of root.querySelectorAll('.jp-OutputArea-output pre')) {
+    if (!pre.getClientRects().length) continue;
+    const walker = document.createTreeWalker(pre, NodeFilter.SHOW_TEXT);
+    let top = null, word = '', split = false;
+    const end = () => { if (split) found.push({ cell: cells.findIndex(c => c.contains(pre)),
+                                                word }); top = null; word = ''; split = false; };
+    for (let node = walker.nextNode(); node; node = walker.nextNode()) {
+      for (let i = 0; i < node.data.length; i++) {
+        const ch = node.data[i];
+        if (/\s/.test(ch)) { end(); continue; }
+        range.setStart(node, i); range.setEnd(node, i + 1);
+        const r = range.getClientRects()[0];
+        if (!r) continue;
+        if (top !== null && r.top > top + r.height / 2) split = true;
+        top = r.top; word += ch;
+      }
+    }
+    end();
+  }
+  return found;
+}
+"""
+
+
+def skip_unless_available() -> None:
+    """Skip the calling test module with one line when chromium or Playwright is missing."""
+    import pytest
+
+    if CHROMIUM is None:
+        pytest.skip("Debian's chromium is not installed (apt-get install chromium): browser "
+                    "tests skipped", allow_module_level=True)
+    pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+
+
+@contextlib.contextmanager
+def served(folders=("notebooks", "solutions"), custom_css: Path | None = CUSTOM_CSS):
+    """A `JupyterLab` on a scratch copy of the repository's ``folders``; stopped and removed
+    on exit."""
+    # a short scratch path: chromium aborts when its profile path is long
+    scratch = Path(tempfile.mkdtemp(prefix="lkb-", dir="/tmp"))
+    try:
+        for folder in folders:
+            shutil.copytree(REPO / folder, scratch / "root" / folder,
+                            ignore=shutil.ignore_patterns(".ipynb_checkpoints", ".backup"))
+        server = JupyterLab(scratch / "root", scratch, custom_css=custom_css)
+        try:
+            yield server
+        finally:
+            server.stop()
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def launched():
+    """Headless Debian chromium through Playwright, and one browser context in it; closed on
+    exit."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                     args=CHROMIUM_ARGS)
+        try:
+            yield browser.new_context()
+        finally:
+            browser.close()
+
+
+def run_notebook(context, lab: JupyterLab, path: str, viewport: tuple[int, int],
+                 shots: Path) -> list[str]:
+    """Open ``path``, Run All, screenshot; every error found (empty: the notebook ran
+    clean). The page is closed and the server's kernels shut down afterwards."""
+    nb = NotebookPage.new(context, lab, path, viewport, shots)
+    try:
+        nb.open()
+        nb.run_all()
+        nb.screenshot("after_run_all")
+        return nb.errors()
+    finally:
+        nb.close()
+        lab.shutdown_kernels()
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -130,7 +244,8 @@ def decode_ws_frame(payload):
 class JupyterLab:
     """A JupyterLab server on loopback serving ``root`` (a scratch copy of the notebooks)."""
 
-    def __init__(self, root: Path, scratch: Path, timeout: float = 90.0):
+    def __init__(self, root: Path, scratch: Path, timeout: float = 90.0,
+                 custom_css: Path | None = None):
         self.root, self.scratch = Path(root), Path(scratch)
         self.port, self.token = free_port(), secrets.token_hex(16)
         settings = self.scratch / "settings"
@@ -138,6 +253,12 @@ class JupyterLab:
             pkg, name = plugin.rsplit("/", 1)
             (settings / pkg).mkdir(parents=True, exist_ok=True)
             (settings / pkg / f"{name}.jupyterlab-settings").write_text(json.dumps(values))
+        if custom_css is not None:  # the lab's custom.css, configured as `make` installs it
+            config = self.scratch / "config"
+            config.mkdir(parents=True, exist_ok=True)
+            (config / "jupyter_server_config.json").write_text(json.dumps(
+                {"LabApp": {"custom_css": True},
+                 "ServerApp": {"tornado_settings": {"static_custom_path": [str(custom_css)]}}}))
         self.runtime = self.scratch / "runtime"
         env = dict(
             os.environ,
@@ -223,6 +344,18 @@ class JupyterLab:
 class NotebookPage:
     """One notebook open in a Playwright page, with every kind of error recorded."""
 
+    @classmethod
+    def new(cls, context, lab: JupyterLab, path: str, viewport: tuple[int, int], shots: Path):
+        """A new page of ``context`` at ``viewport`` (width, height) for notebook ``path``;
+        close it with :meth:`close`."""
+        page = context.new_page()
+        page.set_viewport_size({"width": viewport[0], "height": viewport[1]})
+        page.set_default_timeout(30_000)
+        return cls(page, lab, path, shots)
+
+    def close(self) -> None:
+        self.page.close()
+
     def __init__(self, page, lab: JupyterLab, path: str, shots: Path):
         self.page, self.lab, self.path, self.shots = page, lab, path, shots
         self.console: list[str] = []
@@ -289,14 +422,19 @@ class NotebookPage:
         self.command("Edit", "editmenu:clear-all")
         self.command("Run", "runmenu:run-all")
         end = time.monotonic() + timeout
+
+        def done(s):
+            return s is not None and s["status"] == "idle" and s["prompts"] and all(
+                re.fullmatch(r"\[\d+\]:?", p) for p in s["prompts"])
+
+        while time.monotonic() < end and not done(self.page.evaluate(PROGRESS_JS)):
+            time.sleep(0.25)  # the light poll: the browser's CPU goes to the notebook
         prev, since = None, time.monotonic()
         while time.monotonic() < end:
             s = self.snapshot()
-            done = s["status"] == "idle" and s["prompts"] and all(
-                re.fullmatch(r"\[\d+\]:?", p) for p in s["prompts"])
             key = json.dumps([s["prompts"], [c["url"][-64:] for c in s["canvases"]],
                               [t["text"] for t in s["texts"]]])
-            if not done or key != prev:
+            if not done(s) or key != prev:
                 prev, since = key, time.monotonic()
             elif time.monotonic() - since >= settle:
                 return s
@@ -334,6 +472,10 @@ class NotebookPage:
         if s["logCount"]:
             found.append(f"{s['logCount']} message(s) in JupyterLab's log console")
         return found
+
+    def split_words(self) -> list[str]:
+        """Printed words the page shows split across two lines ("cell 12: slow")."""
+        return [f"cell {w['cell']}: {w['word']}" for w in self.page.evaluate(SPLIT_WORDS_JS)]
 
     def slider(self, label: str):
         return self.page.locator(".jp-NotebookPanel:not(.lm-mod-hidden) .widget-slider").filter(
