@@ -29,6 +29,11 @@ $(STAMP): pyproject.toml constraints.txt
 	@mkdir -p $(VENV)/share/jupyter/lab/settings
 	@echo '{"@jupyterlab/apputils-extension:notification": {"fetchNews": "false"}}' \
 	  > $(VENV)/share/jupyter/lab/settings/overrides.json
+	@# printed lines wrap between words, not mid-word: the lab's custom.css (binder/custom/)
+	@mkdir -p $(VENV)/etc/jupyter/jupyter_server_config.d
+	@printf '{"LabApp": {"custom_css": true}, "ServerApp": {"tornado_settings": %s}}\n' \
+	  '{"static_custom_path": ["$(CURDIR)/binder/custom"]}' \
+	  > $(VENV)/etc/jupyter/jupyter_server_config.d/labkit-custom-css.json
 	@touch $(STAMP)
 
 lab: $(STAMP)

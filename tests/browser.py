@@ -475,7 +475,8 @@ class NotebookPage:
 
     def split_words(self) -> list[str]:
         """Printed words the page shows split across two lines ("cell 12: slow")."""
-        return [f"cell {w['cell']}: {w['word']}" for w in self.page.evaluate(SPLIT_WORDS_JS)]
+        return [f"cell {w['cell']}: {w['word'][:40]}"
+                for w in self.page.evaluate(SPLIT_WORDS_JS)]
 
     def slider(self, label: str):
         return self.page.locator(".jp-NotebookPanel:not(.lm-mod-hidden) .widget-slider").filter(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 
+import nbformat
 import numpy as np
 import pytest
 
@@ -43,6 +44,28 @@ def context():
 def test_notebook_runs_in_the_browser(context, lab, path, tmp_path):
     errors = browser_support.run_notebook(context, lab, path, VIEWPORTS["1400x1000"], tmp_path)
     assert errors == [], f"{path}: screenshots in {tmp_path}"
+
+
+def test_printed_lines_wrap_between_words(context, lab, tmp_path):
+    # the lab's custom.css (binder/custom/), as `make lab` and the hub install it: a long
+    # printed line at 1024 px wraps between its words, and a word longer than the line still
+    # wraps (nothing cut off)
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
+        'print(" ".join(["too slow"] * 40))\nprint("x" * 300)', id="long-lines")])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3"}
+    (lab.root / "scratch").mkdir(exist_ok=True)
+    nbformat.write(nb, lab.root / "scratch" / "wrap.ipynb")
+    page = browser_support.NotebookPage.new(context, lab, "scratch/wrap.ipynb",
+                                            VIEWPORTS["1024x768"], tmp_path)
+    try:
+        page.open()
+        page.run_all()
+        page.screenshot("wrapped")
+        assert page.errors() == []
+        assert page.split_words() == ["cell 0: " + "x" * 40], f"screenshot in {tmp_path}"
+    finally:
+        page.close()
+        lab.shutdown_kernels()
 
 
 def _readouts(s):
