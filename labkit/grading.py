@@ -55,8 +55,9 @@ __all__ = [
     "grade_summary",
     "format_table",
     "to_csv",
-    "autograde_as_student",
-    "autograde_restore_student",
+    "StudentEnvironment",
+    "RestoreStudentEnvironment",
+    "autograde_preprocessors",
 ]
 
 #: Every status :func:`summarize` gives, in the order the counts are printed.
@@ -477,23 +478,56 @@ def to_csv(results: list[ExerciseResult]) -> str:
     return buffer.getvalue()
 
 
-# nbgrader hooks (docs/course/nbgrader_config.py): autograde each submission as its student,
-# so that the notebooks' identity (LABKIT_STUDENT) picks that student's rig and data.
-_SAVED_STUDENT: list[str | None] = []
+# nbgrader (docs/course/nbgrader_config.py): autograde each submission as its student, so
+# that the notebooks' identity (LABKIT_STUDENT) picks that student's rig and data. This is a
+# preprocessor, not Autograde's pre_convert_hook: the hook is given the --student option as
+# typed (the glob "*" for a plain `nbgrader autograde ps1`), while a preprocessor sees each
+# notebook's own student, taken by nbgrader from the submission's path.
 
 
-def autograde_as_student(*, assignment: str, student: str, notebooks) -> None:
-    """nbgrader ``Autograde.pre_convert_hook``: set ``LABKIT_STUDENT`` to the submission's
-    student id for the kernels nbgrader starts (restored by
-    :func:`autograde_restore_student`)."""
-    _SAVED_STUDENT.append(os.environ.get("LABKIT_STUDENT"))
-    os.environ["LABKIT_STUDENT"] = student
+def _preprocessor_base():
+    from nbconvert.preprocessors import Preprocessor
+
+    return Preprocessor
 
 
-def autograde_restore_student(*, assignment: str, student: str, notebooks) -> None:
-    """nbgrader ``Autograde.post_convert_hook``: undo :func:`autograde_as_student`."""
-    previous = _SAVED_STUDENT.pop() if _SAVED_STUDENT else None
-    if previous is None:
-        os.environ.pop("LABKIT_STUDENT", None)
-    else:
-        os.environ["LABKIT_STUDENT"] = previous
+class StudentEnvironment(_preprocessor_base()):
+    """nbgrader Autograde preprocessor, placed before ``Execute``: the kernel that grades a
+    submission starts with ``LABKIT_STUDENT`` set to that submission's student id
+    (``resources["nbgrader"]["student"]``); :class:`RestoreStudentEnvironment` after it puts
+    back the grader's own value."""
+
+    saved: list = []  # the grader's values, a stack (a class attribute: one grading process)
+
+    def preprocess(self, nb, resources):
+        student = (resources.get("nbgrader") or {}).get("student")
+        if not isinstance(student, str) or not student or any(ch in student for ch in "*?["):
+            raise ValueError(f"nbgrader gave no student id for this notebook (got {student!r}); "
+                             "labkit cannot pick the student's rig")
+        StudentEnvironment.saved.append(os.environ.get("LABKIT_STUDENT"))
+        os.environ["LABKIT_STUDENT"] = student
+        return nb, resources
+
+
+class RestoreStudentEnvironment(_preprocessor_base()):
+    """nbgrader Autograde preprocessor after ``Execute``: undo :class:`StudentEnvironment`."""
+
+    def preprocess(self, nb, resources):
+        previous = StudentEnvironment.saved.pop() if StudentEnvironment.saved else None
+        if previous is None:
+            os.environ.pop("LABKIT_STUDENT", None)
+        else:
+            os.environ["LABKIT_STUDENT"] = previous
+        return nb, resources
+
+
+def autograde_preprocessors() -> list:
+    """nbgrader's own Autograde preprocessors with :class:`StudentEnvironment` before them
+    and :class:`RestoreStudentEnvironment` after the kernel's run (for
+    ``c.Autograde.autograde_preprocessors``)."""
+    from nbgrader.converters import Autograde
+    from nbgrader.preprocessors import Execute
+
+    default = list(Autograde.class_traits()["autograde_preprocessors"].default())
+    at = default.index(Execute) + 1
+    return [StudentEnvironment, *default[:at], RestoreStudentEnvironment, *default[at:]]

@@ -163,18 +163,29 @@ def test_the_stored_solution_outputs_are_all_ok():
     }
 
 
-def test_autograde_hooks_set_and_restore_the_student(monkeypatch):
-    monkeypatch.setenv("LABKIT_STUDENT", "ta")
-    grading.autograde_as_student(assignment="pendulum", student="jdoe", notebooks=[])
+def test_autograde_runs_each_kernel_as_the_submissions_student(monkeypatch):
+    """The preprocessor takes the student from nbgrader's resources (the submission's path),
+    not from the --student option, which is a glob for a plain `nbgrader autograde ps1`."""
     import os
 
+    from nbgrader.preprocessors import Execute
+
+    chain = grading.autograde_preprocessors()
+    assert chain[0] is grading.StudentEnvironment
+    assert chain.index(grading.RestoreStudentEnvironment) == chain.index(Execute) + 1
+    monkeypatch.setenv("LABKIT_STUDENT", "ta")
+    nb = nbformat.v4.new_notebook()
+    grading.StudentEnvironment().preprocess(nb, {"nbgrader": {"student": "jdoe"}})
     assert os.environ["LABKIT_STUDENT"] == "jdoe"
-    grading.autograde_restore_student(assignment="pendulum", student="jdoe", notebooks=[])
+    grading.RestoreStudentEnvironment().preprocess(nb, {})
     assert os.environ["LABKIT_STUDENT"] == "ta"
     monkeypatch.delenv("LABKIT_STUDENT")
-    grading.autograde_as_student(assignment="pendulum", student="bchen", notebooks=[])
-    grading.autograde_restore_student(assignment="pendulum", student="bchen", notebooks=[])
+    grading.StudentEnvironment().preprocess(nb, {"nbgrader": {"student": "bchen"}})
+    grading.RestoreStudentEnvironment().preprocess(nb, {})
     assert "LABKIT_STUDENT" not in os.environ
+    for bad in ("*", "", None):
+        with pytest.raises(ValueError, match="no student id"):
+            grading.StudentEnvironment().preprocess(nb, {"nbgrader": {"student": bad}})
 
 
 # --- executing a real student notebook ---------------------------------------------------

@@ -12,6 +12,7 @@ same cells as labkit's own release (``make notebooks``, ``labkit/release.py``), 
 import os
 from pathlib import Path
 
+from labkit.grading import autograde_preprocessors
 from labkit.release import CODE_STUB, TEXT_STUB
 
 c = get_config()  # noqa: F821 (nbgrader provides it)
@@ -40,8 +41,10 @@ c.LockCells.lock_solution_cells = True
 # cell at most (a live rig capture takes well under a minute).
 c.Execute.timeout = 300
 c.Execute.interrupt_on_timeout = True
-c.Autograde.pre_convert_hook = "labkit.grading.autograde_as_student"
-c.Autograde.post_convert_hook = "labkit.grading.autograde_restore_student"
+# Each submission's kernel runs as its student (LABKIT_STUDENT = the submission's id, from its
+# path), so the notebooks analyse that student's rig and data: nbgrader's own preprocessors
+# with labkit's StudentEnvironment before Execute and RestoreStudentEnvironment after it.
+c.Autograde.autograde_preprocessors = autograde_preprocessors()
 
 # Where release_assignment / collect exchange files on a shared machine or hub (a folder
 # every student can write to); the nbgrader default, stated so a TA knows where to change it.
