@@ -172,3 +172,63 @@ def test_autograde_feedback_and_export(course):
         "partly": 9.0,
         "blank": 0.0,
     }
+
+
+# ------------------------------------------------ notebook 01 (system identification), issue 14
+
+NOTEBOOK_01 = "01_system_identification"
+
+
+def test_autograde_notebook_01_partial_credit(course):
+    """Notebook 01 through ``autograde`` for a correct, a partly wrong and a blank submission.
+
+    Autograde runs each as its student (live mode: the student's own rig), so the hidden tests
+    grade what these data give. Partly wrong: a plan whose 14 V/rad saturates (1 of 2),
+    omega_d from the spacing of alternating peaks taken as a full period (sigma right: 1 of
+    2), m1 propagated right from those measurements (2), b1 doubled in the closed form (2 of
+    3), no choice of m1 and the wrong friction law (0)."""
+    released = json.loads((course / "release" / ASSIGNMENT / f"{NOTEBOOK_01}.ipynb").read_text())
+    solution = json.loads((ROOT / "solutions" / f"{NOTEBOOK_01}.ipynb").read_text())
+    answers = {
+        cell["metadata"]["nbgrader"]["grade_id"]: _strip_markers("".join(cell["source"]))
+        for cell in solution["cells"]
+        if cell.get("metadata", {}).get("nbgrader", {}).get("solution")
+    }
+    assert set(answers) == {"ex0-plan", "ex-hand", "ex-m1-hand", "ex1-closed-form",
+                            "ex2-choice", "ex2-written", "ex3-friction"}
+    slip = answers["ex-hand"].replace("omega_d = math.pi / half", "omega_d = 2 * math.pi / half")
+    assert slip != answers["ex-hand"]
+    submissions = {
+        "nb01-correct": _submission(released, answers),
+        "nb01-partly": _submission(released, {
+            "ex0-plan": "KP1_CHOICE = [4.0, 14.0]\nM0_CHOICE = [0.0, 0.05]",
+            "ex-hand": slip,
+            "ex-m1-hand": answers["ex-m1-hand"],
+            "ex1-closed-form": answers["ex1-closed-form"] + "\nb1_cf = 2 * b1_cf",
+            "ex3-friction": 'friction_choice = "viscous"',
+        }),
+        "nb01-blank": released,
+    }
+    for student, nb in submissions.items():
+        folder = course / "submitted" / student / ASSIGNMENT
+        folder.mkdir(parents=True)
+        (folder / f"{NOTEBOOK_01}.ipynb").write_text(json.dumps(nb, indent=1))
+
+    # the whole class at once, as a TA types it: each kernel runs as its own student
+    _nbgrader(course, "autograde", ASSIGNMENT)
+
+    from nbgrader.api import Gradebook
+
+    expected = {  # autograded points of each check cell (ex2-written is graded by hand)
+        "nb01-correct": {"ex0-check": 2, "ex-hand-check": 2, "ex-m1-check": 2, "ex1-check": 3,
+                         "ex2-check": 2, "ex3-check": 2},
+        "nb01-partly": {"ex0-check": 1, "ex-hand-check": 1, "ex-m1-check": 2, "ex1-check": 2,
+                        "ex2-check": 0, "ex3-check": 0},
+        "nb01-blank": {"ex0-check": 0, "ex-hand-check": 0, "ex-m1-check": 0, "ex1-check": 0,
+                       "ex2-check": 0, "ex3-check": 0},
+    }
+    with Gradebook(f"sqlite:///{course / 'gradebook.db'}") as gradebook:
+        for student, points in expected.items():
+            nb = gradebook.find_submission_notebook(NOTEBOOK_01, ASSIGNMENT, student)
+            got = {g.name: g.auto_score for g in nb.grades if g.name in points}
+            assert got == points, student
