@@ -4,7 +4,8 @@ One job: run the identified model from a recording's initial state, in the recor
 (:func:`recording_setup`) and under its input (the PD law of handout eq. (17) with the
 recording's gains, or its recorded voltage), and return the prediction at the recording's time
 stamps (:func:`predict_recording`); find the initial state (:func:`initial_state`, and the
-shooting fit :func:`fit_initial_state`). The plants come from :mod:`labkit.plants` and run on
+shooting fit :func:`fit_initial_state`), and the documented run closest to a start a student
+chose (:func:`closest_run`). The plants come from :mod:`labkit.plants` and run on
 the engine (:mod:`labkit.simulate`); and measure how well a prediction matches the recording
 (:func:`fit_percent`, the normalized-RMSE fit in %, :func:`peak_error`,
 :func:`prediction_metrics`, a table per channel, and :func:`compare_modes`, frequency and decay
@@ -47,6 +48,7 @@ __all__ = [
     "initial_state",
     "predict_recording",
     "fit_initial_state",
+    "closest_run",
     "encoder_counts",
     "velocity_filter_coefficients",
     "velocity_filter_step",
@@ -480,6 +482,61 @@ def fit_initial_state(p: PendulumParams, recording, model: str = "nonlinear", *,
     x0 = x_start.copy()
     x0[free] = sol.x
     return x0
+
+
+def closest_run(runs: Sequence[Any], x0, Kp1: float = 0.0) -> Any:
+    """The documented run whose gain and start are closest to a start a student chose.
+
+    For comparing a simulation from ``x0`` with a recording when no run from exactly that
+    start can be captured (no rig of one's own): the runs with the gain nearest ``Kp1`` (the
+    controller off or on, eq. (17)), and among them the one whose documented start is nearest
+    ``x0`` (Euclidean distance of the states, rad and rad/s; a start of one or two angles is
+    padded with zeros: released at rest). Ties go to the first run.
+
+    Parameters
+    ----------
+    runs : sequence
+        Objects with ``start`` (``theta1``, ``(theta1, theta2)`` or a full state) and ``Kp1``
+        (V/rad), e.g. :func:`labkit.datasets.captures` of the verification group.
+    x0 : array_like, shape (4,)
+        The chosen start ``[theta1, theta2, theta1_dot, theta2_dot]``, rad and rad/s.
+    Kp1 : float, optional
+        The chosen arm gain, V/rad (default 0: controller off).
+
+    Returns
+    -------
+    object
+        One element of ``runs``.
+
+    Raises
+    ------
+    ValueError
+        No runs, a run without ``start``/``Kp1`` or with more than four start values, or a
+        bad ``x0`` or ``Kp1``.
+    """
+    from . import validate
+
+    x0 = validate.real_array(x0, "x0", shape=(4,), unit="rad and rad/s")
+    kp1 = validate.real(Kp1, "Kp1", unit="V/rad")
+    runs = list(runs)
+    if not runs:
+        raise ValueError("closest_run needs at least one run to choose from, got none")
+    starts, gains = [], []
+    for i, run in enumerate(runs):
+        if not hasattr(run, "start") or not hasattr(run, "Kp1"):
+            raise ValueError(f"run {i} has no start and Kp1 (a labkit.datasets.Capture has "
+                             f"both), got {type(run).__name__}")
+        s = validate.real_array(np.atleast_1d(run.start), f"run {i}'s start",
+                                unit="rad and rad/s")
+        if s.ndim != 1 or s.size > 4:
+            raise ValueError(f"run {i}'s start must be at most 4 values (theta1, theta2, "
+                             f"theta1_dot, theta2_dot), got {run.start!r}")
+        starts.append(np.pad(s, (0, 4 - s.size)))
+        gains.append(validate.real(run.Kp1, f"run {i}'s Kp1", unit="V/rad"))
+    gap = np.abs(np.array(gains) - kp1)
+    near = np.flatnonzero(gap == gap.min())
+    dist = np.linalg.norm(np.array(starts)[near] - x0, axis=1)
+    return runs[int(near[np.argmin(dist)])]
 
 
 # ------------------------------------------------------------------ fit metrics

@@ -30,7 +30,14 @@ from ._core import AnswerError, CheckResult, answered
 from .design import matched_gain, voltage_limited_poles
 from .identification import closed_form_identification, friction_model, least_sensitive_m1
 from .prelab import arm_identification, down_linearization, pendulum_damping
-from .verification import largest_discrepancy, linear_validity_limit, prediction_linearization
+from .verification import (
+    discrepancy_gains,
+    equations_of_motion,
+    largest_discrepancy,
+    linear_validity_limit,
+    prediction_linearization,
+    simulated_response,
+)
 
 __all__ = [
     "AnswerError",
@@ -46,6 +53,9 @@ __all__ = [
     "friction_model",
     # notebook 02 (model verification)
     "prediction_linearization",
+    "equations_of_motion",
+    "simulated_response",
+    "discrepancy_gains",
     "linear_validity_limit",
     "largest_discrepancy",
     # notebook 03 (controller design)
