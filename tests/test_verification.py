@@ -464,3 +464,33 @@ def test_a_recorded_input_is_held_on_its_time_stamps_across_a_frame_gap():
     held = _held_input(t, gap["u"].to_numpy(), 500.0, 1000)
     np.testing.assert_array_equal(_held_input(jitter, gap["u"].to_numpy(), 500.0, 1000), held)
     np.testing.assert_array_equal(held, df["u"].to_numpy())
+
+
+def test_closest_run_prefers_the_gain_then_the_start():
+    from collections import namedtuple
+
+    from labkit.verify import closest_run
+
+    Run = namedtuple("Run", "name start Kp1")
+    runs = [Run("small", (0.0, 0.2), 0.0), Run("large", (0.0, 1.6), 0.0),
+            Run("pushed", (0.0, 0.0, 3.0, 0.0), 0.0), Run("kp2", (0.8, 0.0), 2.0),
+            Run("kp4", (0.5, 0.3), 4.0)]
+    assert closest_run(runs, [0.0, 1.2, 0.0, 0.0]).name == "large"
+    assert closest_run(runs, [0.0, 0.1, 2.0, 0.0]).name == "pushed"
+    # the gain first: a start next to the small swing's, with the controller on
+    assert closest_run(runs, [0.0, 0.2, 0.0, 0.0], Kp1=5.0).name == "kp4"
+    # equally near gains: the start decides
+    assert closest_run(runs, [0.7, 0.0, 0.0, 0.0], Kp1=3.0).name == "kp2"
+    assert closest_run(runs, [0.5, 0.3, 0.0, 0.0], Kp1=3.0).name == "kp4"
+    # the shipped verification runs
+    caps = [c for c in datasets.captures() if c.group == "verification"]
+    assert closest_run(caps, [0.4, 0.3, 0, 0], 4.0).file == (
+        "free_response_Kp1-4_both-displaced_trial01.csv")
+    with pytest.raises(ValueError, match="at least one run"):
+        closest_run([], [0, 0, 0, 0])
+    with pytest.raises(ValueError, match="x0"):
+        closest_run(runs, [0, 0.2])
+    with pytest.raises(ValueError, match="no start and Kp1"):
+        closest_run([object()], [0, 0, 0, 0])
+    with pytest.raises(ValueError, match="at most 4 values"):
+        closest_run([Run("bad", (0, 0, 0, 0, 0), 0.0)], [0, 0, 0, 0])

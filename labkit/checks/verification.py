@@ -287,7 +287,7 @@ def _reference(p, x0, kp1, t, model, *, gain=1.0, law=-1.0, voltage=True):
     km = p.Km if voltage else 1.0
     if model == "nonlinear":
         sol = solve_ivp(lambda _t, x: dynamics(p, x, gain * km * law * kp1 * x[0]),
-                        (t[0], t[-1]), x0, method="DOP853", t_eval=t, rtol=1e-9, atol=1e-11)
+                        (t[0], t[-1]), x0, method="DOP853", t_eval=t, rtol=1e-8, atol=1e-10)
         if not sol.success or sol.y.shape[1] != t.size:  # pragma: no cover - a diverging start
             raise AnswerError(f"the model's own response from x0 = {x0} cannot be integrated "
                               f"({sol.message}): choose a smaller start or gain")
@@ -322,8 +322,10 @@ def _trajectory(value, what: str, n: int) -> np.ndarray:
                           "has one row per state variable; return its transpose, sol.y.T, "
                           "one row per time")
     if arr.shape != (n, 4):
+        early = (": did the integration stop early (sol.success, sol.message)?"
+                 if arr.ndim == 2 and 4 in arr.shape and max(arr.shape) < n else "")
         raise AnswerError(f"{what} must have shape ({n}, 4) (one row per time of t, columns "
-                          f"theta1, theta2, theta1_dot, theta2_dot), got {arr.shape}")
+                          f"theta1, theta2, theta1_dot, theta2_dot), got {arr.shape}{early}")
     if not np.all(np.isfinite(arr)):
         raise AnswerError(f"{what} contains NaN or infinite values: did the integration fail "
                           "(sol.success, sol.message)?")
