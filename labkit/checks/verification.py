@@ -56,9 +56,9 @@ def prediction_linearization(A, B, p) -> CheckResult:
     """
     from ..model import linearize
 
-    name = "pendulum-down model for prediction"
+    name = "down model for prediction"
     if _unanswered(A) or _unanswered(B):
-        return CheckResult(name, "unanswered", "not answered yet: fill in A_pred and B_pred")
+        return CheckResult(name, "unanswered", "not answered yet: fill in A_pred, B_pred")
     p = params_arg(p, "p")
     A = real_matrix(A, (4, 4), "A_pred")
     B = real_matrix(B, (4, 1), "B_pred")
@@ -70,7 +70,7 @@ def prediction_linearization(A, B, p) -> CheckResult:
 
     a_ok, b_ok = same(A, A0), same(B, B0)
     if a_ok and b_ok:
-        return CheckResult(name, "correct", "A_pred and B_pred are the down model at p")
+        return CheckResult(name, "correct", "A_pred and B_pred are right")
     if same(A, A_up) and (same(B, B_up) or same(B, B_up / p.Km)):
         raise AnswerError("this is the UPRIGHT linearization (eq. (16)); about hanging "
                           "cos(theta2) = +1 and sin(theta2) = theta2")
@@ -217,7 +217,7 @@ def equations_of_motion(f, p) -> CheckResult:
         missing or reversed damping, C alone, C missing or transposed, M left out, the rates
         not first, the wrong number of outputs, or an exception raised by ``f`` (named).
     """
-    name = "your equations of motion f(x, u)"
+    name = "your f(x, u)"
     if _unanswered(f):
         return CheckResult(name, "unanswered", "not answered yet: write f(x, u)")
     p = params_arg(p, "p")
@@ -230,8 +230,7 @@ def equations_of_motion(f, p) -> CheckResult:
         shown = f"x = [{', '.join(f'{v:.3g}' for v in x)}], u = {u:.3g} V"
         out = _called(f, "f(x, u)", (x.copy(), float(u)), shown)
         if _unanswered(out):
-            return CheckResult(name, "unanswered", "not answered yet: f returns the "
-                               "placeholder; compute x_dot")
+            return CheckResult(name, "unanswered", "not answered yet: compute x_dot in f")
         got.append(_vector(out, "f(x, u)", 4, hint=(
             ": only the accelerations? x_dot is [theta1_dot, theta2_dot, theta1_ddot, "
             "theta2_ddot]" if np.size(out) == 2 else
@@ -242,8 +241,7 @@ def equations_of_motion(f, p) -> CheckResult:
         raise AnswerError("f(x, u) returns NaN or infinite values (a division by zero?)")
     want = _eom_variant(p, xs, us)
     if _same(got, want):
-        return CheckResult(name, "correct", "f(x, u) is eq. (8) at tau = Km u on "
-                           f"{len(xs)} test states")
+        return CheckResult(name, "correct", f"eq. (8) at tau = Km u on {len(xs)} test states")
     if not _same(got[:, :2], xs[:, 2:]):
         if _same(got[:, :2], want[:, 2:]) and _same(got[:, 2:], xs[:, 2:]):
             raise AnswerError("x_dot is in the wrong order: the rates first, then the "
@@ -370,12 +368,10 @@ def simulated_response(simulate, p, *, x0, Kp1, part: str = "both") -> CheckResu
         input, a loose solver tolerance; or a bad ``x0``, ``Kp1`` or ``part``.
     """
     part = validate.choice(part, "part", ("both", "nonlinear", "linear"))
-    name = {"both": "your simulation (nonlinear and linear)",
-            "nonlinear": "your nonlinear simulation",
+    name = {"both": "your simulation", "nonlinear": "your nonlinear simulation",
             "linear": "your linear simulation"}[part]
     if _unanswered(simulate) or _unanswered(x0) or _unanswered(Kp1):
-        return CheckResult(name, "unanswered", "not answered yet: write simulate_mine and "
-                           "choose x0_mine, Kp1_mine")
+        return CheckResult(name, "unanswered", "not answered yet (x0_mine, simulate_mine)")
     p = params_arg(p, "p")
     x0 = validate.real_array(x0, "x0_mine", shape=(4,), unit="rad and rad/s")
     if np.any(np.abs(x0[:2]) > np.pi):
@@ -397,8 +393,7 @@ def simulated_response(simulate, p, *, x0, Kp1, part: str = "both") -> CheckResu
         out = _called(simulate, "simulate_mine(x0, Kp1, t)", (start.copy(), gain, t.copy()),
                       shown)
         if _unanswered(out):
-            return CheckResult(name, "unanswered", "not answered yet: simulate_mine returns "
-                               "the placeholder")
+            return CheckResult(name, "unanswered", "not answered yet (simulate_mine)")
         if not isinstance(out, tuple | list) or len(out) != 2:
             raise AnswerError("simulate_mine must return two arrays, (nonlinear, linear), got "
                               f"{validate.describe(out)}")
@@ -406,13 +401,9 @@ def simulated_response(simulate, p, *, x0, Kp1, part: str = "both") -> CheckResu
             got = _trajectory(out[0 if which == "nonlinear" else 1],
                               f"simulate_mine's {which} response", t.size)
             if got is None:
-                return CheckResult(name, "unanswered", f"not answered yet: the {which} "
-                                   "response is the placeholder")
+                return CheckResult(name, "unanswered", f"not answered yet ({which})")
             _judge_response(got, p, start, gain, t, which, shown)
-    what = "the nonlinear model" if part == "nonlinear" else (
-        "the down linearization" if part == "linear" else "both models")
-    return CheckResult(name, "correct", f"{what} integrated right from your start and from "
-                       "a second one")
+    return CheckResult(name, "correct", "right from your start and from a second one")
 
 
 def _judge_response(got, p, x0, kp1, t, which, shown) -> None:
@@ -515,8 +506,7 @@ def discrepancy_gains(gains, full_fit, without_fit) -> CheckResult:
         return abs(a - b) <= 1e-6 * max(1.0, abs(b))
 
     if all(close(got[k], want[k]) for k in want):
-        return CheckResult(name, "correct", f"the mean drop in fit of each of the "
-                           f"{len(want)} effects over the {n} runs")
+        return CheckResult(name, "correct", f"the mean drop in fit over the {n} runs")
     if all(close(got[k], -want[k]) for k in want):
         raise AnswerError("gains have the wrong sign: what an effect is worth is the fit "
                           "WITH it (full_fit) minus the fit without it")
@@ -568,7 +558,7 @@ def linear_validity_limit(answer, angles, fits, *, threshold: float) -> CheckRes
         lengths.
     """
     threshold = validate.real(threshold, "threshold", unit="%")
-    name = f"where the linear model stops reaching {threshold:g} % fit"
+    name = f"linear model within {threshold:g} % fit"
     if _unanswered(answer):
         return CheckResult(name, "unanswered", "not answered yet: set angle_limit")
     angles = validate.real_array(angles, "angles", shape=(None,), unit="rad", min_size=1)
@@ -637,7 +627,7 @@ def largest_discrepancy(answer, gains) -> CheckResult:
         Another effect, a word that is not a key of ``gains``, or ``gains`` that is not a
         non-empty mapping of names to finite numbers.
     """
-    name = "the largest discrepancy between theory and experiment"
+    name = "the largest discrepancy"
     if _unanswered(answer):
         return CheckResult(name, "unanswered", "not answered yet: set main_discrepancy")
     gains = _gains(gains)
@@ -649,8 +639,7 @@ def largest_discrepancy(answer, gains) -> CheckResult:
         raise AnswerError(f"main_discrepancy must be one of {options}, got {shown}")
     best = max(gains, key=gains.get)
     if key == best:
-        return CheckResult(name, "correct",
-                           f"{key}: {gains[key]:.1f} points of fit lost when it is left out")
+        return CheckResult(name, "correct", f"{key} ({gains[key]:.1f} points)")
     raise AnswerError(f"leaving out {key!r} costs {gains[key]:.1f} points; another effect costs "
                       "more: read the table of the fit lost when each effect is removed from the "
                       "full model (the printed `gains`)")
