@@ -230,7 +230,7 @@ def equations_of_motion(f, p) -> CheckResult:
         shown = f"x = [{', '.join(f'{v:.3g}' for v in x)}], u = {u:.3g} V"
         out = _called(f, "f(x, u)", (x.copy(), float(u)), shown)
         if _unanswered(out):
-            return CheckResult(name, "unanswered", "not answered yet: compute x_dot in f")
+            return CheckResult(name, "unanswered", "not answered yet: complete f")
         got.append(_vector(out, "f(x, u)", 4, hint=(
             ": only the accelerations? x_dot is [theta1_dot, theta2_dot, theta1_ddot, "
             "theta2_ddot]" if np.size(out) == 2 else
