@@ -55,7 +55,14 @@ from .prelab import (
     lagrange_equation,
     pendulum_damping,
 )
-from .verification import largest_discrepancy, linear_validity_limit, prediction_linearization
+from .verification import (
+    discrepancy_gains,
+    equations_of_motion,
+    largest_discrepancy,
+    linear_validity_limit,
+    prediction_linearization,
+    simulated_response,
+)
 
 __all__ = [
     "AnswerError",
@@ -78,6 +85,9 @@ __all__ = [
     "friction_model",
     # notebook 02 (model verification)
     "prediction_linearization",
+    "equations_of_motion",
+    "simulated_response",
+    "discrepancy_gains",
     "linear_validity_limit",
     "largest_discrepancy",
     # notebook 03 (controller design)
