@@ -6,9 +6,16 @@ fixed-precision format here; none of these functions computes anything.
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
-__all__ = ["fmt", "fmt_poles"]
+__all__ = ["WIDTH", "fmt", "fmt_poles", "say"]
+
+#: Longest printed line, characters: JupyterLab wraps a longer one at the edge of a narrow
+#: window (1024 px with the file browser open), tests/test_output_width.py holds the
+#: notebooks to it.
+WIDTH = 72
 
 
 def fmt(value: float, digits: int = 4) -> str:
@@ -36,3 +43,20 @@ def fmt_poles(poles, digits: int = 4, unit: str = "1/s") -> str:
                 break
         parts.append(f"{fmt(z.real, digits)} +- {abs(z.imag):.{digits}f}j")
     return ", ".join(parts) + (f" {unit}" if unit else "")
+
+
+def say(*parts, sep: str = " ", width: int = WIDTH) -> None:
+    """``print(*parts, sep=sep)`` with every line longer than ``width`` wrapped between words.
+
+    labkit's messages (a check's verdict, the identity line, a warning) are single long lines;
+    a wrapped line's continuation is indented two spaces past the line's own indent. Numbers
+    are never split at their minus sign (``break_on_hyphens=False``); a single word longer than
+    ``width`` (a path) is broken, so no printed line exceeds ``width``.
+    """
+    for line in sep.join(str(p) for p in parts).split("\n"):
+        if len(line) <= width:
+            print(line)
+            continue
+        indent = line[: len(line) - len(line.lstrip())]
+        print(textwrap.fill(line, width, subsequent_indent=indent + "  ",
+                            break_on_hyphens=False))
