@@ -11,7 +11,7 @@ import nbformat
 import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook, new_output
 
-from labkit import grading
+from labkit import autograde, grading
 from labkit.checks import CheckResult
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -170,22 +170,22 @@ def test_autograde_runs_each_kernel_as_the_submissions_student(monkeypatch):
 
     from nbgrader.preprocessors import Execute
 
-    chain = grading.autograde_preprocessors()
-    assert chain[0] is grading.StudentEnvironment
-    assert chain.index(grading.RestoreStudentEnvironment) == chain.index(Execute) + 1
+    chain = autograde.autograde_preprocessors()
+    assert chain[0] is autograde.StudentEnvironment
+    assert chain.index(autograde.RestoreStudentEnvironment) == chain.index(Execute) + 1
     monkeypatch.setenv("LABKIT_STUDENT", "ta")
     nb = nbformat.v4.new_notebook()
-    grading.StudentEnvironment().preprocess(nb, {"nbgrader": {"student": "jdoe"}})
+    autograde.StudentEnvironment().preprocess(nb, {"nbgrader": {"student": "jdoe"}})
     assert os.environ["LABKIT_STUDENT"] == "jdoe"
-    grading.RestoreStudentEnvironment().preprocess(nb, {})
+    autograde.RestoreStudentEnvironment().preprocess(nb, {})
     assert os.environ["LABKIT_STUDENT"] == "ta"
     monkeypatch.delenv("LABKIT_STUDENT")
-    grading.StudentEnvironment().preprocess(nb, {"nbgrader": {"student": "bchen"}})
-    grading.RestoreStudentEnvironment().preprocess(nb, {})
+    autograde.StudentEnvironment().preprocess(nb, {"nbgrader": {"student": "bchen"}})
+    autograde.RestoreStudentEnvironment().preprocess(nb, {})
     assert "LABKIT_STUDENT" not in os.environ
     for bad in ("*", "", None):
         with pytest.raises(ValueError, match="no student id"):
-            grading.StudentEnvironment().preprocess(nb, {"nbgrader": {"student": bad}})
+            autograde.StudentEnvironment().preprocess(nb, {"nbgrader": {"student": bad}})
 
 
 # --- executing a real student notebook ---------------------------------------------------

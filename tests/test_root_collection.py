@@ -24,7 +24,9 @@ def _collect(*args: str) -> list[str]:
 
 
 def test_a_root_run_collects_units_solutions_and_student_notebooks_once():
-    ids = _collect()
+    # what a root run collects, on a few test files (all of them take 10 s to import)
+    ids = _collect("tests/test_model.py", "tests/test_key.py", "tests/test_browser.py",
+                   "tests/test_hub.py", "solutions", "notebooks")
     files = [i.split("::")[0] for i in ids]
     solutions = sorted({f for f in files if f.startswith("solutions/")})
     assert solutions == sorted(f"solutions/{p.name}" for p in (ROOT / "solutions").glob("*.ipynb"))
@@ -39,8 +41,9 @@ def test_a_root_run_collects_units_solutions_and_student_notebooks_once():
                    for n in students)
     assert any(f.startswith("tests/test_model.py") for f in files)
     # the heavy files first, in the conftest's order, so the workers finish together
-    first = list(dict.fromkeys(files))[: len(root.HEAVY_FIRST)]
-    assert first == [f for f in root.HEAVY_FIRST if f in files][: len(first)]
+    heavy = [f for f in root.HEAVY_FIRST if f in files]
+    assert len(heavy) == 3
+    assert list(dict.fromkeys(files))[: len(heavy)] == heavy
 
 
 def test_a_student_notebook_named_on_the_command_line_is_run_by_nbval():

@@ -12,7 +12,7 @@ same cells as labkit's own release (``make notebooks``, ``labkit/release.py``), 
 import os
 from pathlib import Path
 
-from labkit.grading import autograde_preprocessors
+from labkit.autograde import autograde_preprocessors
 from labkit.release import CODE_STUB, TEXT_STUB
 
 c = get_config()  # noqa: F821 (nbgrader provides it)
