@@ -180,3 +180,20 @@ def test_the_evaluation_moved_to_the_generic_closed_loop():
             getattr(double_design, name)
     with pytest.raises(AttributeError, match="has no attribute 'rnu'"):
         double_design.rnu  # noqa: B018
+
+
+def test_the_double_rigs_references_are_one_list():
+    """The rig options, the model's equilibria and the protocol's reference byte name the
+    same four equilibria."""
+    from labkit.rig import options, protocol
+    from labkit.systems import double
+
+    assert set(options.DOUBLE_REFERENCES) == set(double.EQUILIBRIA)
+    assert set(options.DOUBLE_REFERENCES) == set(protocol.DOUBLE_REFERENCES)
+    with pytest.raises(ValueError, match="must be one of down-down"):
+        options.to_double_reference("sideways", "reference")
+    with pytest.raises(TypeError, match="unknown setting"):
+        options.check_double_setup({"colour": 1})
+    with pytest.raises(ValueError, match="m0 cannot change on the double rig"):
+        options.check_double_setup({"m0": 0.05})
+    options.check_double_setup({"pendulum": True, "m0": None})  # the double rig's own values

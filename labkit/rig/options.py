@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SETUP_OPTIONS", "to_bool", "to_number", "to_optional_length", "to_reference"]
+__all__ = ["DOUBLE_REFERENCES", "DOUBLE_SETUP", "SETUP_OPTIONS", "check_double_setup",
+           "to_bool", "to_double_reference", "to_number", "to_optional_length", "to_reference"]
 
 
 def to_bool(value: Any, name: str) -> bool:
@@ -65,6 +66,49 @@ def to_reference(value: Any, name: str) -> str:
             f"upright) for the PD law, got {value!r}"
         )
     return value
+
+
+#: The double rig's equilibria, the references its six-state law is measured from (the keys
+#: of :data:`labkit.systems.double.EQUILIBRIA` and of the protocol's reference byte; a test
+#: keeps the three the same).
+DOUBLE_REFERENCES = ("down-down", "up-up", "down-up", "up-down")
+
+
+def to_double_reference(value: Any, name: str) -> str:
+    """Option ``name`` as the double rig's reference: one of :data:`DOUBLE_REFERENCES`."""
+    if isinstance(value, str) and value.strip() in DOUBLE_REFERENCES:
+        return value.strip()
+    raise ValueError(
+        f"option {name} must be one of {', '.join(DOUBLE_REFERENCES)} (the equilibrium the "
+        f"double rig's six-state law is measured from; links=2 only), got {value!r}")
+
+
+#: The single rig's set-up options and the one value each has on the double rig: both links
+#: attached, no added mass, the arm free (the law's equilibrium is ``reference``).
+DOUBLE_SETUP = {"pendulum": True, "m0": 0.0, "r0": 0.0, "theta2_reference": "down",
+                "arm_held": False}
+
+
+def check_double_setup(changes: dict[str, Any]) -> None:
+    """Refuse a ``configure(**changes)`` of the double rig that asks for another set-up.
+
+    Raises
+    ------
+    TypeError
+        A setting that no rig has.
+    ValueError
+        A single-rig setting with another value than the double rig has.
+    """
+    unknown = sorted(set(changes) - set(DOUBLE_SETUP))
+    if unknown:
+        raise TypeError(f"configure() got unknown setting(s) {', '.join(unknown)}; the "
+                        "double rig takes reference")
+    bad = sorted(k for k, v in changes.items() if v is not None and v != DOUBLE_SETUP[k])
+    if bad:
+        raise ValueError(
+            f"{', '.join(bad)} cannot change on the double rig (links=2): both links are "
+            "attached, there is no added mass and no held arm; its law's equilibrium is "
+            "configure(reference=...)")
 
 
 def to_optional_length(value: Any, name: str) -> float | None:

@@ -87,7 +87,13 @@ from . import Rig, RigError, spec
 from . import approval as approval_mod
 from . import limits as limits_mod
 from . import protocol as P
-from .options import SETUP_OPTIONS, to_number, to_optional_length
+from .options import (
+    SETUP_OPTIONS,
+    check_double_setup,
+    to_double_reference,
+    to_number,
+    to_optional_length,
+)
 from .protocol import DEFAULT_LIMITS
 
 try:  # POSIX: our own lock file names the holder; Windows ports are exclusive anyway
@@ -268,13 +274,6 @@ def _links(value: Any, name: str) -> int:
                      f"of handout section 4), got {value!r}")
 
 
-def _double_reference(value: Any, name: str) -> str:
-    if isinstance(value, str) and value.strip() in P.DOUBLE_REFERENCES:
-        return value.strip()
-    raise ValueError(f"option {name} must be one of {', '.join(P.DOUBLE_REFERENCES)} (the "
-                     f"equilibrium of the double rig's six-state law), got {value!r}")
-
-
 _WD_LOW, _WD_HIGH = P.WATCHDOG_RANGE
 
 #: Options of the serial rig: name -> (converter, default, description). Every default goes
@@ -314,7 +313,7 @@ SERIAL_OPTIONS: dict[str, tuple[Callable[[Any, str], Any], Any, str]] = {
     "links": (_optional(_links), None,
               "links of the pendulum the rig must have: 1 (the handout's) or 2 (the double "
               "pendulum); default: what the rig says (its CAPABILITIES)"),
-    "reference": (_optional(_double_reference), None,
+    "reference": (_optional(to_double_reference), None,
                   "two links only: equilibrium of the six-state law, down-down, up-up, "
                   "up-down or down-up (default up-up)"),
 }
@@ -1505,21 +1504,10 @@ class SerialRig(Rig):
 
     def _configure_double(self, *, reference: str | None = None, **changes: Any) -> None:
         self._check_open()
-        fixed = {"pendulum": True, "m0": 0.0, "r0": 0.0, "theta2_reference": "down",
-                 "arm_held": False}
-        unknown = sorted(set(changes) - set(fixed))
-        if unknown:
-            raise TypeError(f"configure() got unknown setting(s) {', '.join(unknown)}; the "
-                            "double rig takes reference")
-        bad = sorted(k for k, v in changes.items() if v is not None and v != fixed[k])
-        if bad:
-            raise ValueError(
-                f"{', '.join(bad)} cannot change on the double rig (2 links): both links are "
-                "attached, there is no added mass and no held arm; its law's equilibrium is "
-                "configure(reference=...)")
+        check_double_setup(changes)
         if reference is None:
             return
-        reference = _double_reference(reference, "reference")
+        reference = to_double_reference(reference, "reference")
         if reference == self._reference:
             return
         if self._on:  # a new law needs its approval

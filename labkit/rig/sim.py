@@ -48,7 +48,7 @@ from ..data import DOUBLE_GAIN_NAMES, META_UNITS, Recording, make_meta, save_rec
 from ..params import PendulumParams
 from ..simulate import VELOCITY_EPS, Plant, lumped_plant, simulate_plant
 from . import Rig, computer, spec
-from .options import SETUP_OPTIONS
+from .options import SETUP_OPTIONS, check_double_setup, to_double_reference
 from .options import to_number as _to_number
 from .options import to_optional_length as _to_optional_length
 
@@ -299,15 +299,7 @@ def _to_links(value: Any, name: str) -> int:
 
 
 def _to_double_reference(value: Any, name: str) -> str | None:
-    if value is None:
-        return None
-    from ..systems import double
-
-    if isinstance(value, str) and value.strip() in double.EQUILIBRIA:
-        return value.strip()
-    raise ValueError(
-        f"option {name} must be one of {', '.join(double.EQUILIBRIA)} (the equilibrium the "
-        f"double rig's six-state law is measured from; links=2 only), got {value!r}")
+    return None if value is None else to_double_reference(value, name)
 
 
 #: Options of the simulated rig: name -> (converter, default, description).
@@ -675,18 +667,7 @@ class DoubleSimRig(Rig):
             A single-rig setting with another value than the double rig has (the pendulum
             removed, an added mass, a held arm, a theta2_reference), or a bad reference.
         """
-        fixed = {"pendulum": True, "m0": 0.0, "r0": 0.0, "theta2_reference": "down",
-                 "arm_held": False}
-        unknown = sorted(set(changes) - set(fixed))
-        if unknown:
-            raise TypeError(f"configure() got unknown setting(s) {', '.join(unknown)}; the "
-                            "double rig takes reference")
-        bad = sorted(k for k, v in changes.items() if v is not None and v != fixed[k])
-        if bad:
-            raise ValueError(
-                f"{', '.join(bad)} cannot change on the double rig (links=2): both links are "
-                "attached, there is no added mass and no held arm; its law's equilibrium is "
-                "configure(reference=...)")
+        check_double_setup(changes)
         super().configure(**changes)
         if reference is not None:
             self._reference = _to_double_reference(reference, "reference")
