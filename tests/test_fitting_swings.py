@@ -93,11 +93,11 @@ def test_swing_integral_matches_mpmath_at_every_amplitude(m):
     assert K == pytest.approx(float(Kt), rel=4e-15)
     assert excess == pytest.approx(float(mpmath.ellipe(m) - (1 - mpmath.mpf(m)) * Kt), rel=4e-15)
     a = 2.0 * math.asin(math.sqrt(m))  # the amplitude whose m this is
-    value, slope = _swing_integral(np.array([a, -a]))
-    assert value[0] == value[1] == pytest.approx(8.0 * excess, rel=1e-15)
-    assert slope[0] == pytest.approx(2.0 * math.sin(a) * K, rel=1e-15)
+    (value, slope), (value_neg, _) = _swing_integral(a), _swing_integral(-a)
+    assert value == value_neg == pytest.approx(8.0 * excess, rel=1e-15)
+    assert slope == pytest.approx(2.0 * math.sin(a) * K, rel=1e-15)
     if m < 1e-4:
-        assert value[0] == pytest.approx(math.pi * a * a / 2.0, rel=1e-3)
+        assert value == pytest.approx(math.pi * a * a / 2.0, rel=1e-3)
 
 
 def test_swing_sequence_matches_the_equation_of_motion():

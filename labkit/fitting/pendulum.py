@@ -82,35 +82,20 @@ def _ellip_agm(m: float) -> tuple[float, float]:
 
 
 @numba.njit(cache=True)
-def _swing_integral_1(a: float) -> tuple[float, float]:
-    """``I(a)`` and ``I'(a)`` of :func:`_swing_integral` for one amplitude (compiled)."""
-    a = abs(a)
-    m = math.sin(0.5 * a) ** 2
-    K, excess = _ellip_agm(m)
-    return 8.0 * excess, 2.0 * math.sin(a) * K
-
-
-@numba.vectorize(cache=True)
-def _swing_integral_value(a):
-    return _swing_integral_1(a)[0]
-
-
-@numba.vectorize(cache=True)
-def _swing_integral_slope(a):
-    return _swing_integral_1(a)[1]
-
-
-def _swing_integral(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _swing_integral(a: float) -> tuple[float, float]:
     """``I(a) = int |phi'| dphi / omega0`` over a half swing of amplitude ``a``, and ``I'(a)``.
 
     For the undamped pendulum ``phi'' + omega0^2 sin(phi) = 0`` swinging between ``-a`` and
     ``a``: ``I(a) = 8 [E(m) - (1 - m) K(m)]`` with ``m = sin^2(a/2)`` (complete elliptic
     integrals), ``I'(a) = 2 sin(a) K(m)``; for small ``a``, ``I = pi a^2 / 2``. Computed by
     the AGM (:func:`_ellip_agm`), accurate to a few units in the last place at every
-    amplitude, small ones included.
+    amplitude, small ones included. Compiled, one amplitude a call (the iteration of
+    :func:`_sequence_kernel` is its one user).
     """
-    a = np.asarray(a, dtype=float)
-    return _swing_integral_value(a), _swing_integral_slope(a)
+    a = abs(a)
+    m = math.sin(0.5 * a) ** 2
+    K, excess = _ellip_agm(m)
+    return 8.0 * excess, 2.0 * math.sin(a) * K
 
 
 @numba.njit(cache=True)
@@ -127,7 +112,7 @@ def _sequence_kernel(a0, w0, sigma, f, drag, count, with_drag):
         d = drag[i]
         out[i, 0] = a
         for k in range(1, count):
-            Ia, dIa = _swing_integral_1(a)
+            Ia, dIa = _swing_integral(a)
             g_a = -2.0 * s * w0 * Ia - 2.0 * fi * a
             dg_a = -w2 * math.sin(a) - s * w0 * dIa - fi
             Wa = 0.0
@@ -138,7 +123,7 @@ def _sequence_kernel(a0, w0, sigma, f, drag, count, with_drag):
             x = a - g_a / (dg_a if dg_a < 0 else -1e-300)
             low = 0.0 if with_drag else -a
             for _ in range(iterations):  # quadratic convergence from a first-order start
-                Ix, dIx = _swing_integral_1(x)
+                Ix, dIx = _swing_integral(x)
                 g = w2 * (math.cos(x) - math.cos(a)) - s * w0 * (Ia + Ix) - fi * (a + x)
                 dg = -w2 * math.sin(x) - s * w0 * dIx - fi
                 if with_drag:
