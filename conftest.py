@@ -86,8 +86,9 @@ def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
 
     def key(item):
-        rel = Path(str(item.path)).resolve().relative_to(ROOT).as_posix()
-        return rank.get(rel, len(HEAVY_FIRST))
+        path = Path(str(item.path)).resolve()
+        rel = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else ""
+        return rank.get(rel, len(HEAVY_FIRST))  # a file outside the repository: unranked
 
     items.sort(key=key)  # stable: the order inside each file and among the rest is kept
 

@@ -49,3 +49,11 @@ def test_a_root_run_collects_units_solutions_and_student_notebooks_once():
 def test_a_student_notebook_named_on_the_command_line_is_run_by_nbval():
     ids = _collect("notebooks/00_prelab_derivation.ipynb")
     assert ids and all(i.startswith("notebooks/00_prelab_derivation.ipynb::") for i in ids)
+
+
+def test_a_test_file_outside_the_repository_is_collected_beside_the_repositorys(tmp_path):
+    outside = tmp_path / "test_outside.py"
+    outside.write_text("def test_outside():\n    assert True\n")
+    ids = _collect("--rootdir", str(ROOT), str(outside), "tests/test_report.py")
+    assert any(i.endswith("::test_outside") for i in ids)
+    assert any(i.startswith("tests/test_report.py::") for i in ids)
